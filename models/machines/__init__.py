@@ -369,7 +369,7 @@ def _section(data: dict, name: str, prefix: str, sources: dict[str, Source]) -> 
     return out
 
 
-def _build(cls, values: dict[str, Any], prefix: str):
+def _build(cls, values: dict[str, Any], prefix: str, sources: dict[str, Source] | None = None):
     names = {f.name for f in fields(cls)}
     missing = names - set(values)
     unknown = set(values) - names
@@ -377,23 +377,31 @@ def _build(cls, values: dict[str, Any], prefix: str):
         raise ParameterError(f"[{prefix}] lacks {sorted(missing)}")
     if unknown:
         raise ParameterError(f"[{prefix}] has unknown entries {sorted(unknown)}")
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ParameterError as exc:
+        # name the value as written in the file too (the dataclass saw SI)
+        for k in values:
+            src = (sources or {}).get(f"{prefix}.{k}")
+            if src is not None and f"{prefix}.{k} " in str(exc) + " ":
+                raise ParameterError(f"{exc} (file value {src.raw!r} {src.unit})") from None
+        raise
 
 
 def machine_from_dict(data: dict, name: str = "machine") -> Machine:
     """Build a :class:`Machine` from parsed TOML data (see the module docstring)."""
     sources: dict[str, Source] = {}
     meta = data.get("machine", {})
-    cyl = _build(Cylinder, _section(data, "cylinder", "cylinder", sources), "cylinder")
-    fluid = _build(Fluid, _section(data, "fluid", "fluid", sources), "fluid")
-    fric = _build(Friction, _section(data, "friction", "friction", sources), "friction")
-    stop = _build(EndStop, _section(data, "end_stop", "end_stop", sources), "end_stop")
+    cyl = _build(Cylinder, _section(data, "cylinder", "cylinder", sources), "cylinder", sources)
+    fluid = _build(Fluid, _section(data, "fluid", "fluid", sources), "fluid", sources)
+    fric = _build(Friction, _section(data, "friction", "friction", sources), "friction", sources)
+    stop = _build(EndStop, _section(data, "end_stop", "end_stop", sources), "end_stop", sources)
 
     vsec = data.get("valve")
     if vsec is None:
         raise ParameterError("machine file lacks section [valve]")
     common = _section(data, "valve", "valve", sources)
-    vmap = _build(ValveMap, _section(vsec, "map", "valve.map", sources), "valve.map")
+    vmap = _build(ValveMap, _section(vsec, "map", "valve.map", sources), "valve.map", sources)
     kmax = _section(vsec, "K_max", "valve.K_max", sources)
     valves = {}
     for vn in VALVE_NAMES:
@@ -402,10 +410,10 @@ def machine_from_dict(data: dict, name: str = "machine") -> Machine:
         valves[vn] = Valve(K_max=kmax[vn], map=vmap, **common)
     valveset = Valves(**valves)
 
-    pump = _build(Pump, _section(data, "pump", "pump", sources), "pump")
-    ret = _build(ReturnLine, _section(data, "return_line", "return_line", sources), "return_line")
-    load = _build(Load, _section(data, "load", "load", sources), "load")
-    ctrl = _build(ControlLimits, _section(data, "control", "control", sources), "control")
+    pump = _build(Pump, _section(data, "pump", "pump", sources), "pump", sources)
+    ret = _build(ReturnLine, _section(data, "return_line", "return_line", sources), "return_line", sources)
+    load = _build(Load, _section(data, "load", "load", sources), "load", sources)
+    ctrl = _build(ControlLimits, _section(data, "control", "control", sources), "control", sources)
 
     known = {"machine", "cylinder", "fluid", "friction", "end_stop", "valve", "pump",
              "return_line", "load", "control"}

@@ -1,0 +1,144 @@
+"""Units conversions and machine files (issue 2, items 2-3)."""
+import math
+import tomllib
+
+import pytest
+from hypothesis import given, strategies as st
+
+from models import units
+from models.machines import (
+    MACHINE_DIR,
+    ParameterError,
+    available,
+    load_machine,
+    machine_from_dict,
+)
+
+
+def test_conductance_conversion_golden():
+    # 8000 LPH/sqrt(MPa) (fig 2.8 maximum opening) at 1 MPa passes 8000 L/h.
+    k = units.k_thesis_to_si(8000.0)
+    q = k * math.sqrt(1.0e6)
+    assert q == pytest.approx(8000.0 / 3600.0 / 1000.0, rel=1e-12)
+    # the same by hand: 1 LPH/sqrt(MPa) = 1e-3/3600 / 1e3 m^3/(s sqrt(Pa))
+    assert units.LPH_PER_SQRT_MPA == pytest.approx(2.7777777777e-10, rel=1e-9)
+
+
+def test_golden_machine_conversions():
+    # 5520 L/h over A_a = 3848 mm^2 is the 0.4 m/s PE speed of section 6.3
+    v = units.lph_to_m3s(5520) / units.mm2_to_m2(3848)
+    assert v == pytest.approx(0.3985, abs=1e-4)
+    assert units.to_si(25, "MPa") == 25e6
+    assert units.to_si(0.5, "km/h") == pytest.approx(0.13889, rel=1e-4)
+    assert units.to_si(40, "GPM") == pytest.approx(40 * 3.785411784e-3 / 60)
+
+
+@given(st.floats(min_value=-1e9, max_value=1e9, allow_nan=False))
+def test_round_trips(x):
+    assert units.pa_to_mpa(units.mpa_to_pa(x)) == pytest.approx(x, rel=1e-12, abs=1e-300)
+    assert units.m2_to_mm2(units.mm2_to_m2(x)) == pytest.approx(x, rel=1e-12, abs=1e-300)
+    assert units.m3s_to_lph(units.lph_to_m3s(x)) == pytest.approx(x, rel=1e-12, abs=1e-300)
+    assert units.k_si_to_thesis(units.k_thesis_to_si(x)) == pytest.approx(x, rel=1e-12, abs=1e-300)
+    for u in ("MPa", "mm^2", "L/h", "LPH/sqrt(MPa)", "deg", "mA"):
+        assert units.from_si(units.to_si(x, u), u) == pytest.approx(x, rel=1e-12, abs=1e-300)
+
+
+def test_unknown_unit_is_named():
+    with pytest.raises(ValueError, match="furlong"):
+        units.to_si(1.0, "furlong")
+
+
+def test_all_four_machines_load():
+    names = available()
+    for n in ("backhoe_crowd", "backhoe_bucket", "telehandler_extender", "telehandler_boom"):
+        assert n in names
+        m = load_machine(n)
+        assert m.name == n
+        assert m.cylinder.A_a > m.cylinder.A_b > 0
+
+
+def test_seed_values():
+    crowd = load_machine("backhoe_crowd")
+    assert crowd.cylinder.A_a == pytest.approx(7854e-6)
+    assert crowd.cylinder.A_b == pytest.approx(4737e-6)
+    assert crowd.R == pytest.approx(1.658, abs=5e-4)  # 9.2 / 3.2
+    assert crowd.cylinder.stroke == pytest.approx(0.810)
+    assert crowd.pump.q_max == pytest.approx(8316 / 3.6e6)
+    assert crowd.pump.p_min == pytest.approx(3e6) and crowd.pump.p_max == pytest.approx(25e6)
+    ext = load_machine("telehandler_extender")
+    assert ext.R == pytest.approx(2.0, abs=1e-3)
+    assert ext.valves.sa.omega_n == pytest.approx(72.05) and ext.valves.sa.zeta == pytest.approx(1.25)
+    assert ext.return_line.p_crack == pytest.approx(0.7e6)
+
+
+def test_every_value_has_a_source():
+    for n in available():
+        m = load_machine(n)
+        with open(MACHINE_DIR / f"{n}.toml", "rb") as fh:
+            data = tomllib.load(fh)
+
+        def count(d):
+            c = 0
+            for v in d.values():
+                if isinstance(v, dict):
+                    c += 1 if "value" in v else count(v)
+            return c
+
+        assert len(m.sources) == count(data)
+        for key, src in m.sources.items():
+            assert src.kind in ("seed", "reconstructed", "assumed"), key
+            if src.kind == "seed":
+                assert src.ref, key
+            else:
+                assert src.note, key
+
+
+def _data(name="backhoe_crowd"):
+    with open(MACHINE_DIR / f"{name}.toml", "rb") as fh:
+        return tomllib.load(fh)
+
+
+@pytest.mark.parametrize(
+    "section,key,value",
+    [
+        ("cylinder", "A_a", 0.0),
+        ("cylinder", "A_b", -10.0),
+        ("cylinder", "stroke", -1.0),
+        ("cylinder", "V0_a", 0.0),
+        ("fluid", "bulk_modulus", 0.0),
+        ("fluid", "bulk_modulus", float("nan")),
+        ("pump", "q_max", -5.0),
+        ("pump", "tau", 0.0),
+    ],
+)
+def test_bad_values_named(section, key, value):
+    d = _data()
+    d[section][key]["value"] = value
+    with pytest.raises(ParameterError) as exc:
+        machine_from_dict(d)
+    assert f"{section}.{key}" in str(exc.value)
+    assert repr(value) in str(exc.value) or str(value) in str(exc.value)
+
+
+def test_rod_area_must_be_smaller():
+    d = _data()
+    d["cylinder"]["A_b"]["value"] = 9444  # the misprint of Table 5.1, for the extender
+    with pytest.raises(ParameterError, match="A_b"):
+        machine_from_dict(d)
+
+
+def test_missing_source_rejected():
+    d = _data()
+    del d["pump"]["tau"]["source"]
+    with pytest.raises(ParameterError, match="pump.tau"):
+        machine_from_dict(d)
+    d = _data()
+    d["pump"]["tau"]["note"] = ""
+    with pytest.raises(ParameterError, match="pump.tau"):
+        machine_from_dict(d)
+
+
+def test_parameters_frozen():
+    m = load_machine("backhoe_crowd")
+    with pytest.raises(Exception):
+        m.cylinder.A_a = 1.0  # type: ignore[misc]
