@@ -1,0 +1,346 @@
+"""Fixed-step co-simulation master on fmpy.
+
+Steps every FMU of a :class:`cosim.system.System` with the same communication
+step, in the order of ``system.components`` (Gauss-Seidel), moving values along
+the connections and recording requested variables into preallocated arrays.
+
+Speed: the loop calls the FMI functions through fmpy's ctypes handles with
+preallocated value-reference and value arrays (no per-step Python list
+conversions), which is about half the cost of ``FMU2Slave.setReal/getReal``.
+
+Errors: a status of fmi2Discard, fmi2Error or fmi2Fatal from any FMU stops the
+run with a :class:`CoSimError` naming the instance, the FMI function, the
+simulation time and the last log messages of that instance; the recorded data
+up to the failing step are attached to the exception (``partial``) but nothing
+is written to disk by the master (see :mod:`cosim.results`).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import sys
+import tempfile
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2StepFinishedTYPE,
+)
+from fmpy.fmi1 import calloc, free
+
+from cosim.system import System
+
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class CoSimError(RuntimeError):
+    """A co-simulation run failed; ``partial`` holds the data recorded so far."""
+
+    def __init__(self, message: str, partial: "RunResult | None" = None):
+        super().__init__(message)
+        self.partial = partial
+
+
+@dataclass
+class RunResult:
+    system: System
+    time: np.ndarray
+    data: dict[str, np.ndarray]  #: "instance.variable" -> samples
+    wall_time: float = 0.0
+    log: dict[str, list[str]] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.data[key]
+
+    def final(self, key: str) -> float:
+        return float(self.data[key][-1])
+
+
+@dataclass
+class _Var:
+    vr: int
+    type: str  # Real | Integer | Boolean | String
+    causality: str
+    variability: str
+
+
+class _Instance:
+    """One FMU instance with fast real/integer get/set."""
+
+    def __init__(self, name: str, fmu_path: Path, unzip_dir: str, md, logger_store: list[str]):
+        self.name = name
+        self.md = md
+        self.vars: dict[str, _Var] = {
+            v.name: _Var(v.valueReference, v.type, v.causality, v.variability) for v in md.modelVariables
+        }
+        self.log = logger_store
+        self.slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzip_dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self._callbacks = _make_callbacks(self.log)
+        self.slave.instantiate(callbacks=self._callbacks)
+        fns = self.slave._functions
+        self._c = self.slave.component
+        self._doStep = fns["fmi2DoStep"]
+        self._setReal = fns["fmi2SetReal"]
+        self._getReal = fns["fmi2GetReal"]
+        self._setInteger = fns["fmi2SetInteger"]
+        self._getInteger = fns["fmi2GetInteger"]
+
+    def var(self, name: str) -> _Var:
+        try:
+            return self.vars[name]
+        except KeyError:
+            raise CoSimError(f"{self.name}: FMU {self.md.modelName!r} has no variable {name!r}") from None
+
+    def check(self, status: int, fn: str, t: float) -> None:
+        if status > 1:
+            last = "; ".join(self.log[-5:]) or "no log message"
+            raise CoSimError(
+                f"{self.name}: {fn} returned {_STATUS.get(status, status)} at t = {t:.6g} s ({last})"
+            )
+
+    def set_start(self, name: str, value) -> None:
+        v = self.var(name)
+        if v.type == "Real":
+            self.slave.setReal([v.vr], [float(value)])
+        elif v.type == "Integer" or v.type == "Enumeration":
+            self.slave.setInteger([v.vr], [int(value)])
+        elif v.type == "Boolean":
+            self.slave.setBoolean([v.vr], [bool(value)])
+        elif v.type == "String":
+            self.slave.setString([v.vr], [str(value)])
+        else:
+            raise CoSimError(f"{self.name}.{name}: unsupported type {v.type}")
+
+
+def _make_callbacks(store: list[str]) -> fmi2CallbackFunctions:
+    def logger(env, instance, status, category, message):
+        try:
+            text = message.decode("utf-8", "replace") if message else ""
+            store.append(f"[{_STATUS.get(status, status)}] {text}")
+            if len(store) > 200:
+                del store[:100]
+        except Exception:  # never raise into the FMU
+            pass
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.stepFinished = fmi2StepFinishedTYPE()
+    cb.componentEnvironment = None
+    cb._keep = logger  # keep the Python callable alive
+    return cb
+
+
+class _Route:
+    """All values of one type moved from one source instance to one destination instance."""
+
+    def __init__(self, src: _Instance, dst: _Instance, pairs: list[tuple[_Var, _Var]], typ: str):
+        n = len(pairs)
+        self.src, self.dst, self.n, self.typ = src, dst, n, typ
+        self.src_vr = (ctypes.c_uint * n)(*[p[0].vr for p in pairs])
+        self.dst_vr = (ctypes.c_uint * n)(*[p[1].vr for p in pairs])
+        self.buf = (ctypes.c_double * n)() if typ == "Real" else (ctypes.c_int * n)()
+
+    def move(self, t: float) -> None:
+        if self.typ == "Real":
+            s = self.src._getReal(self.src._c, self.src_vr, self.n, self.buf)
+            self.src.check(s, "fmi2GetReal", t)
+            s = self.dst._setReal(self.dst._c, self.dst_vr, self.n, self.buf)
+            self.dst.check(s, "fmi2SetReal", t)
+        else:
+            s = self.src._getInteger(self.src._c, self.src_vr, self.n, self.buf)
+            self.src.check(s, "fmi2GetInteger", t)
+            s = self.dst._setInteger(self.dst._c, self.dst_vr, self.n, self.buf)
+            self.dst.check(s, "fmi2SetInteger", t)
+
+
+def _progress(frac: float, t0: float, width: int = 30) -> None:
+    done = int(frac * width)
+    el = _time.perf_counter() - t0
+    eta = el / frac - el if frac > 0 else 0.0
+    sys.stderr.write(f"\r[{'#' * done}{'.' * (width - done)}] {100 * frac:5.1f}%  {el:6.1f} s, eta {eta:5.1f} s")
+    if frac >= 1.0:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def simulate(
+    system: System,
+    record: Iterable[str] | None = None,
+    *,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+    record_every: int = 1,
+    progress: bool | None = None,
+    on_step: Callable[[float], None] | None = None,
+) -> RunResult:
+    """Run ``system`` with a fixed communication step and return the recorded signals.
+
+    ``record``: "instance.variable" names (Real or Integer); default: every
+    output of every instance.  ``progress``: a progress bar on stderr (default:
+    when stderr is a terminal).
+    """
+    dt = float(step_size if step_size is not None else system.step_size)
+    t_end = float(stop_time if stop_time is not None else system.stop_time)
+    if not (dt > 0 and math.isfinite(dt)):
+        raise CoSimError(f"step_size must be > 0, got {dt!r}")
+    if not (t_end > 0 and math.isfinite(t_end)):
+        raise CoSimError(f"stop_time must be > 0, got {t_end!r}")
+    if record_every < 1:
+        raise CoSimError(f"record_every must be >= 1, got {record_every!r}")
+    n_steps = int(round(t_end / dt))
+    if progress is None:
+        progress = sys.stderr.isatty()
+
+    tmp = Path(tempfile.mkdtemp(prefix="imhyd-cosim-"))
+    insts: dict[str, _Instance] = {}
+    logs: dict[str, list[str]] = {}
+    unzipped: dict[Path, tuple[str, object]] = {}
+    wall0 = _time.perf_counter()
+    try:
+        for comp in system.components:
+            fmu = comp.fmu.resolve()
+            if not fmu.is_file():
+                raise CoSimError(f"{comp.name}: FMU file {str(fmu)!r} not found")
+            if fmu not in unzipped:
+                md = read_model_description(str(fmu))
+                if md.coSimulation is None:
+                    raise CoSimError(f"{comp.name}: {fmu.name} is not a co-simulation FMU")
+                unzipped[fmu] = (extract(str(fmu), unzipdir=str(tmp / f"u{len(unzipped)}")), md)
+            d, md = unzipped[fmu]
+            logs[comp.name] = []
+            insts[comp.name] = _Instance(comp.name, fmu, d, md, logs[comp.name])
+
+        for comp in system.components:
+            inst = insts[comp.name]
+            s = inst.slave.fmi2SetupExperiment(inst._c, 0, 0.0, 0.0, 1, t_end)
+            inst.check(s, "fmi2SetupExperiment", 0.0)
+            for k, v in comp.parameters.items():
+                var = inst.var(k)
+                if var.causality not in ("parameter", "input") and var.variability != "tunable":
+                    raise CoSimError(f"{comp.name}.{k} is a {var.causality}, not a parameter or input")
+                inst.set_start(k, v)
+
+        # routes: for each destination, grouped by source and type
+        routes_by_dst: dict[str, list[_Route]] = {c.name: [] for c in system.components}
+        groups: dict[tuple[str, str, str], list[tuple[_Var, _Var]]] = {}
+        for c in system.connections:
+            s_inst, d_inst = insts[c.src_component], insts[c.dst_component]
+            sv, dv = s_inst.var(c.src_variable), d_inst.var(c.dst_variable)
+            if dv.causality != "input":
+                raise CoSimError(f"connection to {c.dst}: not an input ({dv.causality})")
+            typ = "Real" if sv.type == "Real" else "Integer"
+            if (dv.type == "Real") != (typ == "Real"):
+                raise CoSimError(f"connection {c.src} -> {c.dst}: type {sv.type} to {dv.type}")
+            groups.setdefault((c.dst_component, c.src_component, typ), []).append((sv, dv))
+        for (dst, src, typ), pairs in groups.items():
+            routes_by_dst[dst].append(_Route(insts[src], insts[dst], pairs, typ))
+
+        for comp in system.components:
+            inst = insts[comp.name]
+            inst.check(inst.slave.fmi2EnterInitializationMode(inst._c), "fmi2EnterInitializationMode", 0.0)
+        # propagate initial outputs along the connections (two passes settle a chain)
+        for _ in range(2):
+            for comp in system.components:
+                for r in routes_by_dst[comp.name]:
+                    r.move(0.0)
+        for comp in system.components:
+            inst = insts[comp.name]
+            inst.check(inst.slave.fmi2ExitInitializationMode(inst._c), "fmi2ExitInitializationMode", 0.0)
+
+        # recording
+        if record is None:
+            names = [f"{c.name}.{v}" for c in system.components for v, var in insts[c.name].vars.items()
+                     if var.causality == "output" and var.type in ("Real", "Integer")]
+        else:
+            names = list(record)
+        rec_real: list[tuple[_Instance, ctypes.Array, ctypes.Array, list[int]]] = []
+        rec_int: list[tuple[_Instance, ctypes.Array, ctypes.Array, list[int]]] = []
+        per_inst: dict[tuple[str, str], list[tuple[int, int]]] = {}
+        for col, name in enumerate(names):
+            if "." not in name:
+                raise CoSimError(f"record name must be 'instance.variable', got {name!r}")
+            iname, vname = name.split(".", 1)
+            if iname not in insts:
+                raise CoSimError(f"record {name!r}: unknown instance {iname!r}")
+            var = insts[iname].var(vname)
+            if var.type not in ("Real", "Integer"):
+                raise CoSimError(f"record {name!r}: type {var.type} cannot be recorded")
+            typ = "Real" if var.type == "Real" else "Integer"
+            per_inst.setdefault((iname, typ), []).append((var.vr, col))
+        for (iname, typ), lst in per_inst.items():
+            n = len(lst)
+            vrs = (ctypes.c_uint * n)(*[a for a, _ in lst])
+            buf = (ctypes.c_double * n)() if typ == "Real" else (ctypes.c_int * n)()
+            (rec_real if typ == "Real" else rec_int).append((insts[iname], vrs, buf, [c for _, c in lst]))
+        n_rec = n_steps // record_every + 1
+        out = np.full((n_rec, len(names)), np.nan)
+        times = np.empty(n_rec)
+
+        def sample(row: int, t: float) -> None:
+            times[row] = t
+            for inst, vrs, buf, cols in rec_real:
+                inst.check(inst._getReal(inst._c, vrs, len(cols), buf), "fmi2GetReal", t)
+                out[row, cols] = buf
+            for inst, vrs, buf, cols in rec_int:
+                inst.check(inst._getInteger(inst._c, vrs, len(cols), buf), "fmi2GetInteger", t)
+                out[row, cols] = buf
+
+        sample(0, 0.0)
+        order = [(insts[c.name], routes_by_dst[c.name]) for c in system.components]
+        ctime = ctypes.c_double
+        h = ctime(dt)
+        row = 1
+        next_bar = 0.0
+        t0 = _time.perf_counter()
+        k = 0
+        try:
+            for k in range(n_steps):
+                t = k * dt
+                tc = ctime(t)
+                for inst, routes in order:
+                    for r in routes:
+                        r.move(t)
+                    s = inst._doStep(inst._c, tc, h, 1)
+                    if s > 1:
+                        inst.check(s, "fmi2DoStep", t)
+                if (k + 1) % record_every == 0:
+                    sample(row, (k + 1) * dt)
+                    row += 1
+                if on_step is not None:
+                    on_step((k + 1) * dt)
+                if progress and (k + 1) / n_steps >= next_bar:
+                    _progress((k + 1) / n_steps, t0)
+                    next_bar += 0.02
+        except CoSimError as exc:
+            partial = RunResult(system, times[:row].copy(), {n: out[:row, i].copy() for i, n in enumerate(names)},
+                                _time.perf_counter() - wall0, {k_: list(v) for k_, v in logs.items()})
+            raise CoSimError(str(exc), partial) from None
+        result = RunResult(system, times[:row].copy(), {n: out[:row, i].copy() for i, n in enumerate(names)},
+                           _time.perf_counter() - wall0, {k_: list(v) for k_, v in logs.items()})
+        for inst in insts.values():
+            inst.slave.fmi2Terminate(inst._c)
+        return result
+    finally:
+        for inst in insts.values():
+            try:
+                inst.slave.freeInstance()
+            except Exception:
+                pass
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,85 @@
+"""System description (SSP) and result-folder writing, without FMUs."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from cosim import ssp
+from cosim.master import RunResult
+from cosim.results import read_csv, write_run
+from cosim.system import Component, Connection, System, SystemError_
+
+
+def _system(tmp_path):
+    return System(
+        "demo",
+        (
+            Component("duty", tmp_path / "DutyCycle.fmu", {"table": "0 0.1 0; 1 0.1 0"}),
+            Component("ctrl", tmp_path / "Ctrl.fmu", {"sample_time": 0.01, "mode_fixed": 1, "enabled": True}),
+            Component("act", tmp_path / "Actuator.fmu", {"machine": "backhoe_crowd"}),
+        ),
+        (Connection("duty.v_cmd", "ctrl.v_cmd"), Connection("ctrl.i_sa", "act.i_sa")),
+        step_size=1e-3,
+        stop_time=2.5,
+    )
+
+
+def test_ssd_round_trip(tmp_path):
+    s = _system(tmp_path)
+    p = ssp.write_ssd(s, tmp_path / "SystemStructure.ssd")
+    back = ssp.read_ssd(p)
+    assert back.name == s.name
+    assert [c.name for c in back.components] == ["duty", "ctrl", "act"]
+    assert back.components[1].parameters == {"sample_time": 0.01, "mode_fixed": 1, "enabled": True}
+    assert back.components[0].parameters["table"] == "0 0.1 0; 1 0.1 0"
+    assert back.connections == s.connections
+    assert back.step_size == 1e-3 and back.stop_time == 2.5
+    assert [c.fmu.name for c in back.components] == [c.fmu.name for c in s.components]
+
+
+def test_system_validation(tmp_path):
+    with pytest.raises(SystemError_, match="unknown component"):
+        System("x", (Component("a", tmp_path / "a.fmu"),), (Connection("a.y", "b.u"),))
+    with pytest.raises(SystemError_, match="connected twice"):
+        System("x", (Component("a", tmp_path / "a.fmu"),),
+               (Connection("a.y", "a.u"), Connection("a.z", "a.u")))
+    with pytest.raises(SystemError_, match="step_size"):
+        System("x", (Component("a", tmp_path / "a.fmu"),), (), step_size=0.0)
+
+
+def test_vendor_swap(tmp_path):
+    s = _system(tmp_path).with_component("ctrl", tmp_path / "Vendor.fmu", sample_time=0.005)
+    assert s.component("ctrl").fmu.name == "Vendor.fmu"
+    assert s.component("ctrl").parameters["sample_time"] == 0.005
+    assert s.component("ctrl").parameters["mode_fixed"] == 1
+
+
+def _result(tmp_path):
+    t = np.linspace(0, 1, 11)
+    return RunResult(_system(tmp_path), t, {"act.p_a": 1e6 * t, "ctrl.mode": np.ones_like(t)})
+
+
+def test_run_folder_atomic_and_complete(tmp_path):
+    res = _result(tmp_path)
+    out = write_run(tmp_path / "run1", res, {"E_pump": 1.5, "nan": float("nan")})
+    assert sorted(os.listdir(out)) == ["SystemStructure.ssd", "metrics.json", "results.csv"]
+    t, data = read_csv(out / "results.csv")
+    np.testing.assert_array_equal(t, res.time)
+    np.testing.assert_array_equal(data["act.p_a"], res.data["act.p_a"])
+    meta = json.loads((out / "metrics.json").read_text())
+    assert meta["metrics"] == {"E_pump": 1.5, "nan": None}
+    with pytest.raises(FileExistsError):
+        write_run(tmp_path / "run1", res, {})
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    res = _result(tmp_path)
+
+    def bad_plots(folder, result):
+        raise RuntimeError("plotting failed")
+
+    with pytest.raises(RuntimeError):
+        write_run(tmp_path / "run2", res, {}, plots=bad_plots)
+    assert not (tmp_path / "run2").exists()
+    assert [p for p in os.listdir(tmp_path) if p.startswith(".run2")] == []
