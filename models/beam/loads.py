@@ -1,0 +1,316 @@
+"""Mechanical loads driven by the cylinder: :class:`FlexibleBeamLoad` and :class:`RigidMass`.
+
+Both have the same interface, used by the load FMUs and by the co-simulation
+master, which exchanges F_cyl (in) and x, v (out) every communication step:
+
+* ``step(dt, F_cyl, external)`` advances by dt with F_cyl held constant;
+* properties ``x``, ``v`` (piston position and velocity), ``t``;
+* ``derivatives(t, y, F_cyl, external)``: pure right-hand side on a state y;
+* ``get_state()`` / ``set_state(s)``: a flat numpy copy (FMU state saving).
+
+Sign conventions: F_cyl > 0 pushes the rod out (extension).  ``external`` is
+a load that resists extension when positive: a force [N] on the rigid mass, a
+moment about the hinge [N m] on the beam (e.g. digging resistance, payload).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Union
+
+import numpy as np
+
+from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
+from .linkage import ConstantArmLinkage, PinLinkage, linkage_from_dict
+from .modal import BeamParameters, ModalBeam, modal_analysis
+
+Linkage = Union[PinLinkage, ConstantArmLinkage]
+
+
+# ------------------------------------------------------------------ rigid mass
+
+
+@dataclass(frozen=True)
+class RigidMassParameters:
+    """Translational rigid load on the piston (eq. 5.18: M dv/dt = F - F_load)."""
+
+    mass: float  #: moving mass referred to the piston [kg]
+    F_const: float = 0.0  #: constant force resisting extension (weight) [N]
+
+    def __post_init__(self) -> None:
+        require_positive("rigid_mass.mass", self.mass)
+        require_finite("rigid_mass.F_const", self.F_const)
+
+
+class RigidMass:
+    """Rigid mass on the piston.  State y = (x, v).
+
+    With F_cyl and the external force constant over a step the motion is a
+    constant acceleration, integrated exactly.
+    """
+
+    def __init__(self, params: RigidMassParameters, x0: float = 0.0, v0: float = 0.0):
+        self.params = params
+        self._y = np.array([require_finite("x0", x0), require_finite("v0", v0)])
+        self._t = 0.0
+
+    @classmethod
+    def from_machine(cls, machine, x0: float = 0.0) -> "RigidMass":
+        return cls(RigidMassParameters(machine.load.mass, machine.load.F_ext), x0=x0)
+
+    def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
+        a = (F_cyl - self.params.F_const - external) / self.params.mass
+        return np.array([y[1], a])
+
+    def step(self, dt: float, F_cyl: float, external: float = 0.0) -> None:
+        require_positive("dt", dt)
+        F_cyl = require_finite("F_cyl", F_cyl)
+        external = require_finite("external", external)
+        a = (F_cyl - self.params.F_const - external) / self.params.mass
+        x, v = self._y
+        self._y = np.array([x + v * dt + 0.5 * a * dt * dt, v + a * dt])
+        self._t += dt
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    @property
+    def x(self) -> float:
+        return float(self._y[0])
+
+    @property
+    def v(self) -> float:
+        return float(self._y[1])
+
+    def energy(self) -> float:
+        """Kinetic energy plus the potential of F_const [J]."""
+        return 0.5 * self.params.mass * self.v**2 + self.params.F_const * self.x
+
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([[self._t], self._y])
+
+    def set_state(self, s) -> None:
+        s = np.array(s, dtype=float)
+        if s.shape != (3,) or not np.all(np.isfinite(s)):
+            raise ParameterError(f"RigidMass state must be 3 finite numbers, got {s!r}")
+        self._t, self._y = float(s[0]), s[1:].copy()
+
+
+# ---------------------------------------------------------------- flexible beam
+
+
+@dataclass(frozen=True)
+class FlexibleBeamParameters:
+    """Beam load options.  ``zeta`` is one modal damping ratio per flexural mode
+    (or a single value for all); ``gravity`` g [m/s^2] acts in -y; with
+    ``external_at_tip`` the external moment is applied as a force normal to
+    the beam at its tip (digging at the bucket, which also excites the
+    flexural modes), otherwise as a pure moment at the hinge."""
+
+    beam: BeamParameters
+    n_modes: int = 1  #: retained flexural modes (0 = rigid beam)
+    zeta: tuple[float, ...] = (0.02,)
+    gravity: float = 9.81
+    external_at_tip: bool = True
+    h_omega: float = 0.2  #: RK4 sub-step limit: h * omega_max <= h_omega
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 0:
+            raise ParameterError(f"beam.n_modes must be an integer >= 0, got {self.n_modes!r}")
+        z = tuple(self.zeta) if np.ndim(self.zeta) else (float(self.zeta),)
+        object.__setattr__(self, "zeta", z)
+        if len(z) != 1 and len(z) < self.n_modes:
+            raise ParameterError(f"beam.zeta needs 1 or n_modes={self.n_modes} values, got {len(z)}")
+        for i, zi in enumerate(z):
+            require_nonnegative(f"beam.zeta[{i}]", zi)
+        require_nonnegative("beam.gravity", self.gravity)
+        require_positive("beam.h_omega", self.h_omega)
+        if self.h_omega > 1.0:
+            raise ParameterError(f"beam.h_omega must be <= 1 for an accurate RK4, got {self.h_omega!r}")
+
+    def zetas(self) -> np.ndarray:
+        z = np.asarray(self.zeta, dtype=float)
+        return np.full(self.n_modes, z[0]) if z.size == 1 else z[: self.n_modes]
+
+
+class FlexibleBeamLoad:
+    """Hinged beam with n flexural modes driven through a linkage (eq. 7.5-7.7, 7.18).
+
+    State y = (theta, q_1..q_n, omega, dq_1/dt..dq_n/dt) with q_i the
+    mass-normalised modal coordinates [sqrt(kg) m].  Equations of motion::
+
+        J theta''     = F dx/dtheta - g (S1 cos(theta) - sin(theta) Gamma.q) - M_ext
+        q_i'' + 2 zeta_i w_i q_i' + w_i^2 q_i
+                      = F cos(gamma) phi_i(L_a) - g cos(theta) Gamma_i - M_ext phi_i(L)/L
+
+    (eq. 7.5 and 7.7 with the static force F_s kept explicit as gravity; the
+    last term only when the external moment acts at the tip).  x, v from the
+    linkage include the flexural contribution (eq. 7.18).  These follow from
+    Lagrange's equations with T = J omega^2/2 + |q'|^2/2,
+    V = |w q|^2/2 + g (S1 sin(theta) + cos(theta) Gamma.q) and the virtual
+    work F dx - M_ext d(theta) (or - M_ext/L dw(L) at the tip), so
+    :meth:`energy` is conserved without damping and forcing.
+    """
+
+    def __init__(self, params: FlexibleBeamParameters, linkage: Linkage, x0: float = 0.0,
+                 omega0: float = 0.0, modal: ModalBeam | None = None):
+        self.params = params
+        self.linkage = linkage
+        mb = modal if modal is not None else modal_analysis(params.beam, max(params.n_modes, 1))
+        self.modal = mb.truncated(params.n_modes)
+        L = params.beam.length
+        if abs(linkage.beam_length - L) > 1e-9 * L:
+            raise ParameterError(
+                f"linkage.beam_length = {linkage.beam_length!r} differs from beam.length = {L!r}")
+        n = params.n_modes
+        self.n = n
+        self._phi_a = self.modal.shape_at(linkage.L_a) if n else np.zeros(0)
+        self._phi_L = self.modal.shape_at(L) if n else np.zeros(0)
+        self._w = self.modal.omega.copy()
+        self._w2 = self._w**2
+        self._2zw = 2.0 * params.zetas() * self._w
+        self._gamma = self.modal.gamma.copy()
+        self._h_max = params.h_omega / float(self._w.max()) if n else math.inf
+        theta0 = linkage.theta_of_x(require_finite("x0", x0))
+        self._y = np.zeros(2 * n + 2)
+        self._y[0] = theta0
+        self._y[n + 1] = require_finite("omega0", omega0)
+        self._t = 0.0
+
+    # ---------------------------------------------------------- construction
+    @classmethod
+    def from_machine(cls, machine, x0: float = 0.0, n_modes: int | None = None,
+                     **overrides) -> "FlexibleBeamLoad":
+        """Build from a machine's [beam] and [linkage] sections (SI dicts in
+        ``machine.extra``) and its cylinder stroke."""
+        try:
+            b = machine.extra["beam"]
+            lk = machine.extra["linkage"]
+        except KeyError as exc:
+            raise ParameterError(f"machine {machine.name!r} has no [{exc.args[0]}] section") from None
+        beam = BeamParameters(length=b["length"], EI=b["EI"], mass_per_length=b["mass_per_length"],
+                              tip_mass=b.get("tip_mass", 0.0), tip_inertia=b.get("tip_inertia", 0.0))
+        kw = dict(n_modes=int(b.get("n_modes", 1)) if n_modes is None else n_modes,
+                  zeta=(b.get("zeta", 0.02),), gravity=b.get("gravity", 9.81))
+        kw.update(overrides)
+        params = FlexibleBeamParameters(beam=beam, **kw)
+        link = linkage_from_dict(lk, beam_length=beam.length, stroke=machine.cylinder.stroke)
+        return cls(params, link, x0=x0)
+
+    # -------------------------------------------------------------- physics
+    def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
+        """dy/dt for state y (pure: uses no internal state)."""
+        n = self.n
+        theta = y[0]
+        q = y[1:n + 1]
+        om = y[n + 1]
+        qd = y[n + 2:]
+        w_a = float(self._phi_a @ q) if n else 0.0
+        _, dx_dth, dx_dw = self.linkage.jacobian(theta, w_a)
+        g = self.params.gravity
+        ct, st = math.cos(theta), math.sin(theta)
+        gq = float(self._gamma @ q) if n else 0.0
+        m = self.modal
+        dy = np.empty_like(y)
+        dy[0] = om
+        dy[1:n + 1] = qd
+        dy[n + 1] = (F_cyl * dx_dth - g * (m.S1 * ct - st * gq) - external) / m.J
+        if n:
+            f = F_cyl * dx_dw * self._phi_a - g * ct * self._gamma
+            if self.params.external_at_tip:
+                f = f - (external / self.params.beam.length) * self._phi_L
+            dy[n + 2:] = f - self._2zw * qd - self._w2 * q
+        return dy
+
+    def outputs(self, y: np.ndarray) -> tuple[float, float]:
+        """Piston (x, v) for state y (eq. 7.18)."""
+        n = self.n
+        q, qd = y[1:n + 1], y[n + 2:]
+        w_a = float(self._phi_a @ q) if n else 0.0
+        x, dx_dth, dx_dw = self.linkage.jacobian(y[0], w_a)
+        v = dx_dth * y[n + 1] + (dx_dw * float(self._phi_a @ qd) if n else 0.0)
+        return x, v
+
+    def energy(self, y: np.ndarray | None = None) -> float:
+        """Kinetic + elastic + gravitational energy [J] (zero of gravity at theta = 0)."""
+        y = self._y if y is None else y
+        n = self.n
+        q, qd = y[1:n + 1], y[n + 2:]
+        om = y[n + 1]
+        T = 0.5 * self.modal.J * om * om + 0.5 * float(qd @ qd)
+        V = 0.5 * float(self._w2 @ (q * q))
+        g = self.params.gravity
+        V += g * (self.modal.S1 * math.sin(y[0]) + math.cos(y[0]) * float(self._gamma @ q))
+        return T + V
+
+    def step(self, dt: float, F_cyl: float, external: float = 0.0) -> None:
+        """Advance by dt with F_cyl and the external moment held (classical RK4,
+        sub-stepped so that h * omega_max <= h_omega for the highest mode)."""
+        require_positive("dt", dt)
+        F_cyl = require_finite("F_cyl", F_cyl)
+        external = require_finite("external", external)
+        nsub = max(1, math.ceil(dt / self._h_max)) if self.n else 1
+        h = dt / nsub
+        y = self._y
+        t = self._t
+        f = self.derivatives
+        for _ in range(nsub):
+            k1 = f(t, y, F_cyl, external)
+            k2 = f(t + 0.5 * h, y + 0.5 * h * k1, F_cyl, external)
+            k3 = f(t + 0.5 * h, y + 0.5 * h * k2, F_cyl, external)
+            k4 = f(t + h, y + h * k3, F_cyl, external)
+            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            t += h
+        if not np.all(np.isfinite(y)):
+            raise FloatingPointError(f"beam state became non-finite at t = {t!r} (F_cyl = {F_cyl!r})")
+        self._y = y
+        self._t = self._t + dt
+
+    # ------------------------------------------------------------- outputs
+    @property
+    def t(self) -> float:
+        return self._t
+
+    @property
+    def y(self) -> np.ndarray:
+        return self._y.copy()
+
+    @property
+    def x(self) -> float:
+        return self.outputs(self._y)[0]
+
+    @property
+    def v(self) -> float:
+        return self.outputs(self._y)[1]
+
+    @property
+    def theta(self) -> float:
+        return float(self._y[0])
+
+    @property
+    def omega(self) -> float:
+        return float(self._y[self.n + 1])
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._y[1:self.n + 1].copy()
+
+    @property
+    def q_dot(self) -> np.ndarray:
+        return self._y[self.n + 2:].copy()
+
+    @property
+    def tip_deflection(self) -> float:
+        """w(L) = sum phi_i(L) q_i [m], relative to the rigid-rotation line."""
+        return float(self._phi_L @ self._y[1:self.n + 1]) if self.n else 0.0
+
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([[self._t], self._y])
+
+    def set_state(self, s) -> None:
+        s = np.array(s, dtype=float)
+        if s.shape != (2 * self.n + 3,) or not np.all(np.isfinite(s)):
+            raise ParameterError(
+                f"FlexibleBeamLoad state must be {2 * self.n + 3} finite numbers, got shape {s.shape}")
+        self._t, self._y = float(s[0]), s[1:].copy()
