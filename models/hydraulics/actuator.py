@@ -1,0 +1,396 @@
+"""Four-valve independent-metering actuator: the whole plant of eq. 5.22.
+
+Plant: pump -> supply node p_s -> K_sa / K_sb -> head chamber a / rod chamber b
+-> K_at / K_bt -> return node p_r -> back-pressure check -> tank (fig. 5.1,
+5.9), with the makeup check tank -> return node, the relief supply -> tank,
+the four EHPV second-order conductance models (eq. 5.11), the cylinder with
+friction (eq. 5.20) and end stops and, with ``mechanics=True``, a rigid load.
+
+Conventions
+-----------
+* Pressures gauge [Pa].  Flows positive in the direction of eq. 5.12 / fig.
+  5.2: Q_sa = supply -> a, Q_sb = supply -> b, Q_at = a -> return,
+  Q_bt = b -> return, Q_check = return -> tank, Q_makeup = tank -> return,
+  Q_relief = supply -> tank.  x = 0 fully retracted, v > 0 extending.
+* Valve flow direction (forward = normal flow) per valve: see
+  :mod:`models.hydraulics.valve`.
+* Force: ``F_hyd = p_a A_a - p_b A_b``; the load sees
+  ``F_cyl = F_hyd - F_friction + F_stop`` (friction inside the cylinder and the
+  end-cap contact are part of the cylinder).  Rigid load (eq. 5.18):
+  ``M dv/dt = F_cyl - F_ext`` with F_ext > 0 opposing extension.
+* Without mechanics (``mechanics=False``, coupling to a beam model) x and v are
+  inputs: within a step v is held and x advances as x0 + v t.
+
+Equations (eq. 5.16-5.17, 5.22 with the pump and return nodes):
+
+    dp_a/dt = B_a/V_a (Q_sa - Q_at - dV_a/dt)
+    dp_b/dt = B_b/V_b (Q_sb - Q_bt - dV_b/dt)       (dV_b/dt = -A_b v)
+    dp_s/dt = B_s/V_s (Q_pump - Q_sa - Q_sb - Q_relief)
+    dp_r/dt = B_r/V_r (Q_at + Q_bt + Q_makeup - Q_check)
+    K'' + 2 zeta omega K' + omega^2 K = omega^2 f(i, Phi)   (each valve)
+
+State vector layout (flat numpy array, ``get_state``/``set_state``)
+-------------------------------------------------------------------
+====  ==========  ==========================================================
+idx   name        meaning
+====  ==========  ==========================================================
+0     x           piston position [m]
+1     v           piston velocity [m/s]
+2-5   p_a..p_r    p_a, p_b, p_s, p_r [Pa]
+6-9   K_*         valve conductance states sa, sb, at, bt [m^3/(s sqrt Pa)]
+10-13 Kd_*        their rates
+14    E_pump      int p_s Q_pump dt [J]
+15-18 E_thr_*     throttling loss per valve int dp Q dt [J]
+19    E_check     loss in the back-pressure check
+20    E_makeup    loss in the makeup check
+21    E_relief    loss in the relief valve
+22    E_tank      int p_tank (net flow to tank) dt (0 for a vented tank)
+23    W_hyd       int F_hyd v dt (hydraulic work on the piston)
+24    W_fric      int F_friction v dt (>= 0)
+25    W_stop      int -F_stop v dt (work into the end stops)
+26    W_load      useful work: int F_ext v dt (rigid load) / int F_cyl v dt
+27-30 E_comp_*    compression work int p (Q_net - dV/dt) dt of a, b, s, r
+31-32 Vin_a,b     int net flow into chamber a, b [m^3]
+33-34 t_cav_a,b   time at the cavitation floor [s]
+35    t           time [s]
+====  ==========  ==========================================================
+
+Inputs ``u`` (array of 8, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
+p_s_cmd [Pa], F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Mapping
+
+import numpy as np
+
+from models.hydraulics import chamber as ch
+from models.hydraulics.integrator import IntegrationError, TRBDF2
+from models.hydraulics.orifice import orifice_flow_scalar
+from models.hydraulics.pump import pressure_setpoint, pump_flow, relief_flow
+from models.hydraulics.return_line import MakeupCheck, check_flow, default_makeup, makeup_flow
+from models.hydraulics.valve import check_current, direction_weight
+from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
+
+__all__ = [
+    "FourValveActuator",
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "N_DYN",
+    "N_STATE",
+    "IDX",
+    "IntegrationError",
+]
+
+STATE_NAMES = (
+    "x", "v", "p_a", "p_b", "p_s", "p_r",
+    "K_sa", "K_sb", "K_at", "K_bt", "Kd_sa", "Kd_sb", "Kd_at", "Kd_bt",
+    "E_pump", "E_thr_sa", "E_thr_sb", "E_thr_at", "E_thr_bt",
+    "E_check", "E_makeup", "E_relief", "E_tank",
+    "W_hyd", "W_fric", "W_stop", "W_load",
+    "E_comp_a", "E_comp_b", "E_comp_s", "E_comp_r",
+    "Vin_a", "Vin_b", "t_cav_a", "t_cav_b", "t",
+)
+IDX = {n: i for i, n in enumerate(STATE_NAMES)}
+N_DYN = 14  #: dynamic states (feed back into the right-hand side)
+N_ODE = len(STATE_NAMES) - 1  #: ODE states (without time)
+N_STATE = len(STATE_NAMES)
+INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "F_ext", "x_in", "v_in")
+
+
+class FourValveActuator:
+    """Four-valve actuator plant (eq. 5.22) with an implicit TR-BDF2 stepper.
+
+    Parameters
+    ----------
+    machine: machine parameters (:func:`models.machines.load_machine`).
+    mechanics: True: rigid load (mass ``machine.load.mass``) integrated here;
+        False: x, v are inputs (beam coupling), F_cyl is the output.
+    x0: initial position [m] (default 10 % of the stroke).
+    rtol: relative tolerance of the internal error control.
+    clip_currents: clip out-of-range currents instead of raising.
+    makeup: makeup-check parameters (default :func:`default_makeup`).
+    """
+
+    def __init__(self, machine: Machine, mechanics: bool = True, x0: float | None = None,
+                 rtol: float = 1e-5, clip_currents: bool = False,
+                 makeup: MakeupCheck | None = None):
+        if not isinstance(machine, Machine):
+            raise ParameterError(f"machine must be a models.machines.Machine, got {machine!r}")
+        self.m = machine
+        self.mechanics = bool(mechanics)
+        self.clip_currents = bool(clip_currents)
+        self.makeup = makeup if makeup is not None else default_makeup(machine.return_line)
+        self.rtol = require_finite("rtol", rtol)
+        if not 0.0 < self.rtol < 0.1:
+            raise ParameterError(f"rtol must be in (0, 0.1), got {rtol!r}")
+        cyl = machine.cylinder
+        Kmax = max(v.K_max for v in machine.valves.as_tuple())
+        # absolute tolerances / typical magnitudes of the dynamic states
+        self._atol = np.array([1e-6, 1e-5, 2e3, 2e3, 2e3, 2e3] + [1e-4 * Kmax] * 4
+                              + [1e-2 * Kmax] * 4)
+        self._fd = np.array([1e-3, 1e-3, 1e5, 1e5, 1e5, 1e5] + [1e-2 * Kmax] * 4 + [1e-1 * Kmax] * 4)
+        self._stepper = TRBDF2(self._fun, self._atol, self.rtol, self._fd)
+        self.u = np.zeros(len(INPUT_NAMES))
+        self.u[4] = machine.pump.p_min
+        self.u[5] = machine.load.F_ext if self.mechanics else 0.0
+        self._ctx = None
+        self.y = np.zeros(N_STATE)
+        self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, x0: float, v0: float = 0.0, p_a: float = 0.0, p_b: float = 0.0,
+              p_s: float | None = None, p_r: float = 0.0) -> None:
+        """Initial state: valves closed at rest, accumulators zero."""
+        y = np.zeros(N_STATE)
+        y[0] = require_finite("x0", x0)
+        y[1] = require_finite("v0", v0)
+        y[2] = require_finite("p_a", p_a)
+        y[3] = require_finite("p_b", p_b)
+        y[4] = require_finite("p_s", self.m.pump.p_min if p_s is None else p_s)
+        y[5] = require_finite("p_r", p_r)
+        self.y = y
+        self.u[6], self.u[7] = y[0], y[1]
+        self._stepper.J = None
+
+    def get_state(self) -> np.ndarray:
+        """Copy of the full flat state (layout in the module docstring)."""
+        return self.y.copy()
+
+    def set_state(self, arr) -> None:
+        """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate)."""
+        a = np.asarray(arr, dtype=float)
+        if a.shape != (N_STATE,):
+            raise ParameterError(f"state must have shape ({N_STATE},), got {a.shape}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            j = int(np.nonzero(bad)[0][0])
+            raise ParameterError(f"state[{j}] ({STATE_NAMES[j]}) must be finite, got {a[j]!r}")
+        self.y = self._project(a.copy())
+        self._stepper.J = None
+
+    @property
+    def t(self) -> float:
+        return float(self.y[-1])
+
+    # ----------------------------------------------------------------- inputs
+    def set_inputs(self, i_sa: float | None = None, i_sb: float | None = None,
+                   i_at: float | None = None, i_bt: float | None = None,
+                   p_s_cmd: float | None = None, F_ext: float | None = None,
+                   x: float | None = None, v: float | None = None) -> None:
+        """Set some or all inputs (None keeps the previous value). Validates each."""
+        vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, F_ext, x, v)
+        u = self.u.copy()
+        for k, val in enumerate(vals):
+            if val is None:
+                continue
+            name = INPUT_NAMES[k]
+            if k < 4:
+                u[k] = check_current(self.m.valves.as_tuple()[k], val, f"valve {VALVE_NAMES[k]}: {name}",
+                                     clip=self.clip_currents)
+            else:
+                u[k] = require_finite(name, val)
+        self.u = u
+
+    def _context(self, u: np.ndarray) -> tuple:
+        """Pre-computed per-step constants: valve targets, set point, load."""
+        valves = self.m.valves.as_tuple()
+        ff, fr = [], []
+        for k, vp in enumerate(valves):
+            i = check_current(vp, u[k], f"valve {VALVE_NAMES[k]}: {INPUT_NAMES[k]}", clip=self.clip_currents)
+            ff.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.forward)))
+            fr.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.reverse)))
+        p_cmd = require_finite("p_s_cmd", u[4])
+        return (tuple(ff), tuple(fr), pressure_setpoint(self.m.pump, p_cmd),
+                require_finite("F_ext", u[5]), require_finite("x_in", u[6]), require_finite("v_in", u[7]))
+
+    # ------------------------------------------------------------ physics RHS
+    def _rhs(self, z, ctx, full: bool = False):
+        """Right-hand side for dynamic states z (len >= 14); returns (f_dyn, g_acc) lists.
+
+        With ``full`` also returns a dict of algebraic outputs.
+        """
+        m = self.m
+        cyl, fl, pump, ret = m.cylinder, m.fluid, m.pump, m.return_line
+        ff, fr, p_set, F_ext, _x_in, v_in = ctx
+        x, v, pa, pb, ps, pr = z[0], z[1], z[2], z[3], z[4], z[5]
+        if not self.mechanics:
+            v = v_in
+        valves = m.valves.as_tuple()
+        dps = (ps - pa, ps - pb, pa - pr, pb - pr)
+        Q = [0.0] * 4
+        Kout = [0.0] * 4
+        dK = [0.0] * 4
+        dKd = [0.0] * 4
+        for j in range(4):
+            vp = valves[j]
+            K = z[6 + j]
+            Kd = z[10 + j]
+            w = direction_weight(dps[j], vp.p_laminar)
+            tgt = w * ff[j] + (1.0 - w) * fr[j]
+            dK[j] = Kd
+            dKd[j] = vp.omega_n * vp.omega_n * (tgt - K) - 2.0 * vp.zeta * vp.omega_n * Kd
+            Kc = min(max(K, 0.0), vp.K_max)
+            Kout[j] = Kc
+            Q[j] = orifice_flow_scalar(Kc, dps[j], vp.p_laminar)
+        Qsa, Qsb, Qat, Qbt = Q
+        Va, Vb, dVa, dVb = ch.chamber_volumes(cyl, x, v)
+        # node capacitances with the cavitation factor
+        sa_ = ch.cavitation_factor(fl, pa)
+        sb_ = ch.cavitation_factor(fl, pb)
+        ss_ = ch.cavitation_factor(fl, ps)
+        sr_ = ch.cavitation_factor(fl, pr)
+        Ba = ch.bulk_modulus(fl, pa) * sa_
+        Bb = ch.bulk_modulus(fl, pb) * sb_
+        Bs0 = ch.bulk_modulus(fl, ps)
+        Bs = Bs0 * ss_
+        Br = ch.bulk_modulus(fl, pr) * sr_
+        Qout = Qsa + Qsb
+        Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, valves[0].p_laminar)
+        Qpump = pump_flow(pump, p_set, ps, Qout, pump.V_supply / Bs0)
+        Qchk = check_flow(ret, pr)
+        Qmk = makeup_flow(self.makeup, ret.p_tank, pr)
+        na = Qsa - Qat - dVa
+        nb = Qsb - Qbt - dVb
+        ns = Qpump - Qout - Qrel
+        nr = Qat + Qbt + Qmk - Qchk
+        dpa = Ba / Va * na
+        dpb = Bb / Vb * nb
+        dps_ = Bs / pump.V_supply * ns
+        dpr = Br / ret.V_return * nr
+        # mechanics
+        Fhyd = pa * cyl.A_a - pb * cyl.A_b
+        Ff = ch.friction_force(m.friction, pa, pb, v)
+        Fst = ch.end_stop_force(m.end_stop, cyl.stroke, x, v)
+        Fcyl = Fhyd - Ff + Fst
+        if self.mechanics:
+            acc = (Fcyl - F_ext) / m.load.mass
+            Pload = F_ext * v
+        else:
+            acc = 0.0
+            Pload = Fcyl * v
+        pt = ret.p_tank
+        f = [v, acc, dpa, dpb, dps_, dpr] + dK + dKd
+        g = [
+            ps * Qpump,
+            dps[0] * Qsa, dps[1] * Qsb, dps[2] * Qat, dps[3] * Qbt,
+            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pt) * Qrel,
+            pt * (Qchk + Qrel - Qmk),
+            Fhyd * v, Ff * v, -Fst * v, Pload,
+            pa * na, pb * nb, ps * ns, pr * nr,
+            Qsa - Qat, Qsb - Qbt,
+            1.0 - sa_, 1.0 - sb_,
+        ]
+        if not full:
+            return f, g
+        out = {
+            "Q_sa": Qsa, "Q_sb": Qsb, "Q_at": Qat, "Q_bt": Qbt,
+            "K_sa": Kout[0], "K_sb": Kout[1], "K_at": Kout[2], "K_bt": Kout[3],
+            "Q_pump": Qpump, "Q_s": Qout, "Q_r": Qchk - Qmk, "Q_check": Qchk, "Q_makeup": Qmk,
+            "Q_relief": Qrel, "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
+            "P_pump": ps * Qpump, "V_a": Va, "V_b": Vb, "p_set": p_set,
+            "B_a": Ba, "B_b": Bb,
+        }
+        return f, g, out
+
+    def derivatives(self, t: float, y, u) -> np.ndarray:
+        """Pure dy/dt of the ODE states y[:35] (time excluded) for inputs u.
+
+        Used by the TR-BDF2 stepper (through the same ``_rhs``) and by the
+        Radau reference (:mod:`models.hydraulics.reference`).
+        """
+        y = np.asarray(y, dtype=float)
+        ctx = self._context(np.asarray(u, dtype=float))
+        z = y[:N_DYN].tolist()
+        if not self.mechanics:
+            z[1] = ctx[5]
+        f, g = self._rhs(z, ctx)
+        return np.array(f + g)
+
+    def _fun(self, z: np.ndarray):
+        f, g = self._rhs(z.tolist(), self._ctx)
+        return np.array(f), np.array(g)
+
+    # ------------------------------------------------------------------- step
+    def _project(self, y: np.ndarray) -> np.ndarray:
+        """Cavitation floor clamp and valve anti-windup on y[:14] (in place, returns y)."""
+        pv = self.m.fluid.p_vapour
+        for k in (2, 3, 4, 5):
+            if y[k] < pv:
+                y[k] = pv
+        for j, vp in enumerate(self.m.valves.as_tuple()):
+            if y[6 + j] < 0.0:
+                y[6 + j] = 0.0
+                y[10 + j] = max(y[10 + j], 0.0)
+            elif y[6 + j] > vp.K_max:
+                y[6 + j] = vp.K_max
+                y[10 + j] = min(y[10 + j], 0.0)
+        return y
+
+    def step(self, dt: float, inputs: Mapping[str, float] | None = None) -> dict:
+        """Advance the plant by ``dt`` [s] with inputs held constant; returns :meth:`outputs`.
+
+        ``inputs`` may name any of :data:`INPUT_NAMES` (``x_in``/``v_in`` also
+        as ``x``/``v``).  Raises :class:`IntegrationError` rather than ever
+        returning a non-finite state.
+        """
+        dt = require_finite("dt", dt)
+        if dt <= 0.0:
+            raise ParameterError(f"dt must be > 0, got {dt!r}")
+        if inputs:
+            kw = {}
+            for k, val in inputs.items():
+                key = {"x_in": "x", "v_in": "v"}.get(k, k)
+                if key not in ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "F_ext", "x", "v"):
+                    raise ParameterError(f"unknown actuator input {k!r}")
+                kw[key] = val
+            self.set_inputs(**kw)
+        self._ctx = self._context(self.u)
+        y = self.y
+        if not self.mechanics:
+            y = y.copy()
+            y[0], y[1] = self.u[6], self.u[7]
+        z0 = y[:N_DYN]
+        q0 = y[N_DYN:N_ODE]
+
+        z1, q1 = self._stepper.integrate(z0, q0, dt, post=self._project)
+        ynew = np.empty(N_STATE)
+        ynew[:N_DYN] = z1
+        ynew[N_DYN:N_ODE] = q1
+        ynew[-1] = y[-1] + dt
+        if not np.all(np.isfinite(ynew)):
+            j = int(np.nonzero(~np.isfinite(ynew))[0][0])
+            raise IntegrationError(f"non-finite state {STATE_NAMES[j]} = {ynew[j]!r} at t = {ynew[-1]:.6g} s")
+        self.y = ynew
+        return self.outputs()
+
+    # ---------------------------------------------------------------- outputs
+    def outputs(self) -> dict:
+        """Named outputs at the current state (SI)."""
+        if self._ctx is None:
+            self._ctx = self._context(self.u)
+        y = self.y
+        z = y[:N_DYN].tolist()
+        if not self.mechanics:
+            z[1] = self._ctx[5]
+        _, _, out = self._rhs(z, self._ctx, full=True)
+        fl = self.m.fluid
+        res = {
+            "t": float(y[-1]), "x": z[0], "v": z[1],
+            "p_a": z[2], "p_b": z[3], "p_s": z[4], "p_r": z[5],
+        }
+        res.update(out)
+        res["E_pump"] = float(y[IDX["E_pump"]])
+        for n in VALVE_NAMES:
+            res[f"E_thr_{n}"] = float(y[IDX[f"E_thr_{n}"]])
+        res["E_throttle"] = float(sum(y[IDX[f"E_thr_{n}"]] for n in VALVE_NAMES))
+        res["t_cav_a"] = float(y[IDX["t_cav_a"]])
+        res["t_cav_b"] = float(y[IDX["t_cav_b"]])
+        res["cavitation"] = bool(ch.cavitation_factor(fl, z[2]) < 0.5 or ch.cavitation_factor(fl, z[3]) < 0.5)
+        return res
+
+    def with_machine(self, **changes) -> Machine:
+        """Convenience: a copy of the machine with replaced sub-dataclasses."""
+        return replace(self.m, **changes)

@@ -1,0 +1,124 @@
+"""Cylinder chambers: volumes, compressibility, cavitation floor, friction, end stops.
+
+Chamber volumes (eq. 5.13-5.14; the thesis writes CV_b = V0_b - A_b x with its
+V0_b measured at x = 0; here ``Cylinder.V0_b`` is the dead volume at full
+extension, see models.machines.Cylinder):
+
+    V_a = V0_a + A_a x,      V_b = V0_b + A_b (stroke - x),
+
+each limited from below by ``V_min = MIN_VOLUME_FRACTION * V0`` with a C1
+rounding (so a piston driven past an end stop never gives V <= 0).
+
+Compressibility (eq. 5.16-5.17): for every hydraulic node of volume V,
+
+    dp/dt = B_eff(p) s_cav(p) / V * (Q_in - Q_out - dV/dt).
+
+``B_eff``: without air it is ``Fluid.bulk_modulus`` (thesis assumption 5: a
+constant effective bulk modulus).  With entrained air (``air_fraction`` a0 > 0
+at atmospheric pressure) the usual composite oil + polytropic-air model is
+used (e.g. Merritt, Hydraulic Control Systems, 1967; surveyed as the
+"Merritt/Nykanen" model by Gholizadeh, Burton & Schoenau, Int. J. Fluid Power
+12(3), 2011): with P = p + p_atm absolute, the air volume per oil volume is
+``r = a0/(1-a0) (p_atm/P)^(1/n)`` and, in series compliance,
+
+    1/B_eff = 1/(1+r) * 1/B_oil + r/(1+r) * 1/(n P).
+
+Cavitation floor: ``s_cav(p)`` is 1 above ``p_vapour + CAV_BAND`` and falls as
+z (2 - z), z = (p - p_vapour)/CAV_BAND, to 0 at the vapour pressure.  The
+effective capacitance V/(B s_cav) grows without bound there (the vapour
+volume absorbs the missing flow), so the pressure approaches p_vapour
+exponentially and never crosses it; the stepper additionally clamps p at the
+floor after each step.  The time spent at the floor is integrated as
+``int (1 - s_cav(p)) dt`` (1 at the floor, 0 above the band).
+CAV_BAND = 0.02 MPa is assumed (air-release band of mineral oil is of this
+order; small enough not to affect normal operation).
+
+Friction (eq. 5.20, F_f = a1 (p_a - p_b) + a2 p_b + C v, Bonchis et al.):
+as printed the seal terms do not change sign with the velocity, so they would
+push the piston during retraction.  Deviation (documented): the seal terms are
+taken as magnitudes times a smooth sign of v,
+
+    F_f = (|a1 (p_a - p_b)| + |a2 p_b|) tanh(v / v_smooth) + C v,
+
+so that F_f v >= 0 always (friction always dissipates).  |.| is smoothed with
+sqrt(x^2 + e^2) - e, e = 10 N, to keep the Jacobian continuous.
+
+End stops: one-sided spring-damper at x < 0 and x > stroke; the damper acts
+only in contact and the contact force never pulls:
+F_stop = max(0, k(-x) - c v) for x < 0, -max(0, k(x - stroke) + c v) for
+x > stroke (positive F_stop pushes the piston towards extension).
+"""
+from __future__ import annotations
+
+import math
+
+from models.machines import Cylinder, EndStop, Fluid, Friction
+
+__all__ = [
+    "MIN_VOLUME_FRACTION",
+    "CAV_BAND",
+    "chamber_volumes",
+    "bulk_modulus",
+    "cavitation_factor",
+    "friction_force",
+    "end_stop_force",
+]
+
+MIN_VOLUME_FRACTION = 0.05  #: assumed: V_min = 5 % of the dead volume
+CAV_BAND = 0.02e6  #: [Pa] assumed width of the cavitation (air-release) band above p_vapour
+_ABS_EPS = 10.0  #: [N] smoothing of |.| in the seal friction
+
+
+def _soft_min_volume(V_raw: float, V_min: float) -> tuple[float, float]:
+    """max(V_raw, V_min) rounded C1 on [0, 2 V_min]; returns (V, dV/dV_raw)."""
+    if V_raw >= 2.0 * V_min:
+        return V_raw, 1.0
+    if V_raw <= 0.0:
+        return V_min, 0.0
+    return V_min + V_raw * V_raw / (4.0 * V_min), V_raw / (2.0 * V_min)
+
+
+def chamber_volumes(cyl: Cylinder, x: float, v: float) -> tuple[float, float, float, float]:
+    """(V_a, V_b, dV_a/dt, dV_b/dt) [m^3, m^3/s] of eq. 5.13-5.14 with minimum volume."""
+    Va, ga = _soft_min_volume(cyl.V0_a + cyl.A_a * x, MIN_VOLUME_FRACTION * cyl.V0_a)
+    Vb, gb = _soft_min_volume(cyl.V0_b + cyl.A_b * (cyl.stroke - x), MIN_VOLUME_FRACTION * cyl.V0_b)
+    return Va, Vb, ga * cyl.A_a * v, -gb * cyl.A_b * v
+
+
+def bulk_modulus(fluid: Fluid, p: float) -> float:
+    """Effective bulk modulus [Pa] at gauge pressure p, without the cavitation factor."""
+    a0 = fluid.air_fraction
+    if a0 <= 0.0:
+        return fluid.bulk_modulus
+    P = max(p + fluid.p_atm, 1.0)
+    r = a0 / (1.0 - a0) * (fluid.p_atm / P) ** (1.0 / fluid.polytropic_n)
+    return (1.0 + r) / (1.0 / fluid.bulk_modulus + r / (fluid.polytropic_n * P))
+
+
+def cavitation_factor(fluid: Fluid, p: float) -> float:
+    """s_cav(p) in [0, 1]: 0 at/below p_vapour, 1 above p_vapour + CAV_BAND (C1 at the top)."""
+    z = (p - fluid.p_vapour) / CAV_BAND
+    if z >= 1.0:
+        return 1.0
+    if z <= 0.0:
+        return 0.0
+    return z * (2.0 - z)
+
+
+def _sabs(x: float) -> float:
+    return math.sqrt(x * x + _ABS_EPS * _ABS_EPS) - _ABS_EPS
+
+
+def friction_force(fr: Friction, p_a: float, p_b: float, v: float) -> float:
+    """Cylinder friction [N] opposing v (eq. 5.20, with the dissipative sign fix)."""
+    seal = _sabs(fr.a1 * (p_a - p_b)) + _sabs(fr.a2 * p_b)
+    return seal * math.tanh(v / fr.v_smooth) + fr.C * v
+
+
+def end_stop_force(stop: EndStop, stroke: float, x: float, v: float) -> float:
+    """Contact force [N] on the piston from the end caps (positive towards extension)."""
+    if x < 0.0:
+        return max(0.0, stop.stiffness * (-x) - stop.damping * v)
+    if x > stroke:
+        return -max(0.0, stop.stiffness * (x - stroke) + stop.damping * v)
+    return 0.0
