@@ -1,0 +1,85 @@
+"""Scalar metrics of a run: signal statistics only (no physics lives here).
+
+Energies come from the Actuator FMU's own cumulative outputs (E_pump,
+E_throttle), so the master never re-integrates hydraulic power.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cosim.master import RunResult
+
+
+def first_crossing(t: np.ndarray, y: np.ndarray, level: float, rising: bool = True) -> float:
+    """Time at which ``y`` first reaches ``level`` (linear interpolation); NaN if never."""
+    y = np.asarray(y, float)
+    hit = np.nonzero(y >= level if rising else y <= level)[0]
+    if len(hit) == 0:
+        return math.nan
+    i = int(hit[0])
+    if i == 0:
+        return float(t[0])
+    y0, y1 = y[i - 1], y[i]
+    f = 0.0 if y1 == y0 else (level - y0) / (y1 - y0)
+    return float(t[i - 1] + f * (t[i] - t[i - 1]))
+
+
+def count_changes(signal: np.ndarray) -> int:
+    s = np.asarray(signal)
+    return int(np.count_nonzero(s[1:] != s[:-1])) if len(s) > 1 else 0
+
+
+def rms(x: np.ndarray) -> float:
+    x = np.asarray(x, float)
+    return float(np.sqrt(np.mean(x * x))) if len(x) else math.nan
+
+
+def tracking_error(v: np.ndarray, v_cmd: np.ndarray, threshold: float = 1e-4) -> float:
+    """RMS of v - v_cmd where the command is non-zero."""
+    v, v_cmd = np.asarray(v, float), np.asarray(v_cmd, float)
+    m = np.abs(v_cmd) > threshold
+    return rms(v[m] - v_cmd[m]) if np.any(m) else math.nan
+
+
+def actuator_metrics(res: RunResult, *, actuator: str = "actuator", load: str = "load",
+                     controller: str = "controller", duty: str = "duty",
+                     stroke: float | None = None) -> dict[str, float]:
+    """Standard metrics of a stroke: time to 98 % of the stroke, energies, tracking, switches."""
+    t = res.time
+    d = res.data
+    m: dict[str, float] = {"t_end": float(t[-1])}
+    x = d.get(f"{load}.x")
+    if x is not None:
+        m["x_end"] = float(x[-1])
+        if stroke is not None:
+            m["stroke_time"] = first_crossing(t, x, 0.98 * stroke)
+    for name in ("E_pump", "E_throttle", "t_cav"):
+        key = f"{actuator}.{name}"
+        if key in d:
+            m[name] = float(d[key][-1])
+    if f"{actuator}.P_pump" in d:
+        m["P_pump_peak"] = float(np.max(d[f"{actuator}.P_pump"]))
+    for p in ("p_a", "p_b", "p_s"):
+        key = f"{actuator}.{p}"
+        if key in d:
+            m[f"{p}_max"] = float(np.max(d[key]))
+            m[f"{p}_min"] = float(np.min(d[key]))
+    v = d.get(f"{load}.v")
+    vc = d.get(f"{duty}.v_cmd")
+    if v is not None:
+        m["v_peak"] = float(np.max(np.abs(v)))
+        if vc is not None:
+            m["v_tracking_rms"] = tracking_error(v, vc)
+    mode = d.get(f"{controller}.mode")
+    if mode is not None:
+        m["mode_changes"] = count_changes(mode)
+        m["mode_end"] = float(mode[-1])
+    fault = d.get(f"{controller}.fault")
+    if fault is not None:
+        m["fault_samples"] = int(np.count_nonzero(fault))
+    if "E_pump" in m and "stroke_time" in m and math.isfinite(m["stroke_time"]) and x is not None:
+        # energy per metre of stroke: compares controllers that reach different positions
+        m["E_pump_per_m"] = m["E_pump"] / max(abs(float(x[-1]) - float(x[0])), 1e-9)
+    return m

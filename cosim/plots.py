@@ -1,0 +1,105 @@
+"""Plots of a run (PNG, matplotlib Agg): what engineers look at first."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from cosim.master import RunResult  # noqa: E402
+
+
+def _get(res: RunResult, key: str):
+    return res.data.get(key)
+
+
+def plot_run(folder: Path, res: RunResult, title: str | None = None) -> list[Path]:
+    """Write overview.png (motion, pressures, valves, mode, power/energy) into ``folder``."""
+    t = res.time
+    fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
+    ax = axes[0]
+    for key, lab, scale in (("load.x", "x [mm]", 1e3), ("load.v", "v [mm/s]", 1e3), ("duty.v_cmd", "v_cmd [mm/s]", 1e3)):
+        y = _get(res, key)
+        if y is not None:
+            ax.plot(t, y * scale, label=lab)
+    ax.set_ylabel("motion")
+    ax.legend(loc="best", fontsize=8)
+    ax = axes[1]
+    for key in ("actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.p_r", "controller.p_s_cmd"):
+        y = _get(res, key)
+        if y is not None:
+            ax.plot(t, y / 1e6, label=key.split(".", 1)[1], lw=1.0 if "cmd" not in key else 0.8,
+                    ls="-" if "cmd" not in key else "--")
+    ax.set_ylabel("pressure [MPa]")
+    ax.legend(loc="best", fontsize=8, ncol=3)
+    ax = axes[2]
+    for v in ("sa", "sb", "at", "bt"):
+        y = _get(res, f"actuator.K_{v}")
+        if y is not None:
+            ax.plot(t, y / 2.7777777777777776e-10, label=f"K_{v}")
+    ax.set_ylabel("K [LPH/sqrt(MPa)]")
+    ax.legend(loc="best", fontsize=8, ncol=4)
+    ax = axes[3]
+    y = _get(res, "controller.mode")
+    if y is not None:
+        ax.step(t, y, where="post", label="mode")
+    y = _get(res, "controller.fault")
+    if y is not None and y.any():
+        ax.step(t, y, where="post", label="fault", color="r")
+    ax.set_ylabel("mode")
+    ax.set_yticks(range(10))
+    ax.set_yticklabels(["off", "PE", "PR", "HSRE", "LSRE", "LSRR", "PHSRE", "PLSRR", "PLSRE", "spool"], fontsize=7)
+    ax = axes[4]
+    y = _get(res, "actuator.P_pump")
+    if y is not None:
+        ax.plot(t, y / 1e3, label="pump power [kW]")
+    for key, lab in (("actuator.E_pump", "pump energy [kJ]"), ("actuator.E_throttle", "throttling loss [kJ]")):
+        y = _get(res, key)
+        if y is not None:
+            ax.plot(t, y / 1e3, label=lab)
+    ax.set_ylabel("power / energy")
+    ax.set_xlabel("time [s]")
+    ax.legend(loc="best", fontsize=8)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title or res.system.name)
+    fig.tight_layout()
+    out = [Path(folder) / "overview.png"]
+    fig.savefig(out[0], dpi=90)
+    plt.close(fig)
+    if "load.w_tip" in res.data:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        axes[0].plot(t, res.data["load.omega"], label="omega [rad/s]")
+        axes[0].legend()
+        axes[1].plot(t, res.data["load.w_tip"] * 1e3, label="tip deflection [mm]")
+        axes[1].legend()
+        axes[1].set_xlabel("time [s]")
+        fig.tight_layout()
+        out.append(Path(folder) / "beam.png")
+        fig.savefig(out[-1], dpi=90)
+        plt.close(fig)
+    return out
+
+
+def plot_compare(path: Path, runs: dict[str, RunResult]) -> Path:
+    """Velocity, pump pressure and pump energy of several controllers on one figure."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for name, res in runs.items():
+        t = res.time
+        for ax, key, scale in zip(axes, ("load.v", "actuator.p_s", "actuator.E_pump"), (1e3, 1e-6, 1e-3)):
+            y = res.data.get(key)
+            if y is not None:
+                ax.plot(t, y * scale, label=name)
+    axes[0].set_ylabel("v [mm/s]")
+    axes[1].set_ylabel("p_s [MPa]")
+    axes[2].set_ylabel("pump energy [kJ]")
+    axes[2].set_xlabel("time [s]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,141 @@
+"""Named scenarios: a system of FMUs (duty cycle, controller, actuator, load) and what to record.
+
+A scenario is data: which machine, which load model, the operator/environment
+table and the run length.  :func:`build_system` turns it into a
+:class:`cosim.system.System` pointing at the FMUs in ``fmu_dir``; the
+controller can be any FMU with the controller interface of docs/interfaces.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.system import Component, Connection, System, SystemError_
+
+DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "build" / "fmu"
+
+#: controller kinds shipped as FMUs: kind -> FMU file stem
+CONTROLLER_FMUS = {
+    "pe": "ControllerPE",
+    "discrete_rt": "ControllerDiscreteRT",
+    "position_switch": "ControllerPositionSwitch",
+    "ch9_1": "ControllerCh9PE",
+    "ch9_2": "ControllerCh9Abrupt",
+    "ch9_3": "ControllerCh9Interp",
+    "ch9_4": "ControllerPLSRE",
+    "phsre": "ControllerPHSRE",
+    "plsrr": "ControllerPLSRR",
+    "pcls": "ControllerPCLS",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    machine: str
+    load: str  #: "rigid" | "beam"
+    table: str  #: DutyCycle table: rows "t v_cmd F_ext [M_ext]"
+    stop_time: float
+    controller: str = "pe"  #: default controller kind
+    step_size: float = 1.0e-3
+    controller_params: dict = field(default_factory=dict)
+    actuator_params: dict = field(default_factory=dict)
+    load_params: dict = field(default_factory=dict)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            "crowd_air",
+            "Backhoe crowd full extension in the air at 0.5 km/h (thesis 9.3.1): gravity assists "
+            "at first, then opposes",
+            "backhoe_crowd", "rigid",
+            "0 0 -8000; 0.2 0.1389 -8000; 3.0 0.1389 6000; 6.5 0.1389 18000",
+            7.0, controller="ch9_1",
+        ),
+        Scenario(
+            "crowd_dig",
+            "Backhoe crowd extension while digging: high opposing load (thesis 9.3.2)",
+            "backhoe_crowd", "rigid",
+            "0 0 20000; 0.2 0.1389 20000; 3.0 0.1389 60000; 7.0 0.1389 90000",
+            8.0, controller="ch9_1",
+        ),
+        Scenario(
+            "extender_full",
+            "Telehandler extender full stroke, boom horizontal, maximum command (thesis 6.4.2)",
+            "telehandler_extender", "rigid",
+            "0 0 0; 0.1 0.8 0; 10 0.8 0",
+            8.0, controller="pe",
+        ),
+        Scenario(
+            "boom_switch",
+            "Telehandler boom raised on the flexible beam, PE switched to HSRE at 400 mm (thesis 7.7.2)",
+            "telehandler_boom", "beam",
+            "0 0 0 0; 0.1 0.3 0 0; 10 0.3 0 0",
+            4.0, controller="position_switch",
+            controller_params={"switch_position": 0.4},
+        ),
+    )
+}
+
+
+def scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise SystemError_(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}") from None
+
+
+def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
+    """A controller FMU path from a kind ("pe", "ch9_4", ...) or a path to a vendor's FMU."""
+    if kind_or_path in CONTROLLER_FMUS:
+        return Path(fmu_dir) / f"{CONTROLLER_FMUS[kind_or_path]}.fmu"
+    p = Path(kind_or_path)
+    if p.suffix != ".fmu":
+        raise SystemError_(
+            f"controller must be a kind {sorted(CONTROLLER_FMUS)} or a path to an .fmu, got {kind_or_path!r}"
+        )
+    return p
+
+
+CONTROLLER_INPUTS = ("p_a", "p_b", "p_s", "p_r")
+CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd")
+
+
+def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
+                 controller_params: dict | None = None) -> System:
+    fmu_dir = Path(fmu_dir)
+    ctrl_path = controller_fmu(controller or sc.controller, fmu_dir)
+    cparams = {"machine": sc.machine, **sc.controller_params, **(controller_params or {})}
+    if controller is not None and controller not in CONTROLLER_FMUS:
+        # a vendor's FMU: only the contract parameters are set
+        cparams = {"machine": sc.machine, **(controller_params or {})}
+    load_fmu = "RigidMass" if sc.load == "rigid" else "FlexibleBeam"
+    ext = "F_ext" if sc.load == "rigid" else "M_ext"
+    comps = (
+        Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
+        Component("controller", ctrl_path, cparams),
+        Component("actuator", fmu_dir / "Actuator.fmu", {"machine": sc.machine, **sc.actuator_params}),
+        Component("load", fmu_dir / f"{load_fmu}.fmu", {"machine": sc.machine, **sc.load_params}),
+    )
+    conns = [Connection("duty.v_cmd", "controller.v_cmd")]
+    conns += [Connection(f"actuator.{p}", f"controller.{p}") for p in CONTROLLER_INPUTS]
+    conns += [Connection("load.x", "controller.x"), Connection("load.v", "controller.v")]
+    conns += [Connection(f"controller.{o}", f"actuator.{o}") for o in CONTROLLER_OUTPUTS]
+    conns += [Connection("load.x", "actuator.x"), Connection("load.v", "actuator.v")]
+    conns += [Connection("actuator.F_cyl", "load.F_cyl"), Connection(f"duty.{ext}", f"load.{ext}")]
+    return System(sc.name, comps, tuple(conns), sc.step_size, sc.stop_time)
+
+
+def default_record(sc: Scenario) -> list[str]:
+    rec = ["duty.v_cmd", "controller.mode", "controller.fault", "controller.p_s_cmd",
+           "controller.i_sa", "controller.i_sb", "controller.i_at", "controller.i_bt",
+           "actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.p_r", "actuator.F_cyl",
+           "actuator.K_sa", "actuator.K_sb", "actuator.K_at", "actuator.K_bt",
+           "actuator.Q_s", "actuator.P_pump", "actuator.E_pump", "actuator.E_throttle",
+           "actuator.cavitation", "actuator.t_cav", "load.x", "load.v"]
+    if sc.load == "beam":
+        rec += ["load.theta", "load.omega", "load.w_tip"]
+    return rec
