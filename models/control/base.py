@@ -1,0 +1,423 @@
+"""Sampled, stateful controller base: command handling, fault handling, state I/O.
+
+Every controller of :mod:`models.control` turns the measurements of the
+controller FMU contract (docs/interfaces.md) ::
+
+    v_cmd [m/s], p_a, p_b, p_s, p_r [Pa gauge], x [m], v [m/s]
+
+into four EHPV solenoid currents, a pump pressure request and a mode number,
+sampled like a valve ECU:
+
+* **Sampling.**  Outputs change only at sample instants ``t_k = k * sample_time``
+  and are held in between.  The sample index is an integer computed as
+  ``floor(t / sample_time + 1e-6)``, so float drift of the master's time
+  (``0.1 + 0.2``) never skips or doubles a sample.  A call at a time whose
+  index is not larger than the last sampled index returns the held output.
+* **Command handling common to all controllers** (issue 4, item 5): the command
+  is in m/s (+ = extension); ``|v_cmd| < v_stop`` is a *stop command*: all
+  valves close at once (currents 0), the pump is asked for standby pressure
+  ``pump.p_min`` and the mode is 0 (off); the reference velocity ``v_ref`` follows
+  the command through a rate limiter (``accel_limit`` m/s^2, applied over the
+  time elapsed between samples) and each controller saturates it at the
+  capability of its active mode (:meth:`Controller._capability`).
+* **Bad measurements** (NaN/inf, an absolute pressure below zero, i.e.
+  gauge ``< -p_atm``, a position outside ``[-x_tol, stroke + x_tol]``) give the
+  *safe output*: currents 0, ``p_s_cmd = pump.p_min``, mode 0, ``fault = True``;
+  the reason is kept in :attr:`Controller.fault_reason`, sent to the optional
+  ``log`` callback and to the ``models.control`` logger.  Never an exception.
+  With ``fault_latch`` the safe output stays until :meth:`Controller.reset`;
+  otherwise the controller restarts from standstill (``v_ref = 0``, initial
+  mode) at the first good sample.
+* **State.**  :meth:`get_state` returns one flat float64 array with *all* the
+  memory (sample index, v_ref, mode, policy/hysteresis state, last output,
+  fault code and value); :meth:`set_state` restores it, so an FMU can
+  implement get/setFMUstate and a restored controller continues bit for bit.
+
+Conductances to currents: each controller computes wanted conductances
+(m^3/(s sqrt(Pa))) and the base turns them into currents with the inverse
+steady map :func:`models.hydraulics.valve.current_for_conductance`, choosing the
+forward or reverse curve from the flow direction the active mode expects in
+each valve (:data:`FLOW_FORWARD`).  A wanted conductance of exactly 0 gives
+current 0 (closed, de-energised), not the dead-band edge.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from models.hydraulics.valve import current_for_conductance
+from models.machines import Machine, ParameterError, require_nonnegative, require_positive
+
+__all__ = [
+    "MODE_OFF", "MODE_PE", "MODE_PR", "MODE_HSRE", "MODE_LSRE", "MODE_LSRR",
+    "MODE_PHSRE", "MODE_PLSRR", "MODE_PLSRE", "MODE_SPOOL", "MODE_NAMES",
+    "FLOW_FORWARD", "MEAS_NAMES", "Measurement", "ControllerOutput",
+    "ControllerParams", "Controller",
+]
+
+_log = logging.getLogger("models.control")
+
+# Mode numbers of the controller FMU contract (docs/interfaces.md).
+MODE_OFF, MODE_PE, MODE_PR, MODE_HSRE, MODE_LSRE, MODE_LSRR = 0, 1, 2, 3, 4, 5
+MODE_PHSRE, MODE_PLSRR, MODE_PLSRE, MODE_SPOOL = 6, 7, 8, 9
+MODE_NAMES = {0: "off", 1: "PE", 2: "PR", 3: "HSRE", 4: "LSRE", 5: "LSRR",
+              6: "PHSRE", 7: "PLSRR", 8: "PLSRE", 9: "spool"}
+
+#: Expected flow direction per valve (sa, sb, at, bt) and mode: True = forward
+#: (side -> nose: supply -> chamber for sa/sb, chamber -> return for at/bt, the
+#: convention of models.hydraulics.valve), False = reverse.  Reverse flow:
+#: K_sb in HSRE/PHSRE (b -> supply), K_at in LSRE/PLSRE (return -> a), K_bt in
+#: LSRR/PLSRR (return -> b).  Closed valves use the forward curve.
+FLOW_FORWARD: dict[int, tuple[bool, bool, bool, bool]] = {
+    MODE_OFF: (True, True, True, True),
+    MODE_PE: (True, True, True, True),
+    MODE_PR: (True, True, True, True),
+    MODE_HSRE: (True, False, True, True),
+    MODE_LSRE: (True, True, False, True),
+    MODE_LSRR: (True, True, True, False),
+    MODE_PHSRE: (True, False, True, True),
+    MODE_PLSRR: (True, True, True, False),
+    MODE_PLSRE: (True, True, False, True),
+    MODE_SPOOL: (True, True, True, True),
+}
+
+MEAS_NAMES = ("v_cmd", "p_a", "p_b", "p_s", "p_r", "x", "v")
+
+# fault codes (stored in the state vector; the reason text is rebuilt from them)
+_F_NONE, _F_NONFINITE, _F_PRESSURE, _F_POSITION, _F_INTERNAL = 0, 1, 2, 3, 4
+_F_TEXT = {
+    _F_NONFINITE: "measurement is not finite",
+    _F_PRESSURE: "absolute pressure below zero (gauge < -p_atm)",
+    _F_POSITION: "position outside the stroke",
+    _F_INTERNAL: "controller computed a non-finite output",
+}
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sample of the controller inputs (SI, pressures gauge)."""
+
+    v_cmd: float
+    p_a: float
+    p_b: float
+    p_s: float
+    p_r: float
+    x: float
+    v: float
+
+    @classmethod
+    def from_any(cls, m: Any) -> "Measurement":
+        """Accept a Measurement, a mapping with the seven names, or a 7-sequence."""
+        if isinstance(m, Measurement):
+            return m
+        if isinstance(m, Mapping):
+            return cls(*(m[k] for k in MEAS_NAMES))
+        if isinstance(m, (Sequence, np.ndarray)) and len(m) == 7:
+            return cls(*m)
+        return cls(*(getattr(m, k) for k in MEAS_NAMES))
+
+    def as_tuple(self) -> tuple[float, ...]:
+        return tuple(getattr(self, k) for k in MEAS_NAMES)
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """Held controller output; the first seven fields are the FMU outputs."""
+
+    i_sa: float
+    i_sb: float
+    i_at: float
+    i_bt: float
+    p_s_cmd: float
+    mode: int
+    fault: bool
+    #: wanted conductances [m^3/(s sqrt(Pa))] that the currents realise
+    K_sa: float = 0.0
+    K_sb: float = 0.0
+    K_at: float = 0.0
+    K_bt: float = 0.0
+    #: rate-limited, saturated reference velocity [m/s]
+    v_ref: float = 0.0
+
+    _N = 12
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.i_sa, self.i_sb, self.i_at, self.i_bt, self.p_s_cmd,
+                         float(self.mode), float(self.fault), self.K_sa, self.K_sb,
+                         self.K_at, self.K_bt, self.v_ref], dtype=float)
+
+    @classmethod
+    def from_array(cls, a: np.ndarray) -> "ControllerOutput":
+        a = [float(v) for v in a]
+        return cls(a[0], a[1], a[2], a[3], a[4], int(a[5]), bool(a[6]), a[7], a[8],
+                   a[9], a[10], a[11])
+
+    @property
+    def currents(self) -> tuple[float, float, float, float]:
+        return (self.i_sa, self.i_sb, self.i_at, self.i_bt)
+
+    @property
+    def conductances(self) -> tuple[float, float, float, float]:
+        return (self.K_sa, self.K_sb, self.K_at, self.K_bt)
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Parameters common to every controller (subclassed per controller).
+
+    sample_time: 0.01 s, the ECU period of the FMU contract (ARCHITECTURE.md).
+    accel_limit: 2.0 m/s^2, *assumed*: a joystick ramp that reaches the 0.3 m/s
+        PE limit of the backhoe crowd in 0.15 s, well above what the 72 rad/s
+        valves and the load dynamics follow, so it only removes command steps.
+    v_stop: 1e-3 m/s, *assumed*: stop-command threshold (joystick dead band,
+        0.3 % of the largest commanded speed of the machines).
+    x_tol: 0.02 m, *assumed*: position sensor tolerance beyond the stroke ends
+        before a position is treated as a sensor fault.
+    fault_latch: False: the safe output lasts while measurements are bad; True
+        keeps it until reset().
+    """
+
+    sample_time: float = 0.01
+    accel_limit: float = 2.0
+    v_stop: float = 1.0e-3
+    x_tol: float = 0.02
+    fault_latch: bool = False
+
+    def __post_init__(self) -> None:
+        require_positive("sample_time", self.sample_time)
+        require_positive("accel_limit", self.accel_limit)
+        require_positive("v_stop", self.v_stop)
+        require_nonnegative("x_tol", self.x_tol)
+        if not isinstance(self.fault_latch, bool):
+            raise ParameterError(f"fault_latch must be a bool, got {self.fault_latch!r}")
+
+
+def _check_params_type(params: Any, cls: type) -> Any:
+    if not isinstance(params, cls):
+        raise ParameterError(f"params must be a {cls.__name__}, got {type(params).__name__}")
+    return params
+
+
+class Controller:
+    """Base of all controllers; subclasses implement :meth:`_compute`.
+
+    Subclass contract: ``_compute(meas, v_ref, dt) -> (K4, p_s_cmd, mode)``
+    with ``K4`` the four wanted conductances (sa, sb, at, bt); ``_capability``
+    returns the largest achievable (v_lo <= 0 <= v_hi) for the present sample;
+    ``_select(meas, v_target)`` updates the mode policy before the capability
+    is evaluated; ``_extra_state`` / ``_set_extra_state`` serialise the
+    subclass memory (a tuple of floats of fixed length ``_n_extra``).
+    """
+
+    params_class: type = ControllerParams
+    _n_extra: int = 0
+
+    def __init__(self, machine: Machine, params: ControllerParams | None = None,
+                 log: Callable[[float, str], None] | None = None) -> None:
+        if not isinstance(machine, Machine):
+            raise ParameterError(f"machine must be a Machine, got {type(machine).__name__}")
+        self.machine = machine
+        self.params = _check_params_type(params if params is not None else self.params_class(),
+                                         self.params_class)
+        self.log = log
+        cyl = machine.cylinder
+        self.A_a, self.A_b, self.R = cyl.A_a, cyl.A_b, cyl.R
+        self.stroke = cyl.stroke
+        self.p_atm = machine.fluid.p_atm
+        self.p_standby = machine.pump.p_min
+        self.p_max = machine.pump.p_max
+        self.q_max = machine.pump.q_max
+        self.P_min = machine.control.P_min
+        self.K_max = tuple(v.K_max for v in machine.valves.as_tuple())
+        self.reset()
+
+    # ------------------------------------------------------------ public API
+    def reset(self) -> None:
+        """Back to power-on: no sample yet, v_ref 0, initial mode, no fault."""
+        self._k_last = -1  # integer index of the last sample, -1 = none yet
+        self._v_ref = 0.0
+        self._fault_code = _F_NONE
+        self._fault_var = -1
+        self._fault_value = 0.0
+        self._fault_count = 0
+        self._out = self._safe_output(fault=False)
+        self._reset_extra()
+
+    @property
+    def output(self) -> ControllerOutput:
+        """The output held since the last sample."""
+        return self._out
+
+    @property
+    def fault(self) -> bool:
+        return self._fault_code != _F_NONE
+
+    @property
+    def fault_count(self) -> int:
+        """Number of samples that saw a bad measurement since reset()."""
+        return self._fault_count
+
+    @property
+    def fault_reason(self) -> str:
+        """Why the last faulted sample gave the safe output ('' when none)."""
+        if self._fault_code == _F_NONE:
+            return ""
+        name = MEAS_NAMES[self._fault_var] if 0 <= self._fault_var < 7 else "output"
+        return f"{_F_TEXT[self._fault_code]}: {name}={self._fault_value!r}"
+
+    def sample_index(self, t: float) -> int:
+        """Integer sample index k of time t (``t_k = k sample_time <= t``)."""
+        return int(math.floor(float(t) / self.params.sample_time + 1.0e-6))
+
+    def step(self, t: float, meas: Any) -> ControllerOutput:
+        """Advance to time ``t`` with measurement ``meas``; return the held output.
+
+        Never raises for bad measurement values (it answers with the safe
+        output); raises only if ``meas`` does not have the seven fields.
+        """
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            tf = math.nan
+        if not math.isfinite(tf):
+            return self._out
+        k = self.sample_index(tf)
+        if k <= self._k_last:
+            return self._out
+        dt = self.params.sample_time * (k - self._k_last if self._k_last >= 0 else 1)
+        self._k_last = k
+        m = Measurement.from_any(meas)
+        self._out = self._sample(tf, m, dt)
+        return self._out
+
+    def get_state(self) -> np.ndarray:
+        """All controller memory as one flat float64 array (see set_state)."""
+        head = [float(self._k_last), self._v_ref, float(self._fault_code),
+                float(self._fault_var), self._fault_value, float(self._fault_count)]
+        extra = [float(v) for v in self._extra_state()]
+        if len(extra) != self._n_extra:  # pragma: no cover - subclass bug
+            raise RuntimeError(f"{type(self).__name__}: extra state has {len(extra)} values, "
+                               f"declared {self._n_extra}")
+        return np.array(head + list(self._out.as_array()) + extra, dtype=np.float64)
+
+    def set_state(self, state: Any) -> None:
+        """Restore memory saved by :meth:`get_state` (of the same controller kind)."""
+        s = np.asarray(state, dtype=np.float64).ravel()
+        n = 6 + ControllerOutput._N + self._n_extra
+        if s.shape != (n,):
+            raise ParameterError(f"state must have {n} values for {type(self).__name__}, "
+                                 f"got shape {s.shape}")
+        self._k_last = int(s[0])
+        self._v_ref = float(s[1])
+        self._fault_code = int(s[2])
+        self._fault_var = int(s[3])
+        self._fault_value = float(s[4])
+        self._fault_count = int(s[5])
+        self._out = ControllerOutput.from_array(s[6:6 + ControllerOutput._N])
+        self._set_extra_state(tuple(float(v) for v in s[6 + ControllerOutput._N:]))
+
+    # ------------------------------------------------------------ internals
+    def _validate(self, m: Measurement) -> tuple[int, int, float]:
+        vals = m.as_tuple()
+        for i, v in enumerate(vals):
+            if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+                return _F_NONFINITE, i, v if isinstance(v, float) else math.nan
+        for i in (1, 2, 3, 4):
+            if vals[i] < -self.p_atm:
+                return _F_PRESSURE, i, float(vals[i])
+        tol = self.params.x_tol
+        if not -tol <= vals[5] <= self.stroke + tol:
+            return _F_POSITION, 5, float(vals[5])
+        return _F_NONE, -1, 0.0
+
+    def _raise_fault(self, t: float, code: int, var: int, value: float) -> ControllerOutput:
+        new = self._fault_code == _F_NONE
+        self._fault_code, self._fault_var, self._fault_value = code, var, value
+        self._fault_count += 1
+        self._v_ref = 0.0
+        self._reset_extra()
+        if new:
+            msg = f"t={t:.6g} s: safe output ({self.fault_reason})"
+            _log.warning("%s: %s", type(self).__name__, msg)
+            if self.log is not None:
+                try:
+                    self.log(t, msg)
+                except Exception:  # a failing log callback must not kill the run
+                    _log.exception("controller log callback failed")
+        return self._safe_output(fault=True)
+
+    def _safe_output(self, fault: bool) -> ControllerOutput:
+        return ControllerOutput(0.0, 0.0, 0.0, 0.0, self.p_standby, MODE_OFF, fault)
+
+    def _sample(self, t: float, m: Measurement, dt: float) -> ControllerOutput:
+        code, var, value = self._validate(m)
+        if code != _F_NONE:
+            return self._raise_fault(t, code, var, value)
+        if self._fault_code != _F_NONE:
+            if self.params.fault_latch:
+                self._fault_count += 1
+                return self._safe_output(fault=True)
+            self._fault_code, self._fault_var, self._fault_value = _F_NONE, -1, 0.0
+        meas = Measurement(*(float(v) for v in m.as_tuple()))
+        p = self.params
+        if abs(meas.v_cmd) < p.v_stop:
+            # stop command: close everything, standby pressure, policies restart
+            self._v_ref = 0.0
+            self._reset_extra()
+            return self._safe_output(fault=False)
+        # rate limiter on the command, then the controller's own saturation
+        dv_max = p.accel_limit * dt
+        v_target = self._v_ref + min(max(meas.v_cmd - self._v_ref, -dv_max), dv_max)
+        self._select(meas, v_target)
+        v_lo, v_hi = self._capability(meas)
+        v_ref = min(max(v_target, v_lo), v_hi)
+        self._v_ref = v_ref
+        K4, p_s_cmd, mode = self._compute(meas, v_ref, dt)
+        K4 = tuple(min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max))
+        p_s_cmd = min(max(float(p_s_cmd), self.p_standby), self.p_max)
+        if not all(math.isfinite(k) for k in K4) or not math.isfinite(p_s_cmd):
+            return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
+        cur = self._currents(K4, mode)
+        return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, int(mode), False,
+                                K4[0], K4[1], K4[2], K4[3], v_ref)
+
+    def _currents(self, K4: Sequence[float], mode: int) -> tuple[float, float, float, float]:
+        fwd = FLOW_FORWARD[int(mode)]
+        valves = self.machine.valves.as_tuple()
+        out = []
+        for k, valve, f in zip(K4, valves, fwd):
+            out.append(0.0 if k <= 0.0 else current_for_conductance(valve, k, forward=f))
+        return tuple(out)  # type: ignore[return-value]
+
+    # ------------------------------------------------ subclass hooks (defaults)
+    def _reset_extra(self) -> None:
+        pass
+
+    def _extra_state(self) -> tuple[float, ...]:
+        return ()
+
+    def _set_extra_state(self, s: tuple[float, ...]) -> None:
+        pass
+
+    def _select(self, meas: Measurement, v_target: float) -> None:
+        pass
+
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        return (-math.inf, math.inf)
+
+    def _compute(self, meas: Measurement, v_ref: float, dt: float):  # pragma: no cover
+        raise NotImplementedError
+
+
+def params_from_kwargs(cls: type, **kw: Any) -> Any:
+    """Build a frozen params dataclass, naming unknown parameters in the error."""
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(kw) - names)
+    if unknown:
+        raise ParameterError(f"unknown parameter(s) {unknown} for {cls.__name__}; "
+                             f"known: {sorted(names)}")
+    return cls(**kw)

@@ -1,0 +1,226 @@
+"""Discrete-mode controller (chapter II valve control, chapter VI mode switching).
+
+Per sample (see :mod:`models.control.base` for sampling, command handling and
+faults):
+
+1. load estimate from the measured pressures, ``F = p_a A_a - p_b A_b``
+   (eq. 3.2: the hydraulic force that balances load plus friction in steady
+   state; positive resists extension);
+2. the mode policy picks one of PE, PR, HSRE, LSRE, LSRR (fixed; real-time
+   PE/HSRE schedule of 6.5.1; position switch of Table 6.1; load switch of
+   chapter 9) - see :mod:`models.control.policies`;
+3. the reference velocity is saturated at the capability of that mode for
+   this load (:func:`mode_speed_limit`);
+4. openings on the alpha_opt line within the prioritised limits of section 2.4
+   (:func:`models.modes.valve_openings`, evaluated with the *measured* supply and
+   return pressures).  Its cavitation bound (chamber pressure >= control.p_cav,
+   eq. 2.32/2.34) is the anti-cavitation ratio of chapter 3 with the cavitation
+   pressure p_cav instead of 0: with an overrunning load it raises alpha above
+   the critical ratio of eq. 3.17 (tested against eq. 3.17 directly);
+5. supply set point of eq. 2.36-2.43 (:func:`models.modes.supply_setpoint`) with
+   the K_eq that the valves reach on the alpha_opt line at ``keq_margin`` of
+   full opening; for LSRE/LSRR the pump is asked for standby only (the flow
+   recirculates through the return line; the return pressure set point of
+   eq. 2.44-2.46 is reported as :attr:`DiscreteController.p_r_setpoint`, the
+   FMU contract has no output for it).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from models import modes
+from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller,
+                                 ControllerParams, Measurement)
+from models.machines import Machine, ParameterError, require_finite, require_range
+
+__all__ = ["DiscreteParams", "DiscreteController", "mode_speed_limit", "keq_line_max",
+           "EXTEND_MODES", "RETRACT_MODES"]
+
+EXTEND_MODES = (MODE_PE, MODE_HSRE, MODE_LSRE)
+RETRACT_MODES = (MODE_PR, MODE_LSRR)
+_VALVE_INDEX = {"sa": 0, "sb": 1, "at": 2, "bt": 3}
+POLICIES = ("fixed", "realtime", "position", "load")
+
+
+@dataclass(frozen=True)
+class DiscreteParams(ControllerParams):
+    """Discrete-mode controller parameters (plus the common ones of ControllerParams).
+
+    policy: "fixed" | "realtime" (PE/HSRE, 6.5.1) | "position" (Table 6.1) |
+        "load" (chapter 9 controller 2).
+    mode_extend / mode_retract: modes of the fixed policy and the retraction mode
+        of every policy (retraction has no switching here).
+    keq_margin: 0.9, *assumed*: the supply set point is computed for 90 % of
+        the largest K_eq on the alpha_opt line, keeping an opening reserve so
+        that valve errors and the pump's pressure error stay correctable
+        (priority "physically possible openings" of 2.4).
+    hysteresis: 0.1, *assumed*: relative width of the r_switch hysteresis zone
+        around the transition line r_mode (6.5.1 asks for one, gives no value).
+    switch_fraction: 0.5: PE -> HSRE at this fraction of the stroke (Table 6.1
+        uses 1/4, 1/2, 3/4).
+    switch_load: 13.5 kN (9.3 controller 2): LSRE -> PE when F >= switch_load.
+    load_band: 1 kN, *assumed*: PE -> LSRE again only when F < switch_load -
+        load_band (hysteresis; chapter 9 switches once per stroke).
+    load_low_mode / load_high_mode: LSRE / PE (chapter 9).
+    """
+
+    policy: str = "fixed"
+    mode_extend: int = MODE_PE
+    mode_retract: int = MODE_PR
+    keq_margin: float = 0.9
+    hysteresis: float = 0.1
+    switch_fraction: float = 0.5
+    switch_load: float = 13.5e3
+    load_band: float = 1.0e3
+    load_low_mode: int = MODE_LSRE
+    load_high_mode: int = MODE_PE
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.policy not in POLICIES:
+            raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        for name in ("mode_extend", "load_low_mode", "load_high_mode"):
+            if getattr(self, name) not in EXTEND_MODES:
+                raise ParameterError(f"{name} must be an extension mode {EXTEND_MODES}, "
+                                     f"got {getattr(self, name)!r}")
+        if self.mode_retract not in RETRACT_MODES:
+            raise ParameterError(f"mode_retract must be one of {RETRACT_MODES}, got {self.mode_retract!r}")
+        require_range("keq_margin", self.keq_margin, 0.05, 1.0)
+        require_range("hysteresis", self.hysteresis, 0.0, 0.9)
+        require_range("switch_fraction", self.switch_fraction, 0.0, 1.0)
+        require_finite("switch_load", self.switch_load)
+        require_range("load_band", self.load_band, 0.0, 1.0e7)
+
+
+def keq_line_max(machine: Machine, mode: int, alpha: float | None = None) -> float:
+    """Largest K_eq reachable on the line K_a = alpha K_b (default alpha_opt = R^(3/4)).
+
+    The line leaves the box [0, K_a_max] x [0, K_b_max] at K_b = K_b_max when
+    alpha <= K_a_max/K_b_max, else at K_a = K_a_max (fig. 2.13); K_eq there by eq. 2.28.
+    """
+    R = machine.R
+    a = modes.alpha_opt(R) if alpha is None else alpha
+    va, vb = modes.open_valves(mode)
+    ka_max = getattr(machine.valves, va).K_max
+    kb_max = getattr(machine.valves, vb).K_max
+    if a <= ka_max / kb_max:
+        K_a, K_b = a * kb_max, kb_max
+    else:
+        K_a, K_b = ka_max, ka_max / a
+    return modes.k_eq(mode, K_a, K_b, R)
+
+
+def _pump_area(machine: Machine, mode: int) -> float:
+    """Piston area whose displacement the pump supplies (Q_s = A v), 0 if none."""
+    cyl = machine.cylinder
+    return {MODE_PE: cyl.A_a, MODE_PR: cyl.A_b, MODE_HSRE: cyl.A_a - cyl.A_b,
+            MODE_LSRE: 0.0, MODE_LSRR: 0.0}[mode]
+
+
+def mode_speed_limit(machine: Machine, mode: int, F: float, p_r: float, keq: float) -> float:
+    """Speed capability [m/s, >= 0] of a discrete mode for load F (section 6.3).
+
+    The smaller of (i) the pump flow limit q_max / A_pump (eq. 4.66-4.67:
+    A_a for PE, A_a - A_b for HSRE, A_b for PR, none for LSRE/LSRR) and (ii) the
+    speed the valves reach with equivalent opening ``keq`` at the highest
+    supply pressure p_max (eq. 2.27 solved for the speed: A_b v = K_eq sqrt(P_eq));
+    for LSRE/LSRR the measured return pressure ``p_r`` drives (eq. 2.22, 2.25).
+    0 when the mode cannot move the load at all (P_eq <= 0).
+    """
+    cyl = machine.cylinder
+    A_p = _pump_area(machine, mode)
+    v_pump = machine.pump.q_max / A_p if A_p > 0.0 else math.inf
+    p_s = max(machine.pump.p_max, p_r)
+    peq = modes.p_eq(mode, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_s=p_s, p_r=p_r)
+    if not peq > 0.0:
+        return 0.0
+    return min(v_pump, keq * math.sqrt(peq) / cyl.A_b)
+
+
+class DiscreteController(Controller):
+    """Discrete-mode controller with a pluggable mode policy (see module docstring)."""
+
+    params_class = DiscreteParams
+
+    def __init__(self, machine: Machine, params: DiscreteParams | None = None, log=None,
+                 policy=None) -> None:
+        from models.control import policies as _pol
+
+        p = params if params is not None else DiscreteParams()
+        self._policy = policy if policy is not None else _pol.make_policy(p, machine)
+        self._n_extra = 2 + self._policy.n_state
+        self._keq_sp = {m: keq_line_max(machine, m) * p.keq_margin
+                        for m in EXTEND_MODES + RETRACT_MODES}
+        self.p_r_setpoint = 0.0
+        super().__init__(machine, p, log)
+
+    # --------------------------------------------------------------- state
+    @property
+    def mode(self) -> int:
+        return self._mode
+
+    def _reset_extra(self) -> None:
+        self._mode = 0
+        self._F = 0.0
+        self._policy.reset()
+
+    def _extra_state(self):
+        return (float(self._mode), self._F) + tuple(self._policy.get_state())
+
+    def _set_extra_state(self, s):
+        self._mode = int(s[0])
+        self._F = float(s[1])
+        self._policy.set_state(s[2:])
+
+    # --------------------------------------------------------------- hooks
+    def load_estimate(self, m: Measurement) -> float:
+        """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
+        return m.p_a * self.A_a - m.p_b * self.A_b
+
+    def _select(self, meas: Measurement, v_target: float) -> None:
+        F = self.load_estimate(meas)
+        self._F = F
+        if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
+            self._mode = int(self._policy.select(self, meas, F, v_target))
+        else:
+            self._policy.reset()
+            self._mode = self.params.mode_retract
+
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        m = self._mode
+        vmax = mode_speed_limit(self.machine, m, self._F, meas.p_r, self._keq_sp[m])
+        return (0.0, vmax) if m in EXTEND_MODES else (-vmax, 0.0)
+
+    def openings(self, mode: int, v_ref: float, F: float, meas: Measurement):
+        """Four wanted conductances (sa, sb, at, bt) of a discrete mode (section 2.4)."""
+        K4 = [0.0, 0.0, 0.0, 0.0]
+        if v_ref == 0.0:
+            return K4, None
+        p_s = meas.p_s
+        if mode not in (MODE_LSRE, MODE_LSRR):
+            p_s = max(p_s, meas.p_r)
+        vo = modes.valve_openings(mode, v_ref, F=F, p_s=p_s, p_r=meas.p_r, machine=self.machine,
+                                  v_max=10.0 * abs(v_ref) + 1.0)
+        va, vb = modes.open_valves(mode)
+        K4[_VALVE_INDEX[va]] = vo.K_a
+        K4[_VALVE_INDEX[vb]] = vo.K_b
+        return K4, vo
+
+    def setpoint(self, mode: int, v_ref: float, F: float, meas: Measurement) -> float:
+        """Supply pressure request (eq. 2.36-2.43); standby for LSRE/LSRR."""
+        cyl = self.machine.cylinder
+        keq = self._keq_sp[mode]
+        if mode in (MODE_LSRE, MODE_LSRR):
+            self.p_r_setpoint = modes.return_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b,
+                                                      K_eq=keq, P_min=self.P_min)
+            return self.p_standby
+        self.p_r_setpoint = 0.0
+        return modes.supply_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_r=meas.p_r,
+                                     K_eq=keq, P_min=self.P_min)
+
+    def _compute(self, meas: Measurement, v_ref: float, dt: float):
+        mode = self._mode
+        F = self._F
+        K4, _ = self.openings(mode, v_ref, F, meas)
+        return K4, self.setpoint(mode, v_ref, F, meas), mode
