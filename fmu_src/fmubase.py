@@ -1,0 +1,357 @@
+"""Reusable base class for the project's pythonfmu co-simulation slaves.
+
+An FMU of this project is one small module ``fmu_src/imhyd_<name>.py`` holding
+one subclass of :class:`ModelFmu`.  The subclass declares its interface as a
+list of :class:`Var` and implements two hooks; it holds no equations (those
+live in :mod:`models`)::
+
+    from fmu_src.fmubase import ModelFmu, Var
+    from models.dutycycle import DutyCycle as _Table
+
+    class DutyCycle(ModelFmu):
+        description = "operator command and external load from a table"
+        variables = (
+            Var("table", "parameter", "fixed", "0 0 0", None, "t v_cmd F_ext [M_ext] rows"),
+            Var("v_cmd", "output", "continuous", None, "m/s", "commanded piston velocity"),
+        )
+
+        def build(self):                # exit_initialization_mode: parameters -> model
+            self.model = _Table.from_text(self.table)
+            self.v_cmd = self.model.at(self.start_time)[0]
+
+        def step(self, t, dt):          # advance from t to t + dt, set outputs
+            self.v_cmd = self.model.at(t + dt)[0]
+
+What the base class does for every FMU:
+
+* registers the variables in declaration order (value references 0, 1, ...),
+  each as an attribute of the instance holding its start value;
+* ``exit_initialization_mode`` calls :meth:`ModelFmu.build`; a
+  :class:`models.machines.ParameterError` (or any other exception) is logged
+  with status *error* and the message names the parameter.  The native shim
+  (fmu_src/native/imhyd_shim.c) turns a logged error into the fmi2Error return
+  value, because pythonfmu's own binary can only return fmi2OK or (for an
+  escaping exception) fmi2Fatal and then corrupts its instance;
+* ``do_step`` checks every Real input for NaN/inf first (policy
+  ``bad_input_policy``: ``"discard"`` logs and returns fmi2Discard,
+  ``"safe"`` calls :meth:`ModelFmu.safe_output`, logs a warning and
+  continues), then calls :meth:`ModelFmu.step`; any exception is logged and
+  the step returns fmi2Error.  No exception ever leaves the Python side;
+* FMU state (fmi2Get/SetFMUstate, serialization): every registered variable,
+  the communication time, the initialisation flag and the model's internal
+  state array (``get_state()``/``set_state()`` of ``self.model``, or the
+  overridable :meth:`ModelFmu.get_internal_state` /
+  :meth:`ModelFmu.set_internal_state`) -- so integrator, valve and controller
+  memory round-trip exactly (floats are serialized with ``repr`` precision);
+* fmi2Reset: pythonfmu builds a fresh Python instance, so every attribute
+  returns to its start value.
+"""
+from __future__ import annotations
+
+import json
+import math
+import traceback
+from dataclasses import dataclass
+from typing import Any, ClassVar, Optional, Sequence
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+__all__ = ["Var", "ModelFmu", "STATE_FORMAT"]
+
+#: version tag of the serialized FMU state (bump when the layout changes)
+STATE_FORMAT = "imhyd-fmustate-1"
+
+_CAUSALITIES = {c.name: c for c in Fmi2Causality}
+_VARIABILITIES = {v.name: v for v in Fmi2Variability}
+_INITIALS = {i.name: i for i in Fmi2Initial}
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+@dataclass(frozen=True)
+class Var:
+    """Declaration of one FMU variable.
+
+    name:        identifier (also the instance attribute that holds the value)
+    causality:   "parameter", "calculatedParameter", "input", "output", "local"
+    variability: "constant", "fixed", "tunable", "discrete", "continuous"
+    start:       start value (None for calculated outputs); its Python type
+                 picks the FMI type unless ``type`` is given: float -> Real,
+                 bool -> Boolean, int -> Integer, str -> String
+    unit:        SI unit string of a Real (see build_fmu.UNITS), None if none
+    description: one line for modelDescription.xml
+    type:        "Real", "Integer", "Boolean" or "String" (None: from start)
+    initial:     "exact", "approx", "calculated" or None (FMI default)
+    """
+
+    name: str
+    causality: str
+    variability: str
+    start: Any = None
+    unit: Optional[str] = None
+    description: str = ""
+    type: Optional[str] = None
+    initial: Optional[str] = None
+
+    def fmi_type(self) -> str:
+        if self.type is not None:
+            if self.type not in _TYPES:
+                raise ValueError(f"Var {self.name}: type must be one of {sorted(_TYPES)}, got {self.type!r}")
+            return self.type
+        if isinstance(self.start, bool):
+            return "Boolean"
+        if isinstance(self.start, int):
+            return "Integer"
+        if isinstance(self.start, str):
+            return "String"
+        return "Real"
+
+    def check(self) -> None:
+        if not self.name.isidentifier():
+            raise ValueError(f"Var name must be a Python identifier, got {self.name!r}")
+        if self.causality not in _CAUSALITIES:
+            raise ValueError(f"Var {self.name}: causality {self.causality!r} not in {sorted(_CAUSALITIES)}")
+        if self.variability not in _VARIABILITIES:
+            raise ValueError(f"Var {self.name}: variability {self.variability!r} not in {sorted(_VARIABILITIES)}")
+        if self.initial is not None and self.initial not in _INITIALS:
+            raise ValueError(f"Var {self.name}: initial {self.initial!r} not in {sorted(_INITIALS)}")
+        if self.causality in ("parameter", "input") and self.start is None:
+            raise ValueError(f"Var {self.name}: a {self.causality} needs a start value")
+        if self.unit is not None and self.fmi_type() != "Real":
+            raise ValueError(f"Var {self.name}: only Real variables carry a unit")
+
+    def default(self) -> Any:
+        """Value the attribute holds before anything is computed."""
+        if self.start is not None:
+            return self.start
+        return {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}[self.fmi_type()]
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain Python value (numpy scalars -> float/int/bool) for JSON."""
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if hasattr(value, "item"):
+        return value.item()
+    return value
+
+
+class ModelFmu(Fmi2Slave):
+    """Base of every project FMU: declarative variables, safe FMI boundary, full FMU state."""
+
+    #: FMU interface, in value-reference order
+    variables: ClassVar[Sequence[Var]] = ()
+    #: what do_step does with a NaN/inf Real input: "discard" or "safe"
+    bad_input_policy: ClassVar[str] = "discard"
+    #: model author / license strings for modelDescription.xml
+    author = "imhydraulics project"
+    license = "MIT"
+    version = "0.1.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.model: Any = None
+        self.start_time: float = 0.0
+        self.stop_time: Optional[float] = None
+        self.time: float = 0.0
+        self.initialized: bool = False
+        self._var_by_name = {}
+        for var in self.variables:
+            var.check()
+            if var.name in self._var_by_name:
+                raise ValueError(f"duplicate variable {var.name!r} in {type(self).__name__}")
+            self._var_by_name[var.name] = var
+            setattr(self, var.name, var.default())
+            cls = _TYPES[var.fmi_type()]
+            kw = dict(causality=_CAUSALITIES[var.causality],
+                      variability=_VARIABILITIES[var.variability],
+                      description=var.description or None)
+            if var.initial is not None:
+                kw["initial"] = _INITIALS[var.initial]
+            if var.start is not None and var.causality not in ("parameter", "input"):
+                kw.setdefault("initial", Fmi2Initial.exact)
+            sv = cls(var.name, **kw)
+            # pythonfmu's Real.to_xml writes start with "%.16g": 16 digits lose
+            # the last bit of some doubles; build_fmu rewrites start with repr.
+            self.register_variable(sv, nested=False)
+        self._real_inputs = [v.name for v in self.variables
+                             if v.causality == "input" and v.fmi_type() == "Real"]
+
+    # ------------------------------------------------------------------ hooks
+    def build(self) -> None:
+        """Create ``self.model`` from the parameters and set the initial outputs.
+
+        Called in exit_initialization_mode.  Raise models.machines.ParameterError
+        for a non-physical parameter value (the message names it).
+        """
+
+    def step(self, t: float, dt: float) -> None:  # pragma: no cover - abstract
+        """Advance from t to t + dt and set the outputs."""
+        raise NotImplementedError
+
+    def safe_output(self) -> None:
+        """Set the outputs to their safe values (policy "safe")."""
+
+    def get_internal_state(self) -> list:
+        """Internal memory beyond the registered variables, as a flat list of floats."""
+        getter = getattr(self.model, "get_state", None)
+        if getter is None:
+            return []
+        return [float(x) for x in getter()]
+
+    def set_internal_state(self, state: list) -> None:
+        setter = getattr(self.model, "set_state", None)
+        if setter is not None:
+            import numpy as np
+            setter(np.array(state, dtype=float))
+        elif state:
+            raise ValueError(f"{type(self).__name__}: model has no set_state() but the FMU state holds "
+                             f"{len(state)} internal values")
+
+    # ---------------------------------------------------------------- logging
+    def _log_exc(self, where: str, exc: BaseException, status: Fmi2Status = Fmi2Status.error) -> None:
+        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        self.log(f"{type(self).__name__} {self.instance_name}: {where}: {tb}", status)
+
+    # ------------------------------------------------------------ FMI calls
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            self.start_time = float(start_time)
+            self.time = self.start_time
+            self.stop_time = None if stop_time is None else float(stop_time)
+        except Exception as exc:  # never let an exception reach pythonfmu's C++
+            self._log_exc("setup_experiment", exc)
+
+    def exit_initialization_mode(self):
+        try:
+            self.build()
+            self.initialized = True
+        except Exception as exc:
+            self.initialized = False
+            self._log_exc("exit_initialization_mode (parameter check)", exc)
+
+    def do_step(self, current_time, step_size):
+        try:
+            if not self.initialized:
+                self.log(f"{type(self).__name__} {self.instance_name}: do_step before a successful "
+                         f"initialization (see the earlier error)", Fmi2Status.error)
+                return False
+            t, dt = float(current_time), float(step_size)
+            if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0):
+                self.log(f"do_step: bad communication point t={t!r}, step size={dt!r}", Fmi2Status.error)
+                return False
+            for name in self._real_inputs:
+                value = getattr(self, name)
+                try:
+                    ok = math.isfinite(value)
+                except TypeError:
+                    ok = False
+                if not ok:
+                    msg = (f"{type(self).__name__} {self.instance_name}: input {name} = {value!r} "
+                           f"at t = {t!r}")
+                    if self.bad_input_policy == "safe":
+                        self.safe_output()
+                        self.log(msg + ": safe output", Fmi2Status.warning)
+                        self.time = t + dt
+                        return True
+                    self.log(msg + ": step discarded", Fmi2Status.discard)
+                    return False
+            self.step(t, dt)
+            self.time = t + dt
+            return True
+        except Exception as exc:
+            self._log_exc(f"do_step at t = {current_time!r}", exc)
+            return False
+
+    def terminate(self):
+        pass
+
+    # pythonfmu's getters/setters raise on a wrong value reference; make them log instead
+    def _guard(self, name, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as exc:
+            self._log_exc(name, exc)
+            return None
+
+    def get_real(self, vrs):
+        r = self._guard("get_real", super().get_real, vrs)
+        return [math.nan] * len(vrs) if r is None else r
+
+    def get_integer(self, vrs):
+        r = self._guard("get_integer", super().get_integer, vrs)
+        return [0] * len(vrs) if r is None else r
+
+    def get_boolean(self, vrs):
+        r = self._guard("get_boolean", super().get_boolean, vrs)
+        return [False] * len(vrs) if r is None else r
+
+    def get_string(self, vrs):
+        r = self._guard("get_string", super().get_string, vrs)
+        return [""] * len(vrs) if r is None else r
+
+    def set_real(self, vrs, values):
+        self._guard("set_real", super().set_real, vrs, [float(v) for v in values])
+
+    def set_integer(self, vrs, values):
+        self._guard("set_integer", super().set_integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._guard("set_boolean", super().set_boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._guard("set_string", super().set_string, vrs, values)
+
+    # ------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        try:
+            return {
+                "format": STATE_FORMAT,
+                "vars": {v.name: _jsonable(getattr(self, v.name)) for v in self.variables},
+                "time": self.time,
+                "start_time": self.start_time,
+                "stop_time": self.stop_time,
+                "initialized": self.initialized,
+                "internal": self.get_internal_state() if self.initialized else [],
+            }
+        except Exception as exc:
+            self._log_exc("get_fmu_state", exc)
+            return {"format": "invalid"}
+
+    def _set_fmu_state(self, state):
+        try:
+            if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+                raise ValueError(f"not an FMU state of this FMU (format {state.get('format')!r})")
+            unknown = set(state["vars"]) - set(self._var_by_name)
+            if unknown:
+                raise ValueError(f"FMU state has unknown variables {sorted(unknown)}")
+
+            def restore_vars():
+                for name, value in state["vars"].items():
+                    setattr(self, name, value)
+
+            restore_vars()
+            self.time = state["time"]
+            self.start_time = state["start_time"]
+            self.stop_time = state["stop_time"]
+            if state["initialized"]:
+                if self.model is None or not self.initialized:
+                    self.build()   # from the parameters restored above
+                    restore_vars()  # build() sets initial outputs: restore them again
+                self.initialized = True
+                self.set_internal_state(list(state["internal"]))
+            else:
+                self.model = None
+                self.initialized = False
+        except Exception as exc:
+            self._log_exc("set_fmu_state", exc)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        # allow_nan: a NaN output is a legal value to restore
+        return json.dumps(state, allow_nan=True, sort_keys=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        return json.loads(state.decode("utf-8"))
