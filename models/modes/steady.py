@@ -1,0 +1,127 @@
+"""Steady (quasi-static) operating point of the four-valve actuator for any valve openings.
+
+This is the general solution behind every mode (discrete or CVM): with all four
+conductances given, the steady state solves (signed orifice law sg(x) = sign(x) sqrt|x|)
+
+    K_sa sg(p_s - p_a) + K_at sg(p_r - p_a) = A_a v        (flow into A)
+    K_sb sg(p_b - p_s) + K_bt sg(p_b - p_r) = A_b v        (flow out of B)
+    p_a A_a - p_b A_b = F + F_f sign(v)                     (force balance, eq. 3.2)
+
+Eliminating p_b = R p_a - F_eff/A_b and v leaves one equation in p_a whose left side
+(head inflow / A_a minus rod outflow / A_b) strictly decreases with p_a, so the root is
+unique and a bracketed scalar iteration finds it.  Pure Python floats (called at 100 Hz).
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from models.machines import ParameterError
+from models.modes.core import _check_areas, check_finite, check_nonneg
+
+__all__ = ["SteadyState", "steady_state", "sg"]
+
+
+def sg(x: float) -> float:
+    """Signed square root: sign(x) sqrt(|x|) (turbulent orifice with flow reversal)."""
+    return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
+
+
+class SteadyState(NamedTuple):
+    v: float  #: piston velocity [m/s]
+    p_a: float  #: head pressure [Pa]
+    p_b: float  #: rod pressure [Pa]
+    Q_s: float  #: flow drawn from the supply node [m^3/s] (eq. 5.1 generalised)
+    Q_r: float  #: flow delivered to the return node [m^3/s] (eq. 5.2 generalised)
+
+
+def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
+    R = A_a / A_b
+    f = F / A_b
+
+    def h(pa):
+        pb = R * pa - f
+        qa = K_sa * sg(p_s - pa) + K_at * sg(p_r - pa)
+        qb = K_sb * sg(pb - p_s) + K_bt * sg(pb - p_r)
+        return qa / A_a - qb / A_b
+
+    # bracket: h decreasing; start around the node pressures
+    span = max(abs(p_s), abs(p_r), abs(f) / R, 1e5)
+    lo, hi = min(p_s, p_r, (p_r + f) / R, (p_s + f) / R) - span, max(p_s, p_r, (p_s + f) / R, (p_r + f) / R) + span
+    hlo, hhi = h(lo), h(hi)
+    k = 0
+    while hlo < 0.0 and k < 200:
+        lo -= 4.0 * span * (k + 1)
+        hlo = h(lo)
+        k += 1
+    while hhi > 0.0 and k < 400:
+        hi += 4.0 * span * (k + 1)
+        hhi = h(hi)
+        k += 1
+    if hlo < 0.0 or hhi > 0.0:
+        raise ParameterError("steady_state: no operating point (all valves closed on one side?)")
+    # Illinois (regula falsi) with bisection fallback
+    side = 0
+    for _ in range(200):
+        if hlo == hhi:
+            x = 0.5 * (lo + hi)
+        else:
+            x = hi - hhi * (hi - lo) / (hhi - hlo)
+            if not lo < x < hi:
+                x = 0.5 * (lo + hi)
+        hx = h(x)
+        if hx == 0.0:
+            lo = hi = x
+            break
+        if hx > 0.0:
+            lo, hlo = x, hx
+            if side == 1:
+                hhi *= 0.5
+            side = 1
+        else:
+            hi, hhi = x, hx
+            if side == -1:
+                hlo *= 0.5
+            side = -1
+        if hi - lo <= 1e-13 * max(1.0, abs(x)):
+            break
+    pa = 0.5 * (lo + hi)
+    pb = R * pa - f
+    qa = K_sa * sg(p_s - pa) + K_at * sg(p_r - pa)
+    qb = K_sb * sg(pb - p_s) + K_bt * sg(pb - p_r)
+    # average the two continuity estimates of v (they agree at the root)
+    v = 0.5 * (qa / A_a + qb / A_b)
+    Q_s = K_sa * sg(p_s - pa) + K_sb * sg(p_s - pb)
+    Q_r = K_at * sg(pa - p_r) + K_bt * sg(pb - p_r)
+    return v, pa, pb, Q_s, Q_r
+
+
+def steady_state(K_sa, K_sb, K_at, K_bt, *, F, A_a, A_b, p_s, p_r, friction=0.0) -> SteadyState:
+    """Quasi-static operating point for arbitrary openings of the four EHPVs.
+
+    ``F`` > 0 resists extension; ``friction`` is a Coulomb force magnitude opposing the
+    motion (inside its dead band the piston stands still and v = 0 is returned with the
+    pressures of the F-only balance clipped to the band edge nearest to F).
+    """
+    K_sa = check_nonneg("K_sa", K_sa)
+    K_sb = check_nonneg("K_sb", K_sb)
+    K_at = check_nonneg("K_at", K_at)
+    K_bt = check_nonneg("K_bt", K_bt)
+    A_a, A_b = _check_areas(A_a, A_b)
+    p_s = check_finite("p_s", p_s)
+    p_r = check_finite("p_r", p_r)
+    F = check_finite("F", F)
+    friction = check_nonneg("friction", friction)
+    if K_sa + K_at == 0.0 or K_sb + K_bt == 0.0:
+        raise ParameterError(
+            "steady_state needs an open valve on each side (K_sa or K_at, and K_sb or K_bt)")
+    if friction == 0.0:
+        return SteadyState(*_solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r))
+    up = _solve(K_sa, K_sb, K_at, K_bt, F + friction, A_a, A_b, p_s, p_r)
+    if up[0] > 0.0:
+        return SteadyState(*up)
+    dn = _solve(K_sa, K_sb, K_at, K_bt, F - friction, A_a, A_b, p_s, p_r)
+    if dn[0] < 0.0:
+        return SteadyState(*dn)
+    st = _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r)
+    return SteadyState(0.0, st[1], st[2], 0.0, 0.0)
