@@ -1,0 +1,200 @@
+"""FlexibleBeamLoad, RigidMass and the linkage (eq. 7.5-7.7, 7.18)."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from models.beam import (BeamParameters, ConstantArmLinkage, FlexibleBeamLoad, FlexibleBeamParameters,
+                         PinLinkage, RigidMass, RigidMassParameters)
+from models.machines import ParameterError, load_machine
+
+BEAM = BeamParameters(7.0, 2.5e6, 150.0, tip_mass=800.0, tip_inertia=60.0)
+LINK = PinLinkage(base_x=0.9, base_y=-0.7, L_a=2.0, h_a=0.0, l_min=1.2, stroke=0.845, beam_length=7.0)
+
+
+def _beam(n_modes=3, zeta=0.0, gravity=0.0, link=LINK, **kw):
+    return FlexibleBeamLoad(FlexibleBeamParameters(BEAM, n_modes=n_modes, zeta=(zeta,), gravity=gravity, **kw),
+                            link, x0=0.3)
+
+
+def _excite(b, q0=(0.02, -0.005, 0.002), omega0=0.05):
+    y = b.get_state()
+    y[2:2 + b.n] = q0[:b.n]
+    y[2 + b.n] = omega0
+    b.set_state(y)
+
+
+@pytest.mark.parametrize("gravity", [0.0, 9.81])
+def test_energy_constant_in_free_vibration(gravity):
+    b = _beam(gravity=gravity)
+    _excite(b)
+    E0 = b.energy()
+    Es = []
+    for _ in range(10000):  # 10 s at dt = 1 ms
+        b.step(1e-3, 0.0, 0.0)
+        Es.append(b.energy())
+    ref = E0 if gravity == 0.0 else 0.5 * b.modal.J * 0.05**2 + 0.5 * sum(
+        (w * q) ** 2 for w, q in zip(b.modal.omega, (0.02, -0.005, 0.002)))  # kinetic+elastic scale
+    assert np.max(np.abs(np.array(Es) - E0)) < 1e-3 * abs(ref)
+    assert abs(b.tip_deflection) > 0.0
+
+
+def test_free_flexural_vibration_matches_closed_form():
+    # no gravity, no force: theta = theta0 + omega0 t, q_i = q_i0 cos(w_i t) exactly
+    b = _beam(n_modes=2)
+    _excite(b, q0=(0.02, -0.004))
+    th0 = b.theta
+    for _ in range(2000):
+        b.step(1e-3, 0.0, 0.0)
+    t = 2.0
+    assert b.theta == pytest.approx(th0 + 0.05 * t, abs=1e-12)
+    # RK4 phase error at h*omega = 0.1 over 2 s: ~1e-4 rad on mode 2 -> tolerance 1e-3 of amplitude
+    np.testing.assert_allclose(b.q, np.array([0.02, -0.004]) * np.cos(b.modal.omega * t), atol=2e-5)
+
+
+def test_modal_damping_decay_rate():
+    b = _beam(n_modes=1, zeta=0.05)
+    _excite(b, q0=(0.02,), omega0=0.0)
+    w = b.modal.omega[0]
+    wd = w * math.sqrt(1 - 0.05**2)
+    for _ in range(1500):
+        b.step(1e-3, 0.0, 0.0)
+    t = 1.5
+    exact = 0.02 * math.exp(-0.05 * w * t) * (math.cos(wd * t) + 0.05 * w / wd * math.sin(wd * t))
+    assert b.q[0] == pytest.approx(exact, abs=1e-7)
+
+
+@pytest.mark.parametrize("at_tip", [False, True])
+def test_power_balance_cylinder_work_equals_energy_gain(at_tip):
+    """E(t) - E(0) = int F v dt - work of the external load (gravity inside E)."""
+    b = _beam(n_modes=2, gravity=9.81, zeta=0.0, external_at_tip=at_tip)
+    F, M_ext, dt = 1.2e5, 3.0e4, 1e-4
+    phi_L = b.modal.shape_at(7.0)
+
+    def load_rate():  # rate of work of the external moment (resisting)
+        r = b.omega
+        if at_tip:
+            r += float(phi_L @ b.q_dot) / 7.0   # tip force M/L moves with d(L theta + w(L))/dt
+        return M_ext * r
+
+    E0, W = b.energy(), 0.0
+    p_prev = F * b.v - load_rate()
+    for _ in range(3000):
+        b.step(dt, F, M_ext)
+        p = F * b.v - load_rate()
+        W += 0.5 * (p + p_prev) * dt
+        p_prev = p
+    assert b.energy() - E0 == pytest.approx(W, rel=1e-5)
+    assert abs(W) > 100.0
+
+
+def test_rigid_beam_constant_arm_closed_form():
+    link = ConstantArmLinkage(L_a=2.0, cos_gamma=0.8, beam_length=7.0)
+    b = FlexibleBeamLoad(FlexibleBeamParameters(BEAM, n_modes=0, gravity=0.0), link, x0=0.1)
+    F = 5.0e4
+    for _ in range(500):
+        b.step(1e-3, F, 0.0)
+    a = F * 1.6 / b.modal.J
+    assert b.omega == pytest.approx(a * 0.5, rel=1e-12)
+    assert b.x == pytest.approx(0.1 + 1.6 * 0.5 * a * 0.25, rel=1e-10)
+    assert b.v == pytest.approx(1.6 * a * 0.5, rel=1e-12)
+
+
+def test_state_save_restore_reproduces_trajectory():
+    b = _beam(n_modes=2, zeta=0.02, gravity=9.81)
+    for _ in range(50):
+        b.step(1e-3, 9e4, 0.0)
+    s = b.get_state()
+    s_copy = s.copy()
+    for _ in range(50):
+        b.step(1e-3, 9e4, 1e3)
+    out1 = (b.x, b.v, b.theta, b.tip_deflection)
+    s[:] = 0.0  # the saved state is a copy: mutating it must not matter
+    b.set_state(s_copy)
+    for _ in range(50):
+        b.step(1e-3, 9e4, 1e3)
+    assert (b.x, b.v, b.theta, b.tip_deflection) == out1
+    with pytest.raises(ParameterError):
+        b.set_state(np.zeros(3))
+
+
+def test_pure_derivatives_do_not_touch_state():
+    b = _beam(n_modes=2, gravity=9.81)
+    s = b.get_state()
+    y = s[1:] + 0.01
+    d1 = b.derivatives(0.0, y, 1e5, 0.0)
+    assert np.array_equal(b.get_state(), s)
+    assert np.array_equal(d1, b.derivatives(3.0, y, 1e5, 0.0))
+
+
+def test_rigid_mass_matches_closed_form_and_interface():
+    rm = RigidMass(RigidMassParameters(mass=500.0, F_const=2000.0), x0=0.05, v0=0.1)
+    for _ in range(1000):
+        rm.step(1e-3, 5000.0, 1000.0)
+    a = (5000.0 - 2000.0 - 1000.0) / 500.0
+    assert rm.v == pytest.approx(0.1 + a, rel=1e-12)
+    assert rm.x == pytest.approx(0.05 + 0.1 + 0.5 * a, rel=1e-12)
+    s = rm.get_state()
+    rm.step(1e-3, 0.0, 0.0)
+    rm.set_state(s)
+    assert rm.t == pytest.approx(1.0) and rm.x == pytest.approx(0.05 + 0.1 + 0.5 * a, rel=1e-12)
+    np.testing.assert_allclose(rm.derivatives(0.0, np.array([0.0, 2.0]), 5000.0, 1000.0), [2.0, a])
+    m = load_machine("backhoe_crowd")
+    assert RigidMass.from_machine(m).params.mass == m.load.mass
+    with pytest.raises(ParameterError, match="rigid_mass.mass"):
+        RigidMassParameters(mass=0.0)
+
+
+@settings(max_examples=25)
+@given(x=st.floats(0.0, 0.845), h_a=st.floats(-0.2, 0.2))
+def test_linkage_kinematics_over_the_whole_range(x, h_a):
+    link = PinLinkage(0.9, -0.7, 2.0, h_a, 1.2 + 0.05 * abs(h_a), 0.845, 7.0)
+    th = link.theta_of_x(x)
+    xx, arm, c = link.jacobian(th, 0.0)
+    assert xx == pytest.approx(x, abs=1e-9)
+    eps = 1e-6
+    fd = (link.length(th + eps) - link.length(th - eps)) / (2 * eps)
+    assert arm == pytest.approx(fd, rel=1e-6)           # moment arm = dl/dtheta
+    assert arm > 0
+    if h_a == 0.0:
+        assert arm == pytest.approx(2.0 * c, rel=1e-12)  # L_a cos(gamma), eq. 7.7
+    # flexural part: moving the rod eye by w along the normal changes x by ~cos(gamma) w
+    w = 1e-4
+    ct, st_ = math.cos(th), math.sin(th)
+    A = np.array([2.0 * ct - (h_a + w) * st_, 2.0 * st_ + (h_a + w) * ct])
+    l_w = np.hypot(*(A - [0.9, -0.7]))
+    assert link.jacobian(th, w)[0] == pytest.approx(l_w - link.l_min, abs=1e-8)
+    # dx/dtheta with deflection equals the finite-difference derivative of x(theta, w)
+    fdw = (link.jacobian(th + eps, w)[0] - link.jacobian(th - eps, w)[0]) / (2 * eps)
+    assert link.jacobian(th, w)[1] == pytest.approx(fdw, rel=1e-6)
+
+
+def test_bad_geometry_raises_naming_the_parameter():
+    with pytest.raises(ParameterError, match=r"linkage.L_a = 7.5"):
+        PinLinkage(0.9, -0.7, 7.5, 0.0, 1.2, 0.845, 7.0)
+    with pytest.raises(ParameterError, match=r"linkage.l_min = 0.5"):
+        PinLinkage(0.9, -0.7, 2.0, 0.0, 0.5, 0.845, 7.0)      # shorter than |r_A - r_B|
+    with pytest.raises(ParameterError, match=r"linkage.stroke = 2.5"):
+        PinLinkage(0.9, -0.7, 2.0, 0.0, 1.2, 2.5, 7.0)        # longer than r_A + r_B
+    with pytest.raises(ParameterError, match="linkage.L_a"):
+        ConstantArmLinkage(L_a=8.0, cos_gamma=0.9, beam_length=7.0)
+    with pytest.raises(ParameterError, match="base pivot"):
+        PinLinkage(0.0, 0.0, 2.0, 0.0, 1.2, 0.845, 7.0)
+    with pytest.raises(ParameterError, match="beam_length"):
+        FlexibleBeamLoad(FlexibleBeamParameters(BEAM, n_modes=1),
+                         PinLinkage(0.9, -0.7, 2.0, 0.0, 1.2, 0.845, 6.0))
+    with pytest.raises(ParameterError, match="F_cyl"):
+        _beam(n_modes=1).step(1e-3, float("nan"))
+
+
+def test_telehandler_boom_from_machine_file():
+    b = FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"))
+    f = b.modal.omega / (2 * math.pi)
+    assert 2.0 < f[0] < 8.0 and b.n == 2           # "a few Hz" boom bounce
+    lo, hi = b.linkage.theta_range
+    assert math.degrees(hi - lo) > 30.0
+    # the holding force near horizontal is a plausible boom-cylinder load (p_a < 25 MPa)
+    m = load_machine("telehandler_boom")
+    F_hold = b.params.gravity * b.modal.S1 * math.cos(0.0) / b.linkage.moment_arm(0.0)
+    assert F_hold / m.cylinder.A_a < 25e6
