@@ -36,7 +36,9 @@ idx   name        meaning
 ====  ==========  ==========================================================
 0     x           piston position [m]
 1     v           piston velocity [m/s]
-2-5   p_a..p_r    p_a, p_b, p_s, p_r [Pa]
+2-5   w_a..w_r    pressure states of a, b, s, r [Pa]: equal to the pressure
+                  above the cavitation band; p = P(w) > p_vapour, below the
+                  floor w holds the void volume (models.hydraulics.chamber)
 6-9   K_*         valve conductance states sa, sb, at, bt [m^3/(s sqrt Pa)]
 10-13 Kd_*        their rates
 14    E_pump      int p_s Q_pump dt [J]
@@ -215,7 +217,13 @@ class FourValveActuator:
         m = self.m
         cyl, fl, pump, ret = m.cylinder, m.fluid, m.pump, m.return_line
         ff, fr, p_set, F_ext, _x_in, v_in = ctx
-        x, v, pa, pb, ps, pr = z[0], z[1], z[2], z[3], z[4], z[5]
+        x, v = z[0], z[1]
+        pv = fl.p_vapour
+        pa_, pb_, ps_, pr_ = z[2], z[3], z[4], z[5]  # node states w (below the floor: void)
+        pa, ga = ch.pressure_from_state(fl, pa_)
+        pb, gb = ch.pressure_from_state(fl, pb_)
+        ps, _ = ch.pressure_from_state(fl, ps_)
+        pr, _ = ch.pressure_from_state(fl, pr_)
         if not self.mechanics:
             v = v_in
         valves = m.valves.as_tuple()
@@ -237,16 +245,10 @@ class FourValveActuator:
             Q[j] = orifice_flow_scalar(Kc, dps[j], vp.p_laminar)
         Qsa, Qsb, Qat, Qbt = Q
         Va, Vb, dVa, dVb = ch.chamber_volumes(cyl, x, v)
-        # node capacitances with the cavitation factor
-        sa_ = ch.cavitation_factor(fl, pa)
-        sb_ = ch.cavitation_factor(fl, pb)
-        ss_ = ch.cavitation_factor(fl, ps)
-        sr_ = ch.cavitation_factor(fl, pr)
-        Ba = ch.bulk_modulus(fl, pa) * sa_
-        Bb = ch.bulk_modulus(fl, pb) * sb_
-        Bs0 = ch.bulk_modulus(fl, ps)
-        Bs = Bs0 * ss_
-        Br = ch.bulk_modulus(fl, pr) * sr_
+        Ba = ch.bulk_modulus(fl, pa)
+        Bb = ch.bulk_modulus(fl, pb)
+        Bs0 = Bs = ch.bulk_modulus(fl, ps)
+        Br = ch.bulk_modulus(fl, pr)
         Qout = Qsa + Qsb
         Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, valves[0].p_laminar)
         Qpump = pump_flow(pump, p_set, ps, Qout, pump.V_supply / Bs0)
@@ -281,7 +283,7 @@ class FourValveActuator:
             Fhyd * v, Ff * v, -Fst * v, Pload,
             pa * na, pb * nb, ps * ns, pr * nr,
             Qsa - Qat, Qsb - Qbt,
-            1.0 - sa_, 1.0 - sb_,
+            1.0 - ga, 1.0 - gb,
         ]
         if not full:
             return f, g
@@ -291,7 +293,10 @@ class FourValveActuator:
             "Q_pump": Qpump, "Q_s": Qout, "Q_r": Qchk - Qmk, "Q_check": Qchk, "Q_makeup": Qmk,
             "Q_relief": Qrel, "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
             "P_pump": ps * Qpump, "V_a": Va, "V_b": Vb, "p_set": p_set,
-            "B_a": Ba, "B_b": Bb,
+            "B_a": Ba, "B_b": Bb, "p_a": pa, "p_b": pb, "p_s": ps, "p_r": pr,
+            "V_void_a": Va * (pv - pa_) / Ba if pa_ < pv else 0.0,
+            "V_void_b": Vb * (pv - pb_) / Bb if pb_ < pv else 0.0,
+            "cavitation": bool(pa_ < pv or pb_ < pv),
         }
         return f, g, out
 
@@ -315,11 +320,7 @@ class FourValveActuator:
 
     # ------------------------------------------------------------------- step
     def _project(self, y: np.ndarray) -> np.ndarray:
-        """Cavitation floor clamp and valve anti-windup on y[:14] (in place, returns y)."""
-        pv = self.m.fluid.p_vapour
-        for k in (2, 3, 4, 5):
-            if y[k] < pv:
-                y[k] = pv
+        """Valve anti-windup on y[:14] (in place, returns y)."""
         for j, vp in enumerate(self.m.valves.as_tuple()):
             if y[6 + j] < 0.0:
                 y[6 + j] = 0.0
@@ -376,10 +377,8 @@ class FourValveActuator:
         if not self.mechanics:
             z[1] = self._ctx[5]
         _, _, out = self._rhs(z, self._ctx, full=True)
-        fl = self.m.fluid
         res = {
             "t": float(y[-1]), "x": z[0], "v": z[1],
-            "p_a": z[2], "p_b": z[3], "p_s": z[4], "p_r": z[5],
         }
         res.update(out)
         res["E_pump"] = float(y[IDX["E_pump"]])
@@ -388,7 +387,6 @@ class FourValveActuator:
         res["E_throttle"] = float(sum(y[IDX[f"E_thr_{n}"]] for n in VALVE_NAMES))
         res["t_cav_a"] = float(y[IDX["t_cav_a"]])
         res["t_cav_b"] = float(y[IDX["t_cav_b"]])
-        res["cavitation"] = bool(ch.cavitation_factor(fl, z[2]) < 0.5 or ch.cavitation_factor(fl, z[3]) < 0.5)
         return res
 
     def with_machine(self, **changes) -> Machine:

@@ -11,7 +11,7 @@ rounding (so a piston driven past an end stop never gives V <= 0).
 
 Compressibility (eq. 5.16-5.17): for every hydraulic node of volume V,
 
-    dp/dt = B_eff(p) s_cav(p) / V * (Q_in - Q_out - dV/dt).
+    dp/dt = B_eff(p) / V * (Q_in - Q_out - dV/dt)   (in terms of the state w below).
 
 ``B_eff``: without air it is ``Fluid.bulk_modulus`` (thesis assumption 5: a
 constant effective bulk modulus).  With entrained air (``air_fraction`` a0 > 0
@@ -23,15 +23,22 @@ used (e.g. Merritt, Hydraulic Control Systems, 1967; surveyed as the
 
     1/B_eff = 1/(1+r) * 1/B_oil + r/(1+r) * 1/(n P).
 
-Cavitation floor: ``s_cav(p)`` is 1 above ``p_vapour + CAV_BAND`` and falls as
-z (2 - z), z = (p - p_vapour)/CAV_BAND, to 0 at the vapour pressure.  The
-effective capacitance V/(B s_cav) grows without bound there (the vapour
-volume absorbs the missing flow), so the pressure approaches p_vapour
-exponentially and never crosses it; the stepper additionally clamps p at the
-floor after each step.  The time spent at the floor is integrated as
-``int (1 - s_cav(p)) dt`` (1 at the floor, 0 above the band).
-CAV_BAND = 0.02 MPa is assumed (air-release band of mineral oil is of this
-order; small enough not to affect normal operation).
+Cavitation floor.  A pressure state whose compliance grows near the floor
+(p' = B s(p)/V n with s -> 0) has a *positive* Jacobian eigenvalue while the
+void collapses, which an implicit method at 1 ms cannot follow (it stays stuck
+at the floor).  The node state is therefore a pseudo-pressure w (B times the
+volumetric strain) with dw/dt = B_eff(p)/V * n, and the physical pressure is
+
+    p = P(w) = p_vapour + b ln(1 + exp((w - p_vapour)/b)),   b = CAV_BAND,
+
+so p > p_vapour always, p = w to within b exp(-(w - p_vapour)/b) (below 1 Pa
+0.2 MPa above the floor), and for w < p_vapour the state holds the void
+volume, V_void ~ V (p_vapour - w)/B, which must be refilled before the
+pressure rises (mass is conserved).  The Jacobian d(w')/dw = B/V n'(p) P'(w)
+is never positive for constant B.  The time at the floor is integrated as
+``int (1 - P'(w)) dt`` (P' = logistic((w - p_vapour)/b): 1/2 at w = p_vapour,
+-> 1 in the void).  CAV_BAND = 0.02 MPa is assumed (air-release band of
+mineral oil is of this order).
 
 Friction (eq. 5.20, F_f = a1 (p_a - p_b) + a2 p_b + C v, Bonchis et al.):
 as printed the seal terms do not change sign with the velocity, so they would
@@ -59,7 +66,8 @@ __all__ = [
     "CAV_BAND",
     "chamber_volumes",
     "bulk_modulus",
-    "cavitation_factor",
+    "pressure_from_state",
+    "cavitation_indicator",
     "friction_force",
     "end_stop_force",
 ]
@@ -95,14 +103,20 @@ def bulk_modulus(fluid: Fluid, p: float) -> float:
     return (1.0 + r) / (1.0 / fluid.bulk_modulus + r / (fluid.polytropic_n * P))
 
 
-def cavitation_factor(fluid: Fluid, p: float) -> float:
-    """s_cav(p) in [0, 1]: 0 at/below p_vapour, 1 above p_vapour + CAV_BAND (C1 at the top)."""
-    z = (p - fluid.p_vapour) / CAV_BAND
-    if z >= 1.0:
-        return 1.0
-    if z <= 0.0:
-        return 0.0
-    return z * (2.0 - z)
+def pressure_from_state(fluid: Fluid, w: float) -> tuple[float, float]:
+    """(p, dp/dw): physical pressure [Pa] from the node state w (see module docstring)."""
+    x = (w - fluid.p_vapour) / CAV_BAND
+    if x > 35.0:
+        return w, 1.0
+    if x < -35.0:
+        return fluid.p_vapour + CAV_BAND * math.exp(x), math.exp(x)
+    e = math.exp(x)
+    return fluid.p_vapour + CAV_BAND * math.log1p(e), e / (1.0 + e)
+
+
+def cavitation_indicator(fluid: Fluid, w: float) -> float:
+    """1 - dP/dw in [0, 1]: about 1 in the void (at the floor), 0 well above it."""
+    return 1.0 - pressure_from_state(fluid, w)[1]
 
 
 def _sabs(x: float) -> float:

@@ -128,6 +128,7 @@ class TRBDF2:
         h = min(self.h, T)
         while t < T * (1.0 - 1e-12):
             last = h >= T - t
+            h_prop = h
             if last:
                 h = T - t
             scale = self.atol + self.rtol * np.abs(z)
@@ -161,16 +162,20 @@ class TRBDF2:
                 en = 1e10
             if en <= 1.0:
                 q = q + h * (_W * (g1 + g2) + _D * g3)
-                z = Y3 if post is None else post(Y3)
+                z = Y3
+                f1, g1 = f3, g3
+                if post is not None:
+                    zp = post(Y3.copy())
+                    if not np.array_equal(zp, Y3):
+                        z = zp
+                        f1, g1 = self._f(z)
                 t += h
                 self.n_steps += 1
-                f1, g1 = (f3, g3) if post is None else self._f(z)
                 fresh = False
                 fac = min(4.0, max(0.3, 0.9 * (en + 1e-10) ** (-1.0 / 3.0)))
-                if not last:
-                    self.h = h
                 h = h * fac
-                self.h = max(self.h, h) if last else h
+                # a step cut short to land on T does not shrink the next proposal
+                self.h = max(h_prop, h) if last else h
             else:
                 self.n_rejected += 1
                 h *= max(0.2, 0.9 * en ** (-1.0 / 3.0))

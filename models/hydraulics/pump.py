@@ -8,7 +8,7 @@ as a first-order lag of time constant ``tau``, as long as the flow is within
 ``[0, q_max]``:
 
     Q_dem  = Q_out + (p_set - p_s) C_s / tau,      C_s = V_supply / B_eff(p_s),
-    Q_pump = q_max * ramp(Q_dem / q_max)   (C1-rounded clip to [0, q_max]),
+    Q_pump = q_max * clip01(Q_dem / q_max)  (C1-rounded within 2 % of the limits, exactly 0 at Q_dem <= 0),
     dp_s/dt = B_eff(p_s) / V_supply * (Q_pump - Q_out - Q_relief).
 
 Unsaturated this gives exactly dp_s/dt = (p_set - p_s)/tau; when the valves
@@ -20,14 +20,14 @@ conductance ``RELIEF_K_FACTOR * K_check``, assumed) limits p_s.
 """
 from __future__ import annotations
 
-from models.hydraulics.orifice import orifice_flow_scalar, smooth_clip01
+from models.hydraulics.orifice import orifice_flow_scalar, smooth_clip01, soft_clip01_exact
 from models.machines import Pump
 
 __all__ = ["RELIEF_DP_FULL", "RELIEF_K_FACTOR", "PUMP_CLIP_W", "pressure_setpoint", "pump_flow", "relief_flow"]
 
 RELIEF_DP_FULL = 1.0e6  #: [Pa] assumed: relief fully open 1 MPa above p_max
 RELIEF_K_FACTOR = 1.0  #: assumed: relief conductance = K_check of the return line
-PUMP_CLIP_W = 0.02  #: rounding half-width of the flow clip, as a fraction of q_max
+PUMP_CLIP_W = 0.01  #: flow clip is exact between 2 % and 98 % of q_max, C1-rounded outside
 _RAMP_W = 0.1
 
 
@@ -39,7 +39,7 @@ def pressure_setpoint(pump: Pump, p_s_cmd: float) -> float:
 def pump_flow(pump: Pump, p_set: float, p_s: float, Q_out: float, C_s: float) -> float:
     """Pump delivery [m^3/s] (see module docstring)."""
     q_dem = Q_out + (p_set - p_s) * C_s / pump.tau
-    return pump.q_max * smooth_clip01(q_dem / pump.q_max, PUMP_CLIP_W)
+    return pump.q_max * soft_clip01_exact(q_dem / pump.q_max, PUMP_CLIP_W)
 
 
 def ramp01(z: float, w: float = _RAMP_W) -> float:
