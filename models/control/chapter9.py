@@ -1,0 +1,109 @@
+"""The four controllers of chapter IX (backhoe crowd, extension stroke, 9.3).
+
+1. all PE: :class:`~models.control.discrete.DiscreteController`, fixed PE;
+2. LSRE, then an abrupt switch to PE when the load reaches 13.5 kN:
+   discrete controller with the load policy (hysteresis band ``load_band``);
+3. linear interpolation from LSRE to PE over a load range [F_1, F_2]
+   (:class:`InterpolatingController`);
+4. the PLSRE CVM (:class:`~models.control.cvm.PLSREController`).
+
+Controller 3 ("transition happens gradually over a range of loads with an
+interpolation being done between calculations for both LSRE and PE modes",
+9.1): both mode calculations of section 2.4 are done for the same load and
+speed, and the wanted openings and the supply set points are blended with
+w = clip((F - F_1)/(F_2 - F_1), 0, 1): K = (1 - w) K_LSRE + w K_PE.  A plain
+blend of two openings that each give v_ref does not give v_ref (three valves
+open, the flows do not add linearly); with ``normalise`` (default, an
+addition of this project) the blended set is scaled by v_ref / v_blend, where
+v_blend is the quasi-static speed of the blend at the measured pressures
+(:func:`models.modes.steady.steady_state`): a common scale of all openings
+scales the steady speed exactly (same pressures, all flows times the scale).
+While 0 < w < 1 three valves (K_sa, K_at, K_bt) are open, so the controller
+reports mode 8 (the PLSRE flow path; it also selects the reverse curve for
+K_at); 4 for w = 0, 1 for w = 1.
+
+Chapter 9 gives no numbers for the range: F_1 = 10 kN, F_2 = 17 kN are
+*assumed* (centred on controller 2's 13.5 kN switching load).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from models.control.base import MODE_LSRE, MODE_PE, MODE_PLSRE, Measurement
+from models.control.discrete import DiscreteController, DiscreteParams, mode_speed_limit
+from models.machines import Machine, ParameterError, require_finite
+from models.modes.steady import steady_state
+
+__all__ = ["InterpParams", "InterpolatingController"]
+
+
+@dataclass(frozen=True)
+class InterpParams(DiscreteParams):
+    """Controller 3: F_1, F_2 the interpolation range [N]; normalise the blend."""
+
+    F_1: float = 10.0e3
+    F_2: float = 17.0e3
+    normalise: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_finite("F_1", self.F_1)
+        require_finite("F_2", self.F_2)
+        if not self.F_2 > self.F_1:
+            raise ParameterError(f"F_2 must be > F_1, got F_1={self.F_1!r}, F_2={self.F_2!r}")
+
+
+class InterpolatingController(DiscreteController):
+    """Chapter 9 controller 3 (module docstring)."""
+
+    params_class = InterpParams
+
+    def __init__(self, machine: Machine, params: InterpParams | None = None, log=None) -> None:
+        p = params if params is not None else InterpParams()
+        super().__init__(machine, p, log)
+
+    def weight(self, F: float) -> float:
+        p = self.params
+        return min(max((F - p.F_1) / (p.F_2 - p.F_1), 0.0), 1.0)
+
+    def _select(self, meas: Measurement, v_target: float) -> None:
+        self._F = self.load_estimate(meas)
+        if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
+            w = self.weight(self._F)
+            self._mode = MODE_LSRE if w <= 0.0 else (MODE_PE if w >= 1.0 else MODE_PLSRE)
+        else:
+            self._mode = self.params.mode_retract
+
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        if self._mode not in (MODE_LSRE, MODE_PE, MODE_PLSRE):
+            return super()._capability(meas)
+        w = self.weight(self._F)
+        v_pe = mode_speed_limit(self.machine, MODE_PE, self._F, meas.p_r, self._keq_sp[MODE_PE])
+        v_ls = mode_speed_limit(self.machine, MODE_LSRE, self._F, meas.p_r, self._keq_sp[MODE_LSRE])
+        if w <= 0.0:
+            return (0.0, v_ls)
+        if w >= 1.0:
+            return (0.0, v_pe)
+        return (0.0, max(v_pe, v_ls) if self.params.normalise else min(v_pe, v_ls) if v_ls > 0 else v_pe)
+
+    def _compute(self, meas: Measurement, v_ref: float, dt: float):
+        mode = self._mode
+        if mode not in (MODE_LSRE, MODE_PE, MODE_PLSRE):
+            return super()._compute(meas, v_ref, dt)
+        F = self._F
+        w = self.weight(F)
+        if w <= 0.0 or w >= 1.0:
+            K4, _ = self.openings(mode, v_ref, F, meas)
+            return K4, self.setpoint(mode, v_ref, F, meas), mode
+        KL, _ = self.openings(MODE_LSRE, v_ref, F, meas)
+        KP, _ = self.openings(MODE_PE, v_ref, F, meas)
+        K4 = [(1.0 - w) * a + w * b for a, b in zip(KL, KP)]
+        ps = (1.0 - w) * self.setpoint(MODE_LSRE, v_ref, F, meas) + w * self.setpoint(MODE_PE, v_ref, F, meas)
+        if self.params.normalise and v_ref > 0.0 and K4[0] + K4[2] > 0.0 and K4[1] + K4[3] > 0.0:
+            st = steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=max(meas.p_s, meas.p_r),
+                              p_r=meas.p_r)
+            if st.v > 0.0:
+                s = v_ref / st.v
+                s = min(s, min(km / k for km, k in zip(self.K_max, K4) if k > 0.0))
+                K4 = [s * k for k in K4]
+        return K4, ps, MODE_PLSRE

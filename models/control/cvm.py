@@ -1,0 +1,343 @@
+"""Continuously variable mode (CVM) controllers: PLSRE, PHSRE, PLSRR (chapter VIII).
+
+Three valves are modulated; one *split* w in [0, 1] moves the controller
+continuously between the regenerative special case (w = 0: LSRE, HSRE, LSRR)
+and the powered one (w = 1: PE, PE, PR).  w changes continuously with the
+operating point, so the valve that closes and the valve that opens overlap and
+the flow path is never interrupted (8.1, 8.8: the reason CVMs exist).
+
+PLSRE - the valve control of section 8.6 (:func:`models.modes.plsre_valve_control`)
+------------------------------------------------------------------------------------
+* K_bt for minimum outlet throttling: fully open (``margin`` K_bt,max), reduced
+  only as far as needed to keep the head chamber above p_cav with an
+  overrunning load (p_b,Des >= R p_cav - F/A_b, i.e. the anti-cavitation idea
+  of chapter 3 applied to the outlet valve);
+* desired pressures P_b,Des, P_a,Des from eq. 8.26-8.27;
+* split: regeneration through K_at needs p_r > p_a.  With the margin
+  d = p_r - P_a,Des: w = 0 for d >= d_hi, w = 1 for d <= d_lo, linear in
+  between (d_lo = P_min, d_hi = 3 P_min, *assumed*: the regeneration valve is
+  used only while it sees at least the 0.4 MPa it needs for dp-independent
+  conductance, 5.3.3, and faded out over 2 P_min so that w is continuous);
+  w is also raised as far as needed when K_at alone could not pass the
+  regenerated flow (K_at <= margin K_at,max);
+* gamma = K_sa/K_at then follows from w: the head inflow splits as
+  q_sa = w A_a v, q_at = (1 - w) A_a v, so gamma = [w / sg(p_s - p_a)] /
+  [(1 - w) / sg(p_r - p_a)] at the measured p_s; K_CVM (8.31) and K_at (8.34)
+  from the thesis algebra, K_sa = gamma K_at;
+* supply set point: standby when w = 0 (pure LSRE); otherwise the larger of
+  eq. 8.39 (:func:`models.modes.cvm_supply_setpoint`, at the desired pressures)
+  and p_a,Des + max(P_min, (q_sa / (margin K_sa,max))^2) so that K_sa can pass
+  its share of the flow.
+
+PHSRE and PLSRR (no valve control printed in the thesis)
+--------------------------------------------------------
+By analogy with cvm_openings (eq. 8.20): the two parallel valves split by w
+(PHSRE: K_bt = w K_I', K_sb = (1 - w) K_I'; PLSRR: K_sb = w K_I', K_bt = (1 - w)
+K_I'), the single valve on the alpha_opt line of the reduced PE/PR system,
+K_single = R^(3/4) sqrt(K_sb^2 + K_bt^2) (eq. 8.4/8.8 have the PE/PR form, so
+w = 1 and w = 0 are exactly the distinct modes on their alpha_opt lines).
+With the ratios fixed, the quasi-static pressures do not depend on a common
+scale of the three openings and the velocity is proportional to it; the scale
+is v_ref / v(unit openings), with v from the steady solve
+:func:`models.modes.cvm_velocity` at the measured pressures.  The split w
+follows the load linearly between F_lo and F_hi (PHSRE: powered at high
+load; PLSRR: powered at low load).  Supply set point: the smallest p_s at which
+the openings reach the speed within ``margin`` of full opening (bisection on
+the steady solve), and at least eq. 8.37 / 8.38 at the predicted pressures.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from models import modes
+from models.control.base import (MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, ControllerParams,
+                                 Measurement)
+from models.machines import Machine, ParameterError, require_finite, require_range
+from models.modes.steady import sg, steady_state
+
+__all__ = ["CVMParams", "PLSREController", "PHSREController", "PLSRRController"]
+
+
+@dataclass(frozen=True)
+class CVMParams(ControllerParams):
+    """CVM controller parameters.
+
+    margin: 0.9, *assumed*: openings and the set point keep 10 % of full
+        opening in reserve (as keq_margin of the discrete controller).
+    d_lo, d_hi: PLSRE split band on p_r - P_a,Des [Pa]; None = P_min, 3 P_min.
+    F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = 0.5 and 0.8
+        of the regenerative special case's largest force at p_max
+        (HSRE: p_max (A_a - A_b), eq. 4.65; LSRR: the load that LSRR needs to
+        move at all, (R - 1) A_b p_crack, and twice that), *assumed*.
+    """
+
+    margin: float = 0.9
+    d_lo: float | None = None
+    d_hi: float | None = None
+    F_lo: float | None = None
+    F_hi: float | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_range("margin", self.margin, 0.05, 1.0)
+        for n in ("d_lo", "d_hi", "F_lo", "F_hi"):
+            if getattr(self, n) is not None:
+                require_finite(n, getattr(self, n))
+        if self.d_lo is not None and self.d_hi is not None and not self.d_hi > self.d_lo:
+            raise ParameterError(f"d_hi must be > d_lo, got d_lo={self.d_lo!r}, d_hi={self.d_hi!r}")
+        if self.F_lo is not None and self.F_hi is not None and not self.F_hi > self.F_lo:
+            raise ParameterError(f"F_hi must be > F_lo, got F_lo={self.F_lo!r}, F_hi={self.F_hi!r}")
+
+
+def _bisect_max(feasible, hi: float, n: int = 40) -> float:
+    """Largest x in [0, hi] with feasible(x) (feasible monotone: True below, False above)."""
+    if feasible(hi):
+        return hi
+    lo = 0.0
+    for _ in range(n):
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+class _CVMBase(Controller):
+    params_class = CVMParams
+    _n_extra = 2
+    cvm_mode = MODE_PLSRE
+    direction = 1
+
+    def _reset_extra(self) -> None:
+        self._F = 0.0
+        self.w = 0.0
+
+    def _extra_state(self):
+        return (self._F, self.w)
+
+    def _set_extra_state(self, s):
+        self._F, self.w = float(s[0]), float(s[1])
+
+    def load_estimate(self, m: Measurement) -> float:
+        """F = p_a A_a - p_b A_b (eq. 3.2)."""
+        return m.p_a * self.A_a - m.p_b * self.A_b
+
+    def _select(self, meas: Measurement, v_target: float) -> None:
+        self._F = self.load_estimate(meas)
+
+    def _v_upper(self) -> float:
+        return 4.0 * self.q_max / (self.A_a - self.A_b)
+
+
+# ----------------------------------------------------------------------- PLSRE
+class PLSREController(_CVMBase):
+    """PLSRE CVM with the section 8.6 valve control (module docstring)."""
+
+    cvm_mode = MODE_PLSRE
+
+    def __init__(self, machine: Machine, params: CVMParams | None = None, log=None) -> None:
+        super().__init__(machine, params, log)
+        p = self.params
+        self.d_lo = self.P_min if p.d_lo is None else p.d_lo
+        self.d_hi = 3.0 * self.P_min if p.d_hi is None else p.d_hi
+        if not self.d_hi > self.d_lo:
+            raise ParameterError(f"d_hi must be > d_lo, got d_lo={self.d_lo!r}, d_hi={self.d_hi!r}")
+        vs = machine.valves
+        self.Kmax_sa, self.Kmax_at, self.Kmax_bt = (p.margin * vs.sa.K_max, p.margin * vs.at.K_max,
+                                                    p.margin * vs.bt.K_max)
+        self.p_cav = machine.control.p_cav
+
+    def plan(self, v: float, F: float, p_s: float, p_r: float):
+        """Openings (K_sa, K_at, K_bt), set point, split w and predicted (p_a, p_b) for
+        speed v > 0 at supply p_s; None when infeasible at this p_s."""
+        A_a, A_b, R = self.A_a, self.A_b, self.R
+        K_bt = self.Kmax_bt
+        p_b_min = R * self.p_cav - F / A_b
+        if p_b_min > p_r:
+            K_bt = min(K_bt, A_b * v / math.sqrt(p_b_min - p_r))
+        p_b = p_r + (A_b * v / K_bt) ** 2
+        p_a = (F / A_b + p_b) / R
+        d = p_r - p_a
+        w = min(max((self.d_hi - d) / (self.d_hi - self.d_lo), 0.0), 1.0)
+        q_a = A_a * v
+        if d > 0.0:  # regeneration valve capacity
+            w = max(w, 1.0 - self.Kmax_at * math.sqrt(d) / q_a)
+        else:
+            w = 1.0
+        if w > 0.0 and not p_s > p_a:
+            return None
+        if w <= 0.0:
+            gamma = 0.0
+        elif w >= 1.0:
+            gamma = 1.0e9  # the PE limit of eq. 8.34 (K_at -> 0)
+        else:
+            gamma = (w / sg(p_s - p_a)) / ((1.0 - w) / sg(p_r - p_a))
+        try:
+            o = modes.plsre_valve_control(v, gamma, K_bt, F=F, A_a=A_a, A_b=A_b,
+                                          p_s=max(p_s, p_r), p_r=p_r)
+        except ParameterError:
+            return None
+        K_sa, K_at = o.K_sa, (0.0 if w >= 1.0 else o.K_at)
+        if K_sa > self.machine.valves.sa.K_max or K_at > self.machine.valves.at.K_max:
+            return None
+        if w <= 0.0:
+            ps_cmd = self.p_standby
+        else:
+            q_sa = w * q_a
+            ps_cmd = max(modes.cvm_supply_setpoint(MODE_PLSRE, p_a=p_a, p_b=p_b, p_r=p_r, R=R,
+                                                   P_min=self.P_min),
+                         p_a + max(self.P_min, (q_sa / self.Kmax_sa) ** 2))
+        return (K_sa, K_at, K_bt), ps_cmd, w, p_a, p_b
+
+    def _feasible(self, v: float, meas: Measurement) -> bool:
+        if v <= 0.0:
+            return True
+        pl = self.plan(v, self._F, self.p_max, meas.p_r)
+        if pl is None:
+            return False
+        return pl[1] <= self.p_max and pl[2] * self.A_a * v <= self.q_max
+
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        return (0.0, _bisect_max(lambda v: self._feasible(v, meas), self._v_upper()))
+
+    def _compute(self, meas: Measurement, v_ref: float, dt: float):
+        if v_ref <= 0.0:
+            self.w = 0.0
+            return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE
+        F = self._F
+        pl = self.plan(v_ref, F, meas.p_s, meas.p_r)
+        if pl is None:
+            # supply not (yet) high enough for this command: hold the load (valves
+            # closed) and ask for the pressure the plan needs at p_max
+            pl_max = self.plan(v_ref, F, self.p_max, meas.p_r)
+            ps = pl_max[1] if pl_max is not None else self.p_max
+            return (0.0, 0.0, 0.0, 0.0), ps, MODE_PLSRE
+        (K_sa, K_at, K_bt), ps_cmd, w, _, _ = pl
+        self.w = w
+        return (K_sa, 0.0, K_at, K_bt), ps_cmd, MODE_PLSRE
+
+
+# -------------------------------------------------------------- PHSRE / PLSRR
+class _ScaledCVM(_CVMBase):
+    """PHSRE/PLSRR: ratio schedule + exact common scale (module docstring)."""
+
+    def __init__(self, machine: Machine, params: CVMParams | None = None, log=None) -> None:
+        super().__init__(machine, params, log)
+        p = self.params
+        lo, hi = self._default_band()
+        self.F_lo = lo if p.F_lo is None else p.F_lo
+        self.F_hi = hi if p.F_hi is None else p.F_hi
+        if not self.F_hi > self.F_lo:
+            raise ParameterError(f"F_hi must be > F_lo, got F_lo={self.F_lo!r}, F_hi={self.F_hi!r}")
+        self.a_opt = modes.alpha_opt(self.R)
+        self._Kmax = tuple(p.margin * k for k in self.K_max)
+
+    def split(self, F: float) -> float:
+        raise NotImplementedError
+
+    def unit_openings(self, w: float) -> tuple[float, float, float, float]:
+        raise NotImplementedError
+
+    def _scale_max(self, K4u) -> float:
+        return min(km / k for km, k in zip(self._Kmax, K4u) if k > 0.0)
+
+    def _steady(self, K4, F, p_s, p_r):
+        try:
+            return steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=p_s, p_r=p_r)
+        except ParameterError:
+            return None
+
+    def _v_at(self, K4u, F, p_s, p_r) -> tuple[float, float]:
+        """(speed in the mode's direction at full scale, pump flow per unit speed)."""
+        s = self._scale_max(K4u)
+        st = self._steady(tuple(s * k for k in K4u), F, p_s, p_r)
+        if st is None:
+            return 0.0, math.inf
+        v = self.direction * st.v
+        return (v, st.Q_s / v) if v > 0.0 else (0.0, math.inf)
+
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        w = self.split(self._F)
+        K4u = self.unit_openings(w)
+        ps = max(self.p_max, meas.p_r)
+        v, qs_per_v = self._v_at(K4u, self._F, ps, meas.p_r)
+        if qs_per_v > 0.0 and math.isfinite(qs_per_v):
+            v = min(v, self.q_max / qs_per_v)
+        return (0.0, v) if self.direction > 0 else (-v, 0.0)
+
+    def setpoint(self, K4u, v: float, F: float, p_r: float) -> float:
+        def ok(ps):
+            return self._v_at(K4u, F, ps, p_r)[0] >= v
+        lo, hi = max(self.p_standby, p_r), self.p_max
+        if not ok(hi):
+            ps = hi
+        elif ok(lo):
+            ps = lo
+        else:
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if ok(mid):
+                    hi = mid
+                else:
+                    lo = mid
+            ps = hi
+        st = self._steady(tuple(self._scale_max(K4u) * k for k in K4u), F, ps, p_r)
+        if st is not None:
+            ps = max(ps, modes.cvm_supply_setpoint(self.cvm_mode, p_a=st.p_a, p_b=st.p_b, p_r=p_r,
+                                                   R=self.R, P_min=self.P_min))
+        return ps
+
+    def _compute(self, meas: Measurement, v_ref: float, dt: float):
+        F = self._F
+        speed = abs(v_ref)
+        if speed == 0.0:
+            return (0.0, 0.0, 0.0, 0.0), self.p_standby, self.cvm_mode
+        w = self.split(F)
+        self.w = w
+        K4u = self.unit_openings(w)
+        ps_cmd = self.setpoint(K4u, speed, F, meas.p_r)
+        st = self._steady(K4u, F, max(meas.p_s, meas.p_r), meas.p_r)
+        v_unit = self.direction * st.v if st is not None else 0.0
+        if not v_unit > 0.0:
+            return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode
+        s = min(speed / v_unit, self._scale_max(K4u))
+        return tuple(s * k for k in K4u), ps_cmd, self.cvm_mode
+
+
+class PHSREController(_ScaledCVM):
+    """PHSRE CVM: K_sa + (K_sb, K_bt); w = 0 HSRE, w = 1 PE."""
+
+    cvm_mode = MODE_PHSRE
+    direction = 1
+
+    def _default_band(self):
+        f = self.machine.pump.p_max * (self.machine.cylinder.A_a - self.machine.cylinder.A_b)
+        return 0.5 * f, 0.8 * f
+
+    def split(self, F: float) -> float:
+        return min(max((F - self.F_lo) / (self.F_hi - self.F_lo), 0.0), 1.0)
+
+    def unit_openings(self, w: float):
+        K_sb, K_bt = 1.0 - w, w
+        return (self.a_opt * math.hypot(K_sb, K_bt), K_sb, 0.0, K_bt)
+
+
+class PLSRRController(_ScaledCVM):
+    """PLSRR CVM: K_at + (K_sb, K_bt); w = 0 LSRR, w = 1 PR (retraction, v < 0)."""
+
+    cvm_mode = MODE_PLSRR
+    direction = -1
+
+    def _default_band(self):
+        cyl = self.machine.cylinder
+        f = (cyl.R - 1.0) * cyl.A_b * self.machine.return_line.p_crack
+        return f, 2.0 * f
+
+    def split(self, F: float) -> float:
+        return min(max((self.F_hi - F) / (self.F_hi - self.F_lo), 0.0), 1.0)
+
+    def unit_openings(self, w: float):
+        K_sb, K_bt = w, 1.0 - w
+        return (0.0, K_sb, self.a_opt * math.hypot(K_sb, K_bt), K_bt)
