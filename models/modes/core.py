@@ -102,7 +102,7 @@ _SWITCHING = {
 _VALVES = {
     Mode.OFF: (),
     Mode.PE: ("sa", "bt"),
-    Mode.PR: ("sb", "at"),
+    Mode.PR: ("at", "sb"),
     Mode.HSRE: ("sa", "sb"),
     Mode.LSRE: ("at", "bt"),
     Mode.LSRR: ("at", "bt"),
@@ -137,7 +137,7 @@ def switching(mode) -> tuple[int, int, int]:
 
 
 def open_valves(mode) -> tuple[str, ...]:
-    """Valves opened by ``mode``."""
+    """Valves opened by ``mode``; for a discrete mode (K_a valve, K_b valve), head side first."""
     return _VALVES[_mode(mode)]
 
 
