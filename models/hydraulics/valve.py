@@ -31,7 +31,7 @@ bt   rod chamber b                  p_b > p_r
 
 So reverse flow occurs in K_sb during HSRE (b -> supply) and in K_at during
 LSRE (return -> a).  Inside the ODE the target switches between the forward
-and reverse curves with a smooth blend ``0.5 (1 + tanh(dp / p_laminar))`` so
+and reverse curves with a smooth blend ``0.5 (1 + tanh(dp / (0.2 p_laminar)))`` so
 that a direction change is not an event.
 """
 from __future__ import annotations
@@ -113,9 +113,12 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
     return float(np.interp(max(frac, 0.0), fr, cur))
 
 
+DIRECTION_WIDTH = 0.2  #: assumed: forward/reverse blend width as a fraction of p_laminar
+
+
 def direction_weight(dp: float, p_laminar: float) -> float:
-    """Weight of the forward curve, 0.5 (1 + tanh(dp / p_laminar)), in [0, 1]."""
-    return 0.5 * (1.0 + math.tanh(dp / p_laminar))
+    """Weight of the forward curve, 0.5 (1 + tanh(dp / (0.2 p_laminar))), in [0, 1]."""
+    return 0.5 * (1.0 + math.tanh(dp / (DIRECTION_WIDTH * p_laminar)))
 
 
 def valve_rates(K: float, Kd: float, target: float, omega_n: float, zeta: float) -> tuple[float, float]:
