@@ -66,10 +66,12 @@ class CVMParams(ControllerParams):
     margin: 0.9, *assumed*: openings and the set point keep 10 % of full
         opening in reserve (as keq_margin of the discrete controller).
     d_lo, d_hi: PLSRE split band on p_r - P_a,Des [Pa]; None = P_min, 3 P_min.
-    F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = 0.5 and 0.8
-        of the regenerative special case's largest force at p_max
-        (HSRE: p_max (A_a - A_b), eq. 4.65; LSRR: the load that LSRR needs to
-        move at all, (R - 1) A_b p_crack, and twice that), *assumed*.
+    F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = *assumed*:
+        PHSRE 0.2 and 0.5 of HSRE's largest force p_max (A_a - A_b) (eq. 4.65),
+        where the regeneration valve still sees P_min; PLSRR: the load LSRR
+        needs to move at all, (R - 1) A_b p_crack, and twice that.  Where the
+        regenerating valve could not keep P_min in its direction the split is
+        raised to the powered special case (w = 1).
     """
 
     margin: float = 0.9
@@ -113,6 +115,7 @@ class _CVMBase(Controller):
     def _reset_extra(self) -> None:
         self._F = 0.0
         self.w = 0.0
+        self._v_target = 0.0  # per-sample scratch (set in _select before use)
 
     def _extra_state(self):
         return (self._F, self.w)
@@ -126,6 +129,7 @@ class _CVMBase(Controller):
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         self._F = self.load_estimate(meas)
+        self._v_target = v_target
 
     def _v_upper(self) -> float:
         return 4.0 * self.q_max / (self.A_a - self.A_b)
@@ -234,7 +238,7 @@ class _ScaledCVM(_CVMBase):
         self.a_opt = modes.alpha_opt(self.R)
         self._Kmax = tuple(p.margin * k for k in self.K_max)
 
-    def split(self, F: float) -> float:
+    def split(self, F: float, meas=None) -> float:
         raise NotImplementedError
 
     def unit_openings(self, w: float) -> tuple[float, float, float, float]:
@@ -259,17 +263,31 @@ class _ScaledCVM(_CVMBase):
         return (v, st.Q_s / v) if v > 0.0 else (0.0, math.inf)
 
     def _capability(self, meas: Measurement) -> tuple[float, float]:
-        w = self.split(self._F)
+        w = self.split(self._F, meas)
         K4u = self.unit_openings(w)
         ps = max(self.p_max, meas.p_r)
-        v, qs_per_v = self._v_at(K4u, self._F, ps, meas.p_r)
+        v, _ = self._v_at(K4u, self._F, ps, meas.p_r)
+        # pump flow per unit speed at the pressure the set point would ask for
+        ps_sp = self.setpoint(K4u, min(v, abs(self._v_target)), self._F, meas.p_r)
+        _, qs_per_v = self._v_at(K4u, self._F, ps_sp, meas.p_r)
         if qs_per_v > 0.0 and math.isfinite(qs_per_v):
             v = min(v, self.q_max / qs_per_v)
         return (0.0, v) if self.direction > 0 else (-v, 0.0)
 
+    def _regen_ok(self, st, p_s: float, p_r: float, K4u) -> bool:
+        """The regeneration valve sees at least P_min in its (reverse) direction."""
+        return True
+
     def setpoint(self, K4u, v: float, F: float, p_r: float) -> float:
+        """Smallest p_s giving speed v within the opening margin (and the regeneration
+        valve's P_min while it is open), at least eq. 8.37/8.38."""
+        s_max = self._scale_max(K4u)
+
         def ok(ps):
-            return self._v_at(K4u, F, ps, p_r)[0] >= v
+            if self._v_at(K4u, F, ps, p_r)[0] < v:
+                return False
+            st = self._steady(tuple(s_max * k for k in K4u), F, ps, p_r)
+            return st is not None and self._regen_ok(st, ps, p_r, K4u)
         lo, hi = max(self.p_standby, p_r), self.p_max
         if not ok(hi):
             ps = hi
@@ -294,7 +312,7 @@ class _ScaledCVM(_CVMBase):
         speed = abs(v_ref)
         if speed == 0.0:
             return (0.0, 0.0, 0.0, 0.0), self.p_standby, self.cvm_mode
-        w = self.split(F)
+        w = self.split(F, meas)
         self.w = w
         K4u = self.unit_openings(w)
         ps_cmd = self.setpoint(K4u, speed, F, meas.p_r)
@@ -314,10 +332,23 @@ class PHSREController(_ScaledCVM):
 
     def _default_band(self):
         f = self.machine.pump.p_max * (self.machine.cylinder.A_a - self.machine.cylinder.A_b)
-        return 0.5 * f, 0.8 * f
+        return 0.2 * f, 0.5 * f
 
-    def split(self, F: float) -> float:
-        return min(max((F - self.F_lo) / (self.F_hi - self.F_lo), 0.0), 1.0)
+    def split(self, F: float, meas=None) -> float:
+        """Load schedule, then raised to 1 (PE) if even p_max cannot keep P_min across
+        the regenerating K_sb (p_b - p_s >= P_min): it would feed b from the supply."""
+        w = min(max((F - self.F_lo) / (self.F_hi - self.F_lo), 0.0), 1.0)
+        if w < 1.0 and meas is not None:
+            K4u = self.unit_openings(w)
+            ps = max(self.p_max, meas.p_r)
+            st = self._steady(tuple(self._scale_max(K4u) * k for k in K4u), F, ps, meas.p_r)
+            if st is None or not self._regen_ok(st, ps, meas.p_r, K4u):
+                w = 1.0
+        return w
+
+    def _regen_ok(self, st, p_s: float, p_r: float, K4u) -> bool:
+        # K_sb regenerates b -> supply only while p_b > p_s: keep P_min across it
+        return K4u[1] == 0.0 or st.p_b - p_s >= self.P_min
 
     def unit_openings(self, w: float):
         K_sb, K_bt = 1.0 - w, w
@@ -335,8 +366,16 @@ class PLSRRController(_ScaledCVM):
         f = (cyl.R - 1.0) * cyl.A_b * self.machine.return_line.p_crack
         return f, 2.0 * f
 
-    def split(self, F: float) -> float:
-        return min(max((self.F_hi - F) / (self.F_hi - self.F_lo), 0.0), 1.0)
+    def split(self, F: float, meas=None) -> float:
+        """Load schedule, then raised to 1 (PR) when the steady solve of the blend at
+        the measured pressures shows p_b above p_r - P_min: K_bt would then drain the
+        rod chamber instead of regenerating into it."""
+        w = min(max((self.F_hi - F) / (self.F_hi - self.F_lo), 0.0), 1.0)
+        if w < 1.0 and meas is not None:
+            st = self._steady(self.unit_openings(w), F, max(meas.p_s, meas.p_r), meas.p_r)
+            if st is None or st.p_b > meas.p_r - self.P_min:
+                w = 1.0
+        return w
 
     def unit_openings(self, w: float):
         K_sb, K_bt = w, 1.0 - w
