@@ -15,9 +15,7 @@ PLSRE - the valve control of section 8.6 (:func:`models.modes.plsre_valve_contro
 * desired pressures P_b,Des, P_a,Des from eq. 8.26-8.27;
 * split: regeneration through K_at needs p_r > p_a.  With the margin
   d = p_r - P_a,Des: w = 0 for d >= d_hi, w = 1 for d <= d_lo, linear in
-  between (d_lo = P_min, d_hi = 3 P_min, *assumed*: the regeneration valve is
-  used only while it sees at least the 0.4 MPa it needs for dp-independent
-  conductance, 5.3.3, and faded out over 2 P_min so that w is continuous);
+  between so that w is continuous (band: see CVMParams);
   w is also raised as far as needed when K_at alone could not pass the
   regenerated flow (K_at <= margin K_at,max);
 * gamma = K_sa/K_at then follows from w: the head inflow splits as
@@ -65,7 +63,11 @@ class CVMParams(ControllerParams):
 
     margin: 0.9, *assumed*: openings and the set point keep 10 % of full
         opening in reserve (as keq_margin of the discrete controller).
-    d_lo, d_hi: PLSRE split band on p_r - P_a,Des [Pa]; None = P_min, 3 P_min.
+    d_lo, d_hi: PLSRE split band on the regeneration margin p_r - P_a,Des [Pa];
+        None = d_hi = min(3 P_min, 0.8 (p_crack - p_cav)), d_lo = d_hi / 4,
+        *assumed*: the margin can never exceed p_r - p_cav (K_bt keeps p_a >=
+        p_cav), which is only 0.5 MPa with the 0.7 MPa return check of the
+        backhoe, so the band must fit below it.
     F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = *assumed*:
         PHSRE 0.2 and 0.5 of HSRE's largest force p_max (A_a - A_b) (eq. 4.65),
         where the regeneration valve still sees P_min; PLSRR: the load LSRR
@@ -144,8 +146,10 @@ class PLSREController(_CVMBase):
     def __init__(self, machine: Machine, params: CVMParams | None = None, log=None) -> None:
         super().__init__(machine, params, log)
         p = self.params
-        self.d_lo = self.P_min if p.d_lo is None else p.d_lo
-        self.d_hi = 3.0 * self.P_min if p.d_hi is None else p.d_hi
+        room = machine.return_line.p_crack - machine.control.p_cav  # largest p_r - p_a
+        d_hi = min(3.0 * self.P_min, 0.8 * room) if room > 0.0 else 3.0 * self.P_min
+        self.d_hi = d_hi if p.d_hi is None else p.d_hi
+        self.d_lo = 0.25 * self.d_hi if p.d_lo is None else p.d_lo
         if not self.d_hi > self.d_lo:
             raise ParameterError(f"d_hi must be > d_lo, got d_lo={self.d_lo!r}, d_hi={self.d_hi!r}")
         vs = machine.valves
