@@ -66,13 +66,13 @@ def settle(ctrl, v_cmd, F, p_r=P_R, x=0.4, n=150):
     return res
 
 
-def check_directions(res):
+def check_directions(res, p_r=P_R):
     """The valve curve the controller chose (forward/reverse) matches the solved flow."""
     p_s, p_a, p_b = res["p_s"], res["p_a"], res["p_b"]
-    dps = (p_s - p_a, p_s - p_b, p_a - P_R, p_b - P_R)
+    dps = (p_s - p_a, p_s - p_b, p_a - p_r, p_b - p_r)
     for k, dp, f in zip(res["K"], dps, FLOW_FORWARD[res["out"].mode]):
-        if k > 0.0:
-            assert (dp >= -1.0) == f, (res["out"].mode, dps)
+        if k > 0.0 and abs(dp) > 0.1 * M.control.P_min:  # a valve near zero drop passes ~no flow
+            assert (dp > 0.0) == f, (res["out"].mode, dps)
 
 
 # kind, parameters, v_cmd [m/s], load F [N] (> 0 resists extension), expected mode
@@ -112,11 +112,24 @@ INSIDE = [
 def test_reaches_commanded_velocity_within_1pct(kind, params, v_cmd, F, mode):
     ctrl = make_controller(kind, M, **params)
     res = settle(ctrl, v_cmd, F)
+    _check(res, kind, v_cmd, mode)
+
+
+@pytest.mark.parametrize("kind,F,mode", [("ch9_2", 10.0e3, 4), ("ch9_3", 12.0e3, 8),
+                                         ("ch9_3", 15.0e3, 8), ("ch9_4", 12.0e3, 8)])
+def test_chapter9_with_high_return_pressure(kind, F, mode):
+    """Return line at 5 MPa (other functions / a return-pressure set point, 2.44-2.46):
+    LSRE can then carry loads up to (R - 1) A_b p_r = 15.6 kN, the range of chapter 9."""
+    res = settle(make_controller(kind, M), 0.139, F, p_r=5e6)
+    _check(res, kind, 0.139, mode, p_r=5e6)
+
+
+def _check(res, kind, v_cmd, mode, p_r=P_R):
     assert res is not None
     assert res["out"].mode == mode
     assert abs(res["v"] - v_cmd) <= 0.01 * abs(v_cmd), (kind, res["v"], v_cmd)
     assert res["Q_s"] <= Q_MAX * 1.01
-    check_directions(res)
+    check_directions(res, p_r)
 
 
 SATURATE = [

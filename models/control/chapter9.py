@@ -11,7 +11,9 @@ Controller 3 ("transition happens gradually over a range of loads with an
 interpolation being done between calculations for both LSRE and PE modes",
 9.1): both mode calculations of section 2.4 are done for the same load and
 speed, and the wanted openings and the supply set points are blended with
-w = clip((F - F_1)/(F_2 - F_1), 0, 1): K = (1 - w) K_LSRE + w K_PE.  A plain
+w = clip((F - F_1)/(F_2 - F_1), 0, 1): K = (1 - w) K_LSRE + w K_PE; the supply
+request is the blend of the two set points but never below PE's (K_sa is open
+in the blend and must not flow back into the supply).  A plain
 blend of two openings that each give v_ref does not give v_ref (three valves
 open, the flows do not add linearly); with ``normalise`` (default, an
 addition of this project) the blended set is scaled by v_ref / v_blend, where
@@ -98,7 +100,9 @@ class InterpolatingController(DiscreteController):
         KL, _ = self.openings(MODE_LSRE, v_ref, F, meas)
         KP, _ = self.openings(MODE_PE, v_ref, F, meas)
         K4 = [(1.0 - w) * a + w * b for a, b in zip(KL, KP)]
-        ps = (1.0 - w) * self.setpoint(MODE_LSRE, v_ref, F, meas) + w * self.setpoint(MODE_PE, v_ref, F, meas)
+        ps_pe = self.setpoint(MODE_PE, v_ref, F, meas)
+        # blended set point, but never below PE's: K_sa is open and must not back-flow
+        ps = max((1.0 - w) * self.setpoint(MODE_LSRE, v_ref, F, meas) + w * ps_pe, ps_pe)
         if self.params.normalise and v_ref > 0.0 and K4[0] + K4[2] > 0.0 and K4[1] + K4[3] > 0.0:
             st = steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=max(meas.p_s, meas.p_r),
                               p_r=meas.p_r)
