@@ -9,7 +9,7 @@ from scipy.optimize import minimize_scalar
 from models.machines import ParameterError, load_machine
 from models.modes import (
     DISCRETE_MODES, Mode, alpha_etpl, alpha_opt, chamber_pressures, k_eq, k_eq_gradient_norm,
-    open_valves, p_eq, p_eq_min, return_setpoint, supply_setpoint, switching, valve_openings,
+    open_valves, p_eq, p_eq_measured, p_eq_min, return_setpoint, supply_setpoint, switching, valve_openings,
     velocity,
 )
 from test_modes_reference import K_UNIT, MPA, raw_solve
@@ -91,6 +91,8 @@ def test_velocity_and_pressures_match_raw_solution(m, R, A_b, K_a, K_b, p_s, p_r
     assert v == pytest.approx(v_ref, rel=1e-6)
     assert v * D > 0
     assert D * A_b * v == pytest.approx(k_eq(m, K_a, K_b, R) * math.sqrt(P_eq), rel=1e-12)
+    assert p_eq_measured(m, p_a=pa_ref, p_b=pb_ref, p_s=p_s, p_r=p_r, R=R) == pytest.approx(
+        P_eq, rel=1e-6, abs=1e-6 * max(p_s, abs(pa_ref) * R))
     pa, pb = chamber_pressures(m, K_a / K_b, F=F, A_a=A_a, A_b=A_b, p_s=p_s, p_r=p_r, friction=friction)
     scale = max(p_s, p_r, abs(pa_ref), 1.0)
     assert abs(pa - pa_ref) < 1e-6 * scale and abs(pb - pb_ref) < 1e-6 * max(scale, abs(pb_ref))

@@ -8,7 +8,7 @@ SI; bad input raises :class:`models.machines.ParameterError` naming the paramete
 from models.modes.core import (  # noqa: F401
     CVM_MODES, DISCRETE_MODES, EXTENSION_MODES, LIMIT_ORDER, RETRACTION_MODES, Mode,
     ValveOpening, alpha_etpl, alpha_opt, chamber_pressures, k_eq, k_eq_gradient_norm,
-    open_valves, p_eq, p_eq_min, return_setpoint, supply_setpoint, switching, valve_openings,
+    open_valves, p_eq, p_eq_measured, p_eq_min, return_setpoint, supply_setpoint, switching, valve_openings,
     velocity,
 )
 from models.modes.steady import SteadyState, sg, steady_state  # noqa: F401,E402

@@ -21,6 +21,14 @@ speed (their forces differ by A_b (p_s - p_r)), so the curves meet on PE's flow-
 line v = Q_max/A_a, at the force HSRE can still push at that speed.
 :func:`pe_hsre_switch_point` finds that intersection numerically from the two curves.
 
+PHSRE envelope (8.5).  Regeneration through K_sb needs p_b >= p_s, and then
+F = p_a A_a - p_b A_b <= p_s (A_a - A_b) and Q_s >= (A_a - A_b) v; without regeneration
+Q_s >= A_a v and F <= p_s A_a - p_r A_b.  So with the raw orifice equations every PHSRE
+point lies inside the union of the PE and HSRE rectangles; the claim of 8.5 that PHSRE
+pushes 50.3 kN at 0.7 m/s (outside both) comes from the approximations of eq. 8.2 (a
+real root only for p_b >= p_s) and the power-balance flow of eq. 8.18, not from the
+physics.  The CVM's benefit is the continuous flow path during the transition.
+
 Real-time schedule (eq. 6.44-6.50).  r_switch = v_cmd / v_current = F_req / F_load.  As
 printed, eq. 6.46-6.50 evaluate each mode's force at its own set point, which makes
 r_mode = 1 identically (both maxima reduce to F_load + A_b P_eq,min).  The schedule of

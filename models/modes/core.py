@@ -45,7 +45,7 @@ from models.machines import ParameterError
 __all__ = [
     "Mode", "DISCRETE_MODES", "CVM_MODES", "EXTENSION_MODES", "RETRACTION_MODES",
     "switching", "open_valves", "alpha_opt", "alpha_etpl", "k_eq", "k_eq_gradient_norm",
-    "p_eq", "p_eq_min", "velocity", "chamber_pressures", "ValveOpening", "valve_openings",
+    "p_eq", "p_eq_measured", "p_eq_min", "velocity", "chamber_pressures", "ValveOpening", "valve_openings",
     "supply_setpoint", "return_setpoint", "check_positive", "check_finite",
 ]
 
@@ -269,6 +269,20 @@ def p_eq(mode, *, F, A_a, A_b, p_s, p_r, friction=0.0) -> float:
     p_na, p_nb = _nodes(m, p_s, p_r)
     R = A_a / A_b
     return D * (R * p_na - p_nb - _f_eff(D, F, friction) / A_b)
+
+
+def p_eq_measured(mode, *, p_a, p_b, p_s, p_r, R) -> float:
+    """P_eq from measured chamber pressures, as printed in eq. 2.13, 2.16, 2.19, 2.22,
+    2.25: D (R p_na - p_nb) - D (R p_a - p_b).  Equal to :func:`p_eq` with
+    F = p_a A_a - p_b A_b (the hydraulic force a controller can compute)."""
+    m = _discrete(mode)
+    R = _check_R(R)
+    p_s, p_r = _check_pressures(m, p_s, p_r)
+    p_a = check_finite("p_a", p_a)
+    p_b = check_finite("p_b", p_b)
+    D = _SWITCHING[m][2]
+    p_na, p_nb = _nodes(m, p_s, p_r)
+    return D * (R * p_na - p_nb) - D * (R * p_a - p_b)
 
 
 def p_eq_min(R, P_min) -> float:

@@ -44,7 +44,7 @@ def valve_control_plot(machine, mode, out_path, *, F=None, v=None, p_s=None, p_r
     """Draw the valve control plot of a discrete ``mode`` for ``machine`` to ``out_path``."""
     import numpy as np
 
-    from models.modes import Mode, alpha_opt, chamber_pressures, k_eq, p_eq, valve_openings
+    from models.modes import Mode, alpha_opt, cavitation_load, chamber_pressures, p_eq, valve_openings
     from models.modes.capability import capability_point, max_force
 
     plt = _plt()
@@ -60,10 +60,11 @@ def valve_control_plot(machine, mode, out_path, *, F=None, v=None, p_s=None, p_r
     D = m.D
     if F is None:
         Fs = max_force(m, A_a=A_a, A_b=A_b, p_s=p_s, p_r=p_r)
-        if Fs > 0:
+        if m in (Mode.LSRE, Mode.LSRR):
+            # an overrunning load that cavitates at alpha_opt, to show the threshold
+            F = -D * 0.6 * cavitation_load(m, alpha_opt(R), A_a=A_a, A_b=A_b, p_s=p_s, p_r=p_r)
+        else:
             F = D * 0.3 * Fs
-        else:  # low side modes need an overrunning load
-            F = -D * (abs(Fs) + 0.05 * p_s * A_b)
     if v is None:
         vc = capability_point(m, D * F, A_a=A_a, A_b=A_b, p_s=p_s, p_r=p_r,
                               Q_max=machine.pump.q_max, K_max=min(Ka_max, Kb_max))
@@ -104,6 +105,27 @@ def valve_control_plot(machine, mode, out_path, *, F=None, v=None, p_s=None, p_r
                 K_b = keq_req * math.sqrt(a * a + R ** 3) / a
                 ax.plot([a * K_b], [K_b], "o", color=col)
                 ax.plot(ka, ka / a, color=col, ls=":", lw=1.5, label=f"{lab}: alpha = {a:.2f}")
+        # thesis-style threshold lines (eq. 2.32-2.35): inlet opening giving p_in = p_cav,
+        # outlet opening giving p_out = p_chamber_max, at the commanded speed
+        S_a, S_b = m.S_a, m.S_b
+        p_na = p_s if S_a > 0 else p_r
+        p_nb = p_s if S_b > 0 else p_r
+        if D > 0:  # inlet = head (K_a), outlet = rod (K_b)
+            dp_in, dp_out = p_na - machine.control.p_cav, machine.control.p_chamber_max - p_nb
+            if dp_in > 0:
+                ax.axvline(A_a * abs(v) / math.sqrt(dp_in) / u, color="r", ls="-.", lw=1,
+                           label="Kin_th: p_a = p_cav (eq. 2.34)")
+            if dp_out > 0:
+                ax.axhline(A_b * abs(v) / math.sqrt(dp_out) / u, color="m", ls="-.", lw=1,
+                           label="Kout_th: p_b = p_max (eq. 2.35)")
+        else:  # inlet = rod (K_b), outlet = head (K_a)
+            dp_in, dp_out = p_nb - machine.control.p_cav, machine.control.p_chamber_max - p_na
+            if dp_in > 0:
+                ax.axhline(A_b * abs(v) / math.sqrt(dp_in) / u, color="r", ls="-.", lw=1,
+                           label="Kin_th: p_b = p_cav (eq. 2.34)")
+            if dp_out > 0:
+                ax.axvline(A_a * abs(v) / math.sqrt(dp_out) / u, color="m", ls="-.", lw=1,
+                           label="Kout_th: p_a = p_max (eq. 2.35)")
         res = valve_openings(m, v, F=F, p_s=p_s, p_r=p_r, machine=machine)
         if res.K_a > 0:
             ax.plot([res.K_a / u], [res.K_b / u], "k*", ms=14,
