@@ -17,7 +17,7 @@ from pathlib import Path
 FMU_SRC = Path(__file__).resolve().parent
 MODULE_PREFIX = "imhyd_"
 
-__all__ = ["FmuEntry", "discover", "FMU_SRC", "MODULE_PREFIX"]
+__all__ = ["FmuEntry", "discover", "entry_from_file", "FMU_SRC", "MODULE_PREFIX"]
 
 
 @dataclass(frozen=True)
@@ -28,19 +28,41 @@ class FmuEntry:
     cls: type          # the ModelFmu subclass
 
 
-def discover() -> list[FmuEntry]:
-    """All FMUs declared in fmu_src/, sorted by name."""
+def _only_class(mod, path):
     from fmu_src.fmubase import ModelFmu
 
+    classes = [obj for _, obj in inspect.getmembers(mod, inspect.isclass)
+               if issubclass(obj, ModelFmu) and obj is not ModelFmu and obj.__module__ == mod.__name__]
+    if len(classes) != 1:
+        raise RuntimeError(f"{path}: expected exactly one ModelFmu subclass, found "
+                           f"{[c.__name__ for c in classes]}")
+    return classes[0]
+
+
+def entry_from_file(path) -> FmuEntry:
+    """An FMU module outside fmu_src/ (e.g. a test fixture FMU), imported by its file path."""
+    import importlib.util
+    import sys
+
+    path = Path(path).resolve()
+    if not path.stem.startswith(MODULE_PREFIX):
+        raise ValueError(f"FMU module names must start with {MODULE_PREFIX!r}, got {path.name}")
+    name = f"_imhyd_extra_{path.stem}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    cls = _only_class(mod, path)
+    return FmuEntry(cls.__name__, path.stem, path, cls)
+
+
+def discover() -> list[FmuEntry]:
+    """All FMUs declared in fmu_src/, sorted by name."""
     entries = []
     for path in sorted(FMU_SRC.glob(f"{MODULE_PREFIX}*.py")):
         mod = importlib.import_module(f"fmu_src.{path.stem}")
-        classes = [obj for _, obj in inspect.getmembers(mod, inspect.isclass)
-                   if issubclass(obj, ModelFmu) and obj is not ModelFmu and obj.__module__ == mod.__name__]
-        if len(classes) != 1:
-            raise RuntimeError(f"{path}: expected exactly one ModelFmu subclass, found "
-                               f"{[c.__name__ for c in classes]}")
-        entries.append(FmuEntry(classes[0].__name__, path.stem, path, classes[0]))
+        cls = _only_class(mod, path)
+        entries.append(FmuEntry(cls.__name__, path.stem, path, cls))
     names = [e.name for e in entries]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

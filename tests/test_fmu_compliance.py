@@ -1,0 +1,409 @@
+"""FMU compliance tests, generic over every FMU of the registry (fmu_src/imhyd_*.py).
+
+A new FMU is covered as soon as its module exists.  The FMUs are built once
+per test session (build_fmu.build_cached), with the test fixture FMU
+tests/imhyd_test_accumulator.py (a slave with hidden model memory and an input)
+built beside them.
+"""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import build_fmu
+from fmu_src.registry import discover
+
+HERE = Path(__file__).resolve().parent
+FIXTURE = HERE / "imhyd_test_accumulator.py"
+NAMES = [e.name for e in discover()]
+ALL = NAMES + ["Accumulator"]
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    res = build_fmu.build_cached(extra=[FIXTURE])
+    return {name: path for name, (path, _) in res.items()}
+
+
+@pytest.fixture(scope="session")
+def problems():
+    return {name: p for name, (_, p) in build_fmu.build_cached(extra=[FIXTURE]).items()}
+
+
+def _md(path):
+    from fmpy import read_model_description
+    return read_model_description(str(path))
+
+
+def _slave(path, name="inst", unzipdir=None):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+    md = _md(path)
+    unzipdir = unzipdir or extract(str(path))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    return md, s, unzipdir
+
+
+def _outputs(md):
+    return [v for v in md.modelVariables if v.causality == "output"]
+
+
+def _read(s, outs):
+    vals = []
+    reals = [v.valueReference for v in outs if v.type == "Real"]
+    ints = [v.valueReference for v in outs if v.type in ("Integer", "Enumeration")]
+    bools = [v.valueReference for v in outs if v.type == "Boolean"]
+    if reals:
+        vals += list(s.getReal(reals))
+    if ints:
+        vals += [float(x) for x in s.getInteger(ints)]
+    if bools:
+        vals += [float(x) for x in s.getBoolean(bools)]
+    return vals
+
+
+def _init(s, t0=0.0):
+    s.instantiate()
+    s.setupExperiment(startTime=t0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+
+
+def _run(s, outs, t0, n, dt):
+    rows = []
+    t = t0
+    for _ in range(n):
+        s.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        t += dt
+        rows.append(_read(s, outs))
+    return np.array(rows)
+
+
+# ---------------------------------------------------------------- the build
+@pytest.mark.parametrize("name", ALL)
+def test_fmpy_validate_reports_no_problem(fmus, problems, name):
+    from fmpy.validation import validate_fmu
+    assert problems[name] == []
+    assert validate_fmu(str(fmus[name])) == []
+
+
+def test_fmpy_validate_command_line(fmus):
+    """`fmpy validate` (the CLI an importer runs) exits 0 on every FMU."""
+    for name in NAMES:
+        res = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmus[name])],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, res.stdout + res.stderr
+        assert "problem" not in (res.stdout + res.stderr).lower() or "no problems" in res.stdout.lower()
+
+
+def test_build_twice_gives_identical_bytes(fmus, tmp_path):
+    again = build_fmu.build(out=tmp_path, quiet=True, do_validate=False, extra=[FIXTURE])
+    for name in ALL:
+        assert again[name][0].read_bytes() == fmus[name].read_bytes(), name
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_model_description_is_complete(fmus, name):
+    """Units defined, outputs and initial unknowns listed, GUID/date fixed, self-contained."""
+    md = _md(fmus[name])
+    assert md.generationDateAndTime == build_fmu.GENERATION_DATE
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    defined = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description, f"{v.name} has no description"
+        if v.type == "Real" and v.causality != "local":
+            assert v.unit in defined, f"{v.name}: unit {v.unit!r} not defined"
+    assert {u.variable.name for u in md.outputs} == {v.name for v in _outputs(md)}
+    with zipfile.ZipFile(fmus[name]) as zf:
+        names = zf.namelist()
+        assert names[0] == "modelDescription.xml" and names[1:] == sorted(names[1:])
+        assert all(i.date_time == build_fmu.ZIP_DATE for i in zf.infolist())
+        assert "resources/models/__init__.py" in names
+        assert "resources/fmu_src/fmubase.py" in names
+        assert "documentation/requirements.txt" in names
+        assert f"binaries/linux64/{name}.so" in names and "binaries/linux64/pythonfmu-export.so" in names
+        assert "numpy" in zf.read("documentation/requirements.txt").decode()
+
+
+def test_guid_depends_on_the_sources(fmus, tmp_path):
+    """Changing one byte of a shipped source changes the GUID (it is a content hash)."""
+    src = HERE / "imhyd_test_accumulator.py"
+    changed = tmp_path / "src" / "imhyd_test_accumulator.py"
+    changed.parent.mkdir()
+    changed.write_text(src.read_text() + "\n# changed\n")
+    res = build_fmu.build(names=[], out=tmp_path / "out", quiet=True, do_validate=False, extra=[changed])
+    assert _md(res["Accumulator"][0]).guid != _md(fmus["Accumulator"]).guid
+
+
+# ------------------------------------------------------------- simulation
+@pytest.mark.parametrize("name", ALL)
+def test_simulates_alone_with_fmpy(fmus, name):
+    from fmpy import simulate_fmu
+    res = simulate_fmu(str(fmus[name]), stop_time=1.0, output_interval=0.01)
+    assert len(res) == 101
+    for col in res.dtype.names:
+        assert np.all(np.isfinite(res[col].astype(float))), col
+
+
+def test_dutycycle_fmu_equals_models_code(fmus):
+    from fmpy import simulate_fmu
+    from models.dutycycle import DutyCycle
+    table = "0 0 0 0; 0.3 0.05 100 -2; 0.5 -0.08 250 3; 0.9 0 -40 0"
+    res = simulate_fmu(str(fmus["DutyCycle"]), stop_time=1.2, output_interval=0.01,
+                       start_values={"table": table})
+    ref = DutyCycle.from_text(table)
+    for row in res:
+        v, F, M = ref.at(row["time"])
+        np.testing.assert_allclose([row["v_cmd"], row["F_ext"], row["M_ext"]], [v, F, M],
+                                   rtol=1e-9, atol=1e-12)
+
+
+def test_accumulator_fmu_with_input(fmus):
+    """simulate_fmu with an input signal; the fixture's exact discrete answer."""
+    from fmpy import simulate_fmu
+    dt = 0.01
+    sig = np.array([(0.0, 0.5), (2.0, 0.5)], dtype=[("time", float), ("u", float)])
+    res = simulate_fmu(str(fmus["Accumulator"]), stop_time=1.0, output_interval=dt, input=sig,
+                       start_values={"gain": 3.0})
+    k = np.arange(len(res))
+    np.testing.assert_allclose(res["y"], 3.0 * 0.5 * dt * k + 1e-3 * k, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_two_instances_are_independent(fmus, name):
+    """Instance B, stepped in between with another step size, does not disturb instance A."""
+    md, a, d = _slave(fmus[name], "A")
+    outs = _outputs(md)
+    _init(a)
+    alone = _run(a, outs, 0.0, 40, 0.025)
+    a.terminate(); a.freeInstance()
+
+    _, a, _ = _slave(fmus[name], "A", d)
+    _, b, _ = _slave(fmus[name], "B", d)
+    _init(a); _init(b)
+    t, rows = 0.0, []
+    for _ in range(40):
+        b.doStep(currentCommunicationPoint=2 * t, communicationStepSize=0.05)
+        a.doStep(currentCommunicationPoint=t, communicationStepSize=0.025)
+        t += 0.025
+        rows.append(_read(a, outs))
+    for s in (a, b):
+        s.terminate(); s.freeInstance()
+    np.testing.assert_array_equal(np.array(rows), alone)
+
+
+def test_all_fmus_together_in_one_process(fmus):
+    """Every FMU instantiated in one process gives the same results as alone."""
+    alone, slaves = {}, {}
+    for name in ALL:
+        md, s, d = _slave(fmus[name], name)
+        _init(s)
+        alone[name] = _run(s, _outputs(md), 0.0, 20, 0.05)
+        s.terminate(); s.freeInstance()
+        _, s2, _ = _slave(fmus[name], name + "_2", d)
+        slaves[name] = (md, s2)
+    for md, s in slaves.values():
+        _init(s)
+    together = {n: [] for n in ALL}
+    t = 0.0
+    for _ in range(20):
+        for name, (md, s) in slaves.items():
+            s.doStep(currentCommunicationPoint=t, communicationStepSize=0.05)
+            together[name].append(_read(s, _outputs(md)))
+        t += 0.05
+    for name, (md, s) in slaves.items():
+        s.terminate(); s.freeInstance()
+        np.testing.assert_array_equal(np.array(together[name]), alone[name], err_msg=name)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_fmu_state_round_trip(fmus, name):
+    """run to t1, save, run to t2, restore, run to t2 again: identical; also serialized."""
+    md, s, _ = _slave(fmus[name])
+    outs = _outputs(md)
+    _init(s)
+    _run(s, outs, 0.0, 10, 0.03)
+    t1 = 10 * 0.03
+    state = s.getFMUstate()
+    first = _run(s, outs, t1, 15, 0.03)
+    s.setFMUstate(state)
+    second = _run(s, outs, t1, 15, 0.03)
+    np.testing.assert_array_equal(first, second)
+    blob = s.serializeFMUstate(state)
+    s.freeFMUstate(state)
+    state2 = s.deSerializeFMUstate(blob)
+    s.setFMUstate(state2)
+    third = _run(s, outs, t1, 15, 0.03)
+    np.testing.assert_array_equal(first, third)
+    s.freeFMUstate(state2)
+    s.terminate(); s.freeInstance()
+
+
+def test_fmu_state_includes_hidden_model_memory(fmus):
+    """The Accumulator's integral lives only in its model's state array: restoring it matters."""
+    md, s, _ = _slave(fmus["Accumulator"])
+    outs = _outputs(md)
+    _init(s)
+    _run(s, outs, 0.0, 5, 0.1)
+    state = s.getFMUstate()
+    a = _run(s, outs, 0.5, 5, 0.1)
+    s.setFMUstate(state)
+    b = _run(s, outs, 0.5, 5, 0.1)
+    np.testing.assert_array_equal(a, b)
+    # without the hidden memory the continuation would restart the integral at 0
+    assert b[0][0] == pytest.approx(2.0 * 1.0 * 0.6 + 6e-3, rel=1e-12)
+    s.freeFMUstate(state)
+    s.terminate(); s.freeInstance()
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_reset_restores_everything(fmus, name):
+    md, s, _ = _slave(fmus[name])
+    outs = _outputs(md)
+    _init(s)
+    first = _run(s, outs, 0.0, 12, 0.05)
+    s.reset()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    again = _run(s, outs, 0.0, 12, 0.05)
+    np.testing.assert_array_equal(first, again)
+    s.terminate(); s.freeInstance()
+
+
+# ---------------------------------------------------------------- bad input
+def _instantiate_with_logger(path):
+    """Instantiate through fmpy's ctypes logger so that the messages can be inspected."""
+    from fmpy import extract
+    from fmpy import calloc, free
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
+        fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+    from fmpy.logging import addLoggerProxy
+    from ctypes import byref
+    md = _md(path)
+    messages = []
+
+    def logger(env, name, status, category, message):
+        messages.append((status, message.decode()))
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(logger)
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(cb))  # formats the variadic message (the shim sends "%s", text)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
+    s.instantiate(callbacks=cb)
+    s._keep = cb
+    return md, s, messages
+
+
+def _vr(md, name):
+    return next(v.valueReference for v in md.modelVariables if v.name == name)
+
+
+def test_parameter_error_gives_fmi2error_naming_the_parameter(fmus):
+    from fmpy.fmi1 import FMICallException
+    md, s, messages = _instantiate_with_logger(fmus["DutyCycle"])
+    s.setString([_vr(md, "table")], ["0 0 0; 0 1 2"])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    with pytest.raises(FMICallException) as exc:
+        s.exitInitializationMode()
+    assert exc.value.status == 3  # fmi2Error, not fmi2Fatal
+    assert any(st == 3 and "table" in m for st, m in messages), messages
+    s.freeInstance()
+
+    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    s.setReal([_vr(md, "gain")], [-1.0])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    with pytest.raises(FMICallException) as exc:
+        s.exitInitializationMode()
+    assert exc.value.status == 3
+    assert any(st == 3 and "gain" in m and "-1" in m for st, m in messages), messages
+    s.freeInstance()
+
+
+def test_nan_input_discards_the_step_with_a_message(fmus):
+    from fmpy.fmi1 import FMICallException
+    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, 0.1)
+    y1 = s.getReal([_vr(md, "y")])[0]
+    s.setReal([_vr(md, "u")], [math.nan])
+    with pytest.raises(FMICallException) as exc:
+        s.doStep(0.1, 0.1)
+    assert exc.value.status == 2  # fmi2Discard
+    assert any(st == 2 and "u" in m and "nan" in m for st, m in messages), messages
+    # the instance survives: outputs unchanged, a good input steps again
+    assert s.getReal([_vr(md, "y")])[0] == y1
+    s.setReal([_vr(md, "u")], [1.0])
+    s.doStep(0.1, 0.1)
+    s.terminate()
+    s.freeInstance()
+
+
+def test_bad_value_reference_is_an_error_not_a_crash(fmus):
+    from fmpy.fmi1 import FMICallException
+    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    with pytest.raises(FMICallException) as exc:
+        s.getReal([999])
+    assert exc.value.status == 3
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, 0.1)   # still usable
+    s.terminate()
+    s.freeInstance()
+
+
+# ------------------------------------------------------------- 1000 cycles
+CYCLES = r"""
+import resource, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+def rss_mb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+path = sys.argv[1]
+md = read_model_description(path)
+d = extract(path)
+rss = {}
+for i in range(1000):
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName="c%d" % i)
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.doStep(0.0, 0.01)
+    s.terminate()
+    s.freeInstance()
+    if i + 1 in (100, 1000):
+        rss[i + 1] = rss_mb()
+print("RSS_MB", rss[100], rss[1000])
+"""
+
+
+@pytest.mark.slow
+def test_1000_instantiate_free_cycles(fmus, tmp_path):
+    script = tmp_path / "cycles.py"
+    script.write_text(CYCLES)
+    res = subprocess.run([sys.executable, str(script), str(fmus["Accumulator"])],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("RSS_MB"))
+    r100, r1000 = map(float, line.split()[1:])
+    assert r1000 - r100 < 5.0, f"memory grew {r1000 - r100:.1f} MB from cycle 100 to 1000"
