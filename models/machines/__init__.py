@@ -443,13 +443,29 @@ def available() -> list[str]:
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
 
 
-def load_machine(name_or_path: str | Path) -> Machine:
-    """Load a machine by name (``"backhoe_crowd"``) or from a TOML file path."""
-    p = Path(name_or_path)
+def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...]" = ()) -> Machine:
+    """Load a machine by name (``"backhoe_crowd"``) or from a TOML file path.
+
+    A bare name is looked up in ``search`` (e.g. an FMU's own resources copy of
+    this folder) and then in the package's machine folder.  An unknown name
+    raises :class:`ParameterError` naming it (an FMU reports it as a parameter
+    error), so does a file that cannot be parsed.
+    """
+    p = Path(str(name_or_path))
+    if not str(name_or_path).strip():
+        raise ParameterError(f"machine must name a machine file, got {name_or_path!r}")
     if not p.suffix:
-        p = MACHINE_DIR / f"{name_or_path}.toml"
+        for d in [*map(Path, search), MACHINE_DIR]:
+            if (Path(d) / f"{name_or_path}.toml").is_file():
+                p = Path(d) / f"{name_or_path}.toml"
+                break
+        else:
+            raise ParameterError(f"machine {str(name_or_path)!r} not found; available: {available()}")
     if not p.is_file():
-        raise FileNotFoundError(f"machine file {str(p)!r} not found; available: {available()}")
-    with p.open("rb") as fh:
-        data = tomllib.load(fh)
+        raise ParameterError(f"machine file {str(p)!r} not found; available: {available()}")
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"machine file {str(p)!r} is not valid TOML: {exc}") from None
     return machine_from_dict(data, name=p.stem)

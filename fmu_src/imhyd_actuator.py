@@ -1,0 +1,72 @@
+"""Actuator FMU: pump, four EHPVs and the cylinder chambers; x, v in, F_cyl out.
+
+No equations here: the plant is models.hydraulics.FourValveActuator with
+mechanics=False (the load FMU integrates the motion).
+"""
+from fmu_src.fmubase import ModelFmu, Var
+from models.hydraulics.actuator import FourValveActuator
+from fmu_src.resources import machine_for
+from models.machines import ParameterError
+
+_OUT = (
+    ("p_a", "Pa", "head chamber pressure (gauge)"),
+    ("p_b", "Pa", "rod chamber pressure (gauge)"),
+    ("p_s", "Pa", "supply pressure at the valve block (gauge)"),
+    ("p_r", "Pa", "return line pressure upstream of the check valve (gauge)"),
+    ("F_cyl", "N", "force on the load: p_a A_a - p_b A_b - friction + end stop, + extends"),
+    ("K_sa", "m3/(s.Pa0.5)", "actual conductance of valve K_sa"),
+    ("K_sb", "m3/(s.Pa0.5)", "actual conductance of valve K_sb"),
+    ("K_at", "m3/(s.Pa0.5)", "actual conductance of valve K_at"),
+    ("K_bt", "m3/(s.Pa0.5)", "actual conductance of valve K_bt"),
+    ("Q_s", "m3/s", "supply flow into the valve block (Q_sa + Q_sb)"),
+    ("Q_pump", "m3/s", "pump delivery"),
+    ("Q_r", "m3/s", "flow to tank through the back-pressure check"),
+    ("P_pump", "W", "pump hydraulic power p_s Q_pump"),
+    ("E_pump", "J", "cumulative pump energy"),
+    ("E_throttle", "J", "cumulative throttling loss of the four valves"),
+    ("t_cav", "s", "cumulative time a chamber spent at the vapour-pressure floor"),
+)
+
+
+class Actuator(ModelFmu):
+    description = ("Four-valve independent-metering actuator (thesis eq 5.12-5.22): "
+                   "pressure-controlled pump, four EHPVs with second-order dynamics, "
+                   "cylinder chambers with compressibility and cavitation floor, return "
+                   "line with back-pressure check. Piston motion x, v is an input.")
+    variables = (
+        Var("machine", "parameter", "fixed", "backhoe_crowd", None,
+            "machine file: name in models/machines or path to a TOML file"),
+        Var("x0", "parameter", "fixed", 0.0, "m", "initial piston position"),
+        Var("p_a0", "parameter", "fixed", 0.0, "Pa", "initial head chamber pressure"),
+        Var("p_b0", "parameter", "fixed", 0.0, "Pa", "initial rod chamber pressure"),
+        Var("i_sa", "input", "continuous", 0.0, "A", "solenoid current of K_sa"),
+        Var("i_sb", "input", "continuous", 0.0, "A", "solenoid current of K_sb"),
+        Var("i_at", "input", "continuous", 0.0, "A", "solenoid current of K_at"),
+        Var("i_bt", "input", "continuous", 0.0, "A", "solenoid current of K_bt"),
+        Var("p_s_cmd", "input", "continuous", 0.0, "Pa", "pump pressure request"),
+        Var("x", "input", "continuous", 0.0, "m", "piston position"),
+        Var("v", "input", "continuous", 0.0, "m/s", "piston velocity"),
+    ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in _OUT) + (
+        Var("cavitation", "output", "discrete", None, None, "1 while a chamber is at the vapour floor",
+            type="Integer"),
+    )
+
+    def build(self):
+        m = machine_for(self)
+        if not 0.0 <= self.x0 <= m.cylinder.stroke:
+            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        self.model = FourValveActuator(m, mechanics=False, x0=self.x0)
+        self.model.reset(x0=self.x0, p_a=self.p_a0, p_b=self.p_b0)
+        self.x = self.x0
+        self._publish(self.model.outputs())
+
+    def _publish(self, o):
+        for n, _, _ in _OUT[:-1]:
+            setattr(self, n, float(o[n]))
+        self.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
+        self.cavitation = int(bool(o["cavitation"]))
+
+    def step(self, t, dt):
+        o = self.model.step(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,
+                                     p_s_cmd=self.p_s_cmd, x=self.x, v=self.v))
+        self._publish(o)

@@ -1,0 +1,52 @@
+"""FlexibleBeam FMU: hinged-free flexible beam (boom, arm) driven through the cylinder linkage.
+
+No equations here: models.beam.FlexibleBeamLoad built from the machine file's
+[beam] and [linkage] sections.
+"""
+from fmu_src.fmubase import ModelFmu, Var
+from models.beam import FlexibleBeamLoad
+from fmu_src.resources import machine_for
+from models.machines import ParameterError
+
+N_Q = 3  #: modal coordinates exposed (extra retained modes stay internal)
+
+
+class FlexibleBeam(ModelFmu):
+    description = ("Flexible rotating hinged-free Euler-Bernoulli beam with tip mass (thesis ch 7, "
+                   "eq 7.1-7.20): rigid rotation plus n flexural modes, gravity, external moment, "
+                   "pin linkage converting rotation (and flexure) into piston stroke")
+    variables = (
+        Var("machine", "parameter", "fixed", "telehandler_boom", None,
+            "machine file with [beam] and [linkage] sections"),
+        Var("n_modes", "parameter", "fixed", 2, None, "retained flexural modes (0 = rigid beam)", type="Integer"),
+        Var("x0", "parameter", "fixed", 0.0, "m", "initial piston position"),
+        Var("F_cyl", "input", "continuous", 0.0, "N", "cylinder force, + extends"),
+        Var("M_ext", "input", "continuous", 0.0, "N.m", "external moment about the hinge, + opposes raising"),
+        Var("x", "output", "continuous", None, "m", "piston position (incl. flexural contribution)"),
+        Var("v", "output", "continuous", None, "m/s", "piston velocity (incl. flexural contribution)"),
+        Var("theta", "output", "continuous", None, "rad", "rigid-body rotation about the hinge"),
+        Var("omega", "output", "continuous", None, "rad/s", "rigid-body angular velocity"),
+        Var("w_tip", "output", "continuous", None, "m", "tip deflection relative to the rigid line"),
+    ) + tuple(Var(f"q_{i + 1}", "output", "continuous", None, None, f"modal coordinate {i + 1} (mass-normalised)")
+              for i in range(N_Q))
+
+    def build(self):
+        m = machine_for(self)
+        if self.n_modes < 0 or self.n_modes > 8:
+            raise ParameterError(f"n_modes must be in 0..8, got {self.n_modes!r}")
+        if not 0.0 <= self.x0 <= m.cylinder.stroke:
+            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        self.model = FlexibleBeamLoad.from_machine(m, x0=self.x0, n_modes=int(self.n_modes))
+        self._publish()
+
+    def _publish(self):
+        b = self.model
+        self.x, self.v = b.x, b.v
+        self.theta, self.omega, self.w_tip = b.theta, b.omega, b.tip_deflection
+        q = b.q
+        for i in range(N_Q):
+            setattr(self, f"q_{i + 1}", float(q[i]) if i < len(q) else 0.0)
+
+    def step(self, t, dt):
+        self.model.step(dt, self.F_cyl, self.M_ext)
+        self._publish()

@@ -1,0 +1,39 @@
+"""RigidMass FMU: translational rigid load on the piston; F_cyl in, x, v out.
+
+No equations here: models.beam.RigidMass.
+"""
+from fmu_src.fmubase import ModelFmu, Var
+from models.beam import RigidMass as _RigidMass
+from models.beam import RigidMassParameters
+from fmu_src.resources import machine_for
+from models.machines import ParameterError, require_finite, require_nonnegative
+
+
+class RigidMass(ModelFmu):
+    description = ("Rigid mass on the piston (thesis eq 5.18): M dv/dt = F_cyl - F_const - F_ext; "
+                   "the mass defaults to the machine file's load.mass")
+    variables = (
+        Var("machine", "parameter", "fixed", "backhoe_crowd", None,
+            "machine file: name in models/machines or path to a TOML file"),
+        Var("mass", "parameter", "fixed", 0.0, "kg", "moving mass referred to the piston (0: machine file's)"),
+        Var("F_const", "parameter", "fixed", 0.0, "N", "constant force opposing extension (e.g. weight)"),
+        Var("x0", "parameter", "fixed", 0.0, "m", "initial piston position"),
+        Var("F_cyl", "input", "continuous", 0.0, "N", "cylinder force on the load, + extends"),
+        Var("F_ext", "input", "continuous", 0.0, "N", "external force, + opposes extension"),
+        Var("x", "output", "continuous", None, "m", "piston position"),
+        Var("v", "output", "continuous", None, "m/s", "piston velocity"),
+        Var("a", "output", "continuous", None, "m/s2", "piston acceleration"),
+    )
+
+    def build(self):
+        m = machine_for(self)
+        mass = require_nonnegative("mass", self.mass) or m.load.mass
+        if not 0.0 <= self.x0 <= m.cylinder.stroke:
+            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        self.model = _RigidMass(RigidMassParameters(mass, require_finite("F_const", self.F_const)), x0=self.x0)
+        self.x, self.v, self.a = self.model.x, self.model.v, 0.0
+
+    def step(self, t, dt):
+        self.model.step(dt, self.F_cyl, self.F_ext)
+        self.x, self.v = self.model.x, self.model.v
+        self.a = float(self.model.derivatives(t + dt, self.model.get_state()[1:], self.F_cyl, self.F_ext)[1])

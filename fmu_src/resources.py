@@ -1,0 +1,22 @@
+"""Where an FMU instance finds its data: its own resources folder first.
+
+Several FMUs in one process share one imported ``models`` package (Python
+caches modules by name); its ``__file__`` may point into another FMU's
+resources folder, which the importer may already have deleted.  Data files
+(machine TOML files) are therefore looked up in this instance's own
+resources copy first.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from models.machines import Machine, load_machine
+
+
+def machine_for(fmu) -> Machine:
+    """The machine named by ``fmu.machine`` (a name or a TOML path)."""
+    search = []
+    res = getattr(fmu, "resources", None)
+    if res:
+        search.append(Path(res) / "models" / "machines")
+    return load_machine(fmu.machine, search=search)
