@@ -56,7 +56,7 @@ INNER_LIB = "pythonfmu-export.so"
 
 # SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) of the units the FMUs may use.
 # A unit missing here still gets a <Unit> (without BaseUnit) and a warning.
-UNITS: dict[str, dict[str, int]] = {
+UNITS: dict[str, dict[str, int] | None] = {
     "1": {},
     "s": {"s": 1},
     "m": {"m": 1},
@@ -86,9 +86,9 @@ UNITS: dict[str, dict[str, int]] = {
     "K": {"K": 1},
     "kg/m3": {"kg": 1, "m": -3},
     "m3/(s.Pa)": {"kg": -1, "m": 4, "s": 1},
+    # valve conductance K: half-integer exponents, which FMI 2.0 BaseUnit cannot express
+    "m3/(s.Pa0.5)": None,
 }
-# m3/(s.Pa^0.5) (valve conductance K) has half-integer exponents: FMI 2.0 BaseUnit
-# exponents are integers, so it is declared without BaseUnit.
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
@@ -254,8 +254,8 @@ def postprocess_model_description(xml: bytes, entry) -> tuple[ET.Element, list[s
         ud = ET.Element("UnitDefinitions")
         for u in sorted(units):
             ue = ET.SubElement(ud, "Unit", {"name": u})
-            exps = UNITS.get(u)
-            if exps is None:
+            exps = UNITS.get(u, KeyError)
+            if exps is KeyError:
                 print(f"warning: {entry.name}: unit {u!r} has no SI base-unit table entry; "
                       f"declared without BaseUnit", file=sys.stderr)
             elif exps:

@@ -1,0 +1,196 @@
+"""Our FMUs in a native (non-Python) host: the `ecos` co-simulation engine of the ecospy package.
+
+ecos is a C++ program (FMI Library inside): no Python in the process until our
+shim (fmu_src/native/imhyd_shim.c) loads libpython.  No LD_PRELOAD is set.
+Setup that CI must run: `apt-get install -y libtbb12` and `pip install ecospy`
+(see docs/fmu.md).  Without them these tests skip and say why.
+
+ecos writes its CSV with 6 decimals, hence the 1e-6 tolerance (absolute for
+|value| < 1, relative above).
+"""
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import stat
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import build_fmu
+from fmu_src.registry import discover
+
+HERE = Path(__file__).resolve().parent
+FIXTURE = HERE / "imhyd_test_accumulator.py"
+ALL = [e.name for e in discover()] + ["Accumulator"]
+DT, STOP = 0.01, 1.0
+
+
+@pytest.fixture(scope="session")
+def fmus():
+    return {n: p for n, (p, _) in build_fmu.build_cached(extra=[FIXTURE]).items()}
+
+
+@pytest.fixture(scope="session")
+def ecos(tmp_path_factory):
+    try:
+        import importlib.util
+        spec = importlib.util.find_spec("ecospy")
+    except Exception:  # pragma: no cover
+        spec = None
+    if spec is None or not spec.submodule_search_locations:
+        pytest.skip("ecospy is not installed (pip install ecospy; it needs apt-get install -y libtbb12)")
+    src = Path(list(spec.submodule_search_locations)[0]) / "binaries"
+    if not (src / "ecos").exists():
+        pytest.skip(f"ecospy has no Linux ecos binary in {src}")
+    # the wheel ships the programs without the executable bit: use copies
+    d = tmp_path_factory.mktemp("ecos")
+    for name in ("ecos", "proxyfmu"):
+        if (src / name).exists():
+            shutil.copyfile(src / name, d / name)
+            os.chmod(d / name, os.stat(d / name).st_mode | stat.S_IXUSR)
+    res = subprocess.run([str(d / "ecos"), "--version"], capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.skip(f"ecos does not start (libtbb12 missing? apt-get install -y libtbb12): {res.stderr.strip()}")
+    return d / "ecos"
+
+
+def _env():
+    env = dict(os.environ)
+    env.pop("LD_PRELOAD", None)  # the point: no LD_PRELOAD
+    return env
+
+
+def _run_ecos(ecos, path, cwd, stop=STOP, dt=DT):
+    res = subprocess.run([str(ecos), "simulate", "--path", str(path), "--stopTime", str(stop),
+                          "--stepSize", str(dt), "--noParallel", "-l", "warn"],
+                         cwd=cwd, capture_output=True, text=True, timeout=120, env=_env())
+    assert res.returncode == 0, f"ecos exit {res.returncode}\n{res.stdout[-3000:]}\n{res.stderr[-3000:]}"
+    return res
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    head = [h.strip() for h in rows[0]]
+    data = {}
+    for j, h in enumerate(head):
+        if "[REAL]" in h or h == "time":
+            key = h.split("::")[-1].replace("[REAL]", "") if "::" in h else h
+            inst = h.split("::")[0] if "::" in h else ""
+            data[(inst, key)] = np.array([float(r[j]) for r in rows[1:]])
+    return data
+
+
+def _close(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return np.abs(a - b) <= 1e-6 * np.maximum(1.0, np.abs(b)) + 5e-7
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_native_ecos_runs_fmu_like_fmpy(ecos, fmus, tmp_path, name):
+    from fmpy import read_model_description, simulate_fmu
+    _run_ecos(ecos, fmus[name], tmp_path)
+    csvs = list(tmp_path.glob("*.csv"))
+    assert len(csvs) == 1, csvs
+    got = _read_csv(csvs[0])
+    ref = simulate_fmu(str(fmus[name]), stop_time=STOP, step_size=DT, output_interval=DT)
+    md = read_model_description(str(fmus[name]))
+    outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    t = got[("", "time")]
+    # ecos may stop one step short of stopTime (it accumulates t += dt)
+    n = len(t)
+    assert n >= round(STOP / DT) and np.allclose(t, ref["time"][:n])
+    for v in outs:
+        col = got[("instance", v)]
+        ok = _close(col, ref[v][:n])
+        assert ok.all(), f"{name}.{v}: first mismatch at t={t[~ok][0]}: ecos {col[~ok][0]} fmpy {ref[v][~ok][0]}"
+
+
+SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" version="1.0" name="imhyd_native_test">
+  <ssd:System name="system">
+    <ssd:Elements>
+      <ssd:Component name="cycle" source="resources/DutyCycle.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="v_cmd" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+      <ssd:Component name="acc" source="resources/Accumulator.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="u" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="y" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="cycle" startConnector="v_cmd" endElement="acc" endConnector="u"/>
+    </ssd:Connections>
+  </ssd:System>
+</ssd:SystemStructureDescription>
+"""
+
+
+def test_native_ecos_runs_an_ssp_system_like_fmpy(ecos, fmus, tmp_path):
+    """Two of our FMUs in one native process, connected by an SSP; fmpy master for reference."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    ssp = tmp_path / "ssp"
+    (ssp / "resources").mkdir(parents=True)
+    for n in ("DutyCycle", "Accumulator"):
+        shutil.copyfile(fmus[n], ssp / "resources" / f"{n}.fmu")
+    (ssp / "SystemStructure.ssd").write_text(SSD)
+    out = tmp_path / "out"
+    out.mkdir()
+    _run_ecos(ecos, ssp, out, stop=2.0)
+    got = _read_csv(next(out.glob("*.csv")))
+
+    # reference: the same fixed-step scheme with fmpy (outputs at t_k feed the step t_k -> t_k+1)
+    slaves = {}
+    for n in ("DutyCycle", "Accumulator"):
+        md = read_model_description(str(fmus[n]))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[n])),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=n)
+        s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
+        slaves[n] = (s, {v.name: v.valueReference for v in md.modelVariables})
+    (c, cv), (a, av) = slaves["DutyCycle"], slaves["Accumulator"]
+    c.exitInitializationMode()
+    a.setReal([av["u"]], c.getReal([cv["v_cmd"]]))
+    a.exitInitializationMode()
+    ys, vs = [a.getReal([av["y"]])[0]], [c.getReal([cv["v_cmd"]])[0]]
+    t = 0.0
+    for _ in range(round(2.0 / DT)):
+        a.setReal([av["u"]], c.getReal([cv["v_cmd"]]))
+        c.doStep(t, DT); a.doStep(t, DT)
+        t += DT
+        ys.append(a.getReal([av["y"]])[0]); vs.append(c.getReal([cv["v_cmd"]])[0])
+    for s, _ in slaves.values():
+        s.terminate(); s.freeInstance()
+    assert np.any(np.abs(vs) > 0.05), "the duty cycle must actually move"
+    n = len(got[("", "time")])
+    assert n >= round(2.0 / DT)
+    assert _close(got[("cycle", "v_cmd")], vs[:n]).all()
+    y = got[("acc", "y")]
+    ok = _close(y, ys[:n])
+    assert ok.all(), f"first mismatch at step {np.argmin(ok)}: ecos {y[~ok][0]} fmpy {np.array(ys)[~ok][0]}"
+
+
+def test_native_host_without_shim_fails_as_reported(ecos, fmus, tmp_path):
+    """The cause, shown: pythonfmu's own binary as the FMU binary cannot run in ecos."""
+    import zipfile
+    src = fmus["DutyCycle"]
+    raw = tmp_path / "DutyCycle.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(raw, "w") as zout:
+        for i in zin.infolist():
+            data = zin.read(i)
+            if i.filename == "binaries/linux64/DutyCycle.so":
+                data = zin.read("binaries/linux64/pythonfmu-export.so")
+            zout.writestr(i, data)
+    res = subprocess.run([str(ecos), "simulate", "--path", str(raw), "--stopTime", "1",
+                          "--stepSize", "0.01", "--noParallel"], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120, env=_env())
+    assert res.returncode != 0
