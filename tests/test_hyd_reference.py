@@ -71,8 +71,8 @@ def test_state_roundtrip_reproduces_trajectory():
     outs = [a.step(1e-3, sch(0.2))["v"] for _ in range(50)]
     a.set_state(s)
     outs2 = [a.step(1e-3, sch(0.2))["v"] for _ in range(50)]
-    # the integrator step size and Jacobian are not part of the state: equal to tolerance
-    np.testing.assert_allclose(outs2, outs, rtol=1e-4, atol=1e-7)
+    # the stepper memory is part of the state: bit-identical (tests/test_hyd_state.py)
+    assert outs2 == outs
     s[0] = np.nan
     with pytest.raises(Exception, match="x"):
         a.set_state(s)

@@ -59,6 +59,17 @@ idx   name        meaning
 
 Inputs ``u`` (array of 8, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
 p_s_cmd [Pa], F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics).
+
+Full saved state (``get_state()``, length :data:`N_STATE`, names
+:data:`FULL_STATE_NAMES`): the 36 physical entries above, then the held
+inputs ``u_*`` (8) and the TR-BDF2 memory (:mod:`models.hydraulics.integrator`):
+``h_next`` (next internal step size [s]), ``jac_valid`` (0/1), ``zJ_*`` (the 14
+dynamic states where the reused Jacobian was evaluated) and ``uJ_*`` (the 8
+inputs in force then).  ``set_state`` re-evaluates the Jacobian there, so a
+run continued from a restored state - in this or a fresh instance - is
+identical bit for bit to the original continuation.  ``set_state`` also
+accepts the 36 physical entries alone (e.g. a hand-made initial state); the
+stepper then restarts from its initial memory (as after :meth:`reset`).
 """
 from __future__ import annotations
 
@@ -79,7 +90,9 @@ from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
 __all__ = [
     "FourValveActuator",
     "STATE_NAMES",
+    "FULL_STATE_NAMES",
     "INPUT_NAMES",
+    "N_PHYS",
     "N_DYN",
     "N_STATE",
     "IDX",
@@ -98,8 +111,13 @@ STATE_NAMES = (
 IDX = {n: i for i, n in enumerate(STATE_NAMES)}
 N_DYN = 14  #: dynamic states (feed back into the right-hand side)
 N_ODE = len(STATE_NAMES) - 1  #: ODE states (without time)
-N_STATE = len(STATE_NAMES)
+N_PHYS = len(STATE_NAMES)  #: physical state entries (time last)
 INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "F_ext", "x_in", "v_in")
+N_INPUT = len(INPUT_NAMES)
+#: names of the full saved state: physical state, held inputs, stepper memory
+FULL_STATE_NAMES = (STATE_NAMES + tuple(f"u_{n}" for n in INPUT_NAMES) + ("h_next", "jac_valid")
+                    + tuple(f"zJ_{n}" for n in STATE_NAMES[:N_DYN]) + tuple(f"uJ_{n}" for n in INPUT_NAMES))
+N_STATE = len(FULL_STATE_NAMES)  #: length of get_state()
 
 
 class FourValveActuator:
@@ -134,19 +152,19 @@ class FourValveActuator:
         self._atol = np.array([1e-6, 1e-5, 2e3, 2e3, 2e3, 2e3] + [1e-4 * Kmax] * 4
                               + [1e-2 * Kmax] * 4)
         self._fd = np.array([1e-3, 1e-3, 1e5, 1e5, 1e5, 1e5] + [1e-2 * Kmax] * 4 + [1e-1 * Kmax] * 4)
-        self._stepper = TRBDF2(self._fun, self._atol, self.rtol, self._fd)
+        self._stepper = TRBDF2(self._fun, self._atol, self.rtol, self._fd, n_tag=N_INPUT)
         self.u = np.zeros(len(INPUT_NAMES))
         self.u[4] = machine.pump.p_min
         self.u[5] = machine.load.F_ext if self.mechanics else 0.0
         self._ctx = None
-        self.y = np.zeros(N_STATE)
+        self.y = np.zeros(N_PHYS)
         self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
 
     # ------------------------------------------------------------------ state
     def reset(self, x0: float, v0: float = 0.0, p_a: float = 0.0, p_b: float = 0.0,
               p_s: float | None = None, p_r: float = 0.0) -> None:
-        """Initial state: valves closed at rest, accumulators zero."""
-        y = np.zeros(N_STATE)
+        """Initial state: valves closed at rest, accumulators zero, stepper memory cleared."""
+        y = np.zeros(N_PHYS)
         y[0] = require_finite("x0", x0)
         y[1] = require_finite("v0", v0)
         y[2] = require_finite("p_a", p_a)
@@ -155,23 +173,53 @@ class FourValveActuator:
         y[5] = require_finite("p_r", p_r)
         self.y = y
         self.u[6], self.u[7] = y[0], y[1]
-        self._stepper.J = None
+        self._stepper.reset_memory()
+        self._ctx = None
 
     def get_state(self) -> np.ndarray:
-        """Copy of the full flat state (layout in the module docstring)."""
-        return self.y.copy()
+        """Copy of the full flat state: physics, held inputs, stepper memory (module docstring)."""
+        return np.concatenate([self.y, self.u, self._stepper.memory()])
 
     def set_state(self, arr) -> None:
-        """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate)."""
-        a = np.asarray(arr, dtype=float)
-        if a.shape != (N_STATE,):
-            raise ParameterError(f"state must have shape ({N_STATE},), got {a.shape}")
+        """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate).
+
+        The continuation is then bit-identical to the one after the
+        ``get_state`` call.  A length-36 array (physical state only) keeps the
+        held inputs and restarts the stepper memory.
+        """
+        a = np.array(arr, dtype=float)
+        if a.shape not in ((N_STATE,), (N_PHYS,)):
+            raise ParameterError(f"state must have shape ({N_STATE},) or ({N_PHYS},), got {a.shape}")
         bad = ~np.isfinite(a)
         if bad.any():
             j = int(np.nonzero(bad)[0][0])
-            raise ParameterError(f"state[{j}] ({STATE_NAMES[j]}) must be finite, got {a[j]!r}")
-        self.y = self._project(a.copy())
-        self._stepper.J = None
+            raise ParameterError(f"state[{j}] ({FULL_STATE_NAMES[j]}) must be finite, got {a[j]!r}")
+        if a.size == N_PHYS:
+            self.y = self._project(a)
+            self._stepper.reset_memory()
+            self._ctx = None
+            return
+        y = a[:N_PHYS]
+        u = a[N_PHYS:N_PHYS + N_INPUT]
+        mem = a[N_PHYS + N_INPUT:]
+        for k in range(4):  # validates the held currents (names the valve on error)
+            check_current(self.m.valves.as_tuple()[k], u[k], f"valve {VALVE_NAMES[k]}: state u_{INPUT_NAMES[k]}",
+                          clip=self.clip_currents)
+        if mem[1] != 0.0:
+            for k in range(4):
+                check_current(self.m.valves.as_tuple()[k], mem[2 + N_DYN + k],
+                              f"valve {VALVE_NAMES[k]}: state uJ_{INPUT_NAMES[k]}", clip=self.clip_currents)
+
+        def set_context(tag):
+            self._ctx = self._context(tag)
+
+        try:
+            self._stepper.set_memory(mem, set_context)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.y = self._project(y.copy())
+        self.u = u.copy()
+        self._ctx = self._context(self.u)
 
     @property
     def t(self) -> float:
@@ -349,6 +397,7 @@ class FourValveActuator:
                 kw[key] = val
             self.set_inputs(**kw)
         self._ctx = self._context(self.u)
+        self._stepper.tag = self.u  # the Jacobian's context, for the saved stepper memory
         y = self.y
         if not self.mechanics:
             y = y.copy()
@@ -357,7 +406,7 @@ class FourValveActuator:
         q0 = y[N_DYN:N_ODE]
 
         z1, q1 = self._stepper.integrate(z0, q0, dt, post=self._project)
-        ynew = np.empty(N_STATE)
+        ynew = np.empty(N_PHYS)
         ynew[:N_DYN] = z1
         ynew[N_DYN:N_ODE] = q1
         ynew[-1] = y[-1] + dt

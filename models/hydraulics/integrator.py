@@ -21,6 +21,18 @@ iteration matrix ``I - h d J``; J is a finite-difference Jacobian kept across
 steps and refreshed only when Newton converges slowly or fails.  The local
 error estimate ``h sum (b - bhat) f_i`` is filtered by ``(I - h d J)^-1``
 (Shampine's stiff filter) before the step-size control.
+
+Memory and bit-exact restarts.  Between two calls of :meth:`TRBDF2.integrate`
+the stepper remembers the next step-size proposal ``h`` and the Jacobian J.
+J is a pure function of the point where it was evaluated: the dynamic state
+``z_J`` and the client's context ``tag_J`` (for the actuator: the inputs that
+fix the right-hand side).  :meth:`TRBDF2.memory` returns
+``[h, J valid (0/1), z_J..., tag_J...]`` and :meth:`TRBDF2.set_memory`
+re-evaluates J at (z_J, tag_J) - the same floating-point operations on the
+same numbers, so the restored J (and the iteration matrix, a pure function of
+J and h) equal the saved ones bit for bit, and a restored run continues
+exactly as the original one.  Saving costs ``2 + n + n_tag`` numbers instead
+of the ``n^2`` of J, restoring one Jacobian evaluation.
 """
 from __future__ import annotations
 
@@ -51,12 +63,18 @@ class TRBDF2:
 
     def __init__(self, fun: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
                  atol: np.ndarray, rtol: float, fd_scale: np.ndarray,
-                 h_init: float = 1e-4, h_min: float = 1e-10, max_newton: int = 6):
+                 h_init: float = 1e-4, h_min: float = 1e-10, max_newton: int = 6,
+                 n_tag: int = 0):
         self.fun = fun
         self.atol = np.asarray(atol, dtype=float)
         self.rtol = float(rtol)
         self.fd_scale = np.asarray(fd_scale, dtype=float)
+        self.h_init = float(h_init)
         self.h = float(h_init)
+        self.n_tag = int(n_tag)
+        self.z_J = np.zeros(self.atol.size)
+        self.tag_J = np.zeros(self.n_tag)
+        self.tag = np.zeros(self.n_tag)  #: client context of the next integrate() (see memory())
         self.h_min = float(h_min)
         self.max_newton = int(max_newton)
         self.n = self.atol.size
@@ -67,6 +85,47 @@ class TRBDF2:
         self.n_jac = 0
         self.n_steps = 0
         self.n_rejected = 0
+
+    # ---------------------------------------------------------------- memory
+    @property
+    def memory_size(self) -> int:
+        return 2 + self.n + self.n_tag
+
+    def reset_memory(self) -> None:
+        """Forget J and restart from the initial step-size proposal."""
+        self.h = self.h_init
+        self.J = None
+        self._Minv = None
+        self._Mh = -1.0
+
+    def memory(self) -> np.ndarray:
+        """``[h, J valid, z_J (n), tag_J (n_tag)]`` (see module docstring)."""
+        m = np.zeros(self.memory_size)
+        m[0] = self.h
+        if self.J is not None:
+            m[1] = 1.0
+            m[2:2 + self.n] = self.z_J
+            m[2 + self.n:] = self.tag_J
+        return m
+
+    def set_memory(self, mem, set_context: Callable[[np.ndarray], None] | None = None) -> None:
+        """Restore :meth:`memory`; ``set_context(tag_J)`` must make ``fun`` the
+        right-hand side that was in force when J was evaluated (it is called
+        before J is re-evaluated; the caller restores its own context after)."""
+        mem = np.asarray(mem, dtype=float)
+        if mem.shape != (self.memory_size,):
+            raise ValueError(f"stepper memory must have shape ({self.memory_size},), got {mem.shape}")
+        if not (math.isfinite(mem[0]) and mem[0] > 0.0):
+            raise ValueError(f"stepper memory: step size h must be finite and > 0, got {mem[0]!r}")
+        self.reset_memory()
+        self.h = float(mem[0])
+        if mem[1] != 0.0:
+            z = mem[2:2 + self.n].copy()
+            tag = mem[2 + self.n:].copy()
+            if set_context is not None:
+                set_context(tag)
+            self.J = self.jacobian(z, self._f(z)[0])
+            self.z_J, self.tag_J = z, tag
 
     # ----------------------------------------------------------------- pieces
     def _f(self, z):
@@ -84,6 +143,13 @@ class TRBDF2:
             J[:, j] = (self._f(zz)[0] - f0) / dz
         self.n_jac += 1
         return J
+
+    def _new_jacobian(self, z: np.ndarray, f0: np.ndarray) -> None:
+        """Evaluate J at z (f0 = f(z)) and remember where, for :meth:`memory`."""
+        self.J = self.jacobian(z, f0)
+        self._Minv = None
+        self.z_J = z.copy()
+        self.tag_J = np.array(self.tag, dtype=float).copy()
 
     def _iteration_matrix(self, h: float) -> np.ndarray:
         if self._Minv is None or self._Mh != h:
@@ -122,8 +188,7 @@ class TRBDF2:
         q = np.array(q, dtype=float)
         f1, g1 = self._f(z)
         if self.J is None:
-            self.J = self.jacobian(z, f1)
-            self._Minv = None
+            self._new_jacobian(z, f1)
         fresh = True
         h = min(self.h, T)
         while t < T * (1.0 - 1e-12):
@@ -144,8 +209,7 @@ class TRBDF2:
             if st3 is None:
                 # Newton failure: refresh the Jacobian once, then shrink h
                 if not fresh:
-                    self.J = self.jacobian(z, f1)
-                    self._Minv = None
+                    self._new_jacobian(z, f1)
                     fresh = True
                 else:
                     h *= 0.25
