@@ -90,9 +90,17 @@ class _Instance:
             modelIdentifier=md.coSimulation.modelIdentifier,
             instanceName=name,
         )
-        self._callbacks = _make_callbacks(self.log)
-        self.slave.instantiate(callbacks=self._callbacks)
+        if name in _LOG_STORES:
+            raise CoSimError(f"an FMU instance named {name!r} is already running in this process")
+        _LOG_STORES[name] = self.log
+        try:
+            self.slave.instantiate(callbacks=_callbacks())
+        except Exception as exc:
+            last = "; ".join(self.log[-5:]) or "no log message"
+            _LOG_STORES.pop(name, None)
+            raise CoSimError(f"{name}: fmi2Instantiate failed ({exc}; {last})") from None
         fns = self.slave._functions
+        self.fns = fns
         self._c = self.slave.component
         self._doStep = fns["fmi2DoStep"]
         self._setReal = fns["fmi2SetReal"]
@@ -113,38 +121,64 @@ class _Instance:
                 f"{self.name}: {fn} returned {_STATUS.get(status, status)} at t = {t:.6g} s ({last})"
             )
 
+    def call(self, fn: str, *args, t: float = 0.0) -> None:
+        """Call an FMI function through the raw ctypes handle; raise CoSimError on a bad status."""
+        self.check(self.fns[fn](self._c, *args), fn, t)
+
     def set_start(self, name: str, value) -> None:
         v = self.var(name)
+        vr = (ctypes.c_uint * 1)(v.vr)
         if v.type == "Real":
-            self.slave.setReal([v.vr], [float(value)])
+            self.call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
         elif v.type == "Integer" or v.type == "Enumeration":
-            self.slave.setInteger([v.vr], [int(value)])
+            self.call("fmi2SetInteger", vr, 1, (ctypes.c_int * 1)(int(value)))
         elif v.type == "Boolean":
-            self.slave.setBoolean([v.vr], [bool(value)])
+            self.call("fmi2SetBoolean", vr, 1, (ctypes.c_int * 1)(int(bool(value))))
         elif v.type == "String":
-            self.slave.setString([v.vr], [str(value)])
+            self.call("fmi2SetString", vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
         else:
             raise CoSimError(f"{self.name}.{name}: unsupported type {v.type}")
 
 
-def _make_callbacks(store: list[str]) -> fmi2CallbackFunctions:
-    def logger(env, instance, status, category, message):
-        try:
-            text = message.decode("utf-8", "replace") if message else ""
+#: log stores by FMU instance name.  fmpy's native proxy that formats the
+#: variadic log arguments keeps one target per process, so there is one
+#: callback structure for all instances and messages are routed by name.
+_LOG_STORES: dict[str, list[str]] = {}
+
+
+def _logger(env, instance, status, category, message):
+    try:
+        name = instance.decode("utf-8", "replace") if instance else ""
+        text = message.decode("utf-8", "replace") if message else ""
+        store = _LOG_STORES.get(name)
+        if store is not None:
             store.append(f"[{_STATUS.get(status, status)}] {text}")
             if len(store) > 200:
                 del store[:100]
-        except Exception:  # never raise into the FMU
-            pass
+    except Exception:  # never raise into the FMU
+        pass
 
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    cb.stepFinished = fmi2StepFinishedTYPE()
-    cb.componentEnvironment = None
-    cb._keep = logger  # keep the Python callable alive
-    return cb
+
+_CALLBACKS: fmi2CallbackFunctions | None = None
+
+
+def _callbacks() -> fmi2CallbackFunctions:
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.stepFinished = fmi2StepFinishedTYPE()
+        cb.componentEnvironment = None
+        try:  # fmpy's native proxy formats the variadic arguments of the message
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - proxy unavailable: raw format strings
+            pass
+        _CALLBACKS = cb
+    return _CALLBACKS
 
 
 class _Route:
@@ -229,8 +263,8 @@ def simulate(
 
         for comp in system.components:
             inst = insts[comp.name]
-            s = inst.slave.fmi2SetupExperiment(inst._c, 0, 0.0, 0.0, 1, t_end)
-            inst.check(s, "fmi2SetupExperiment", 0.0)
+            inst.call("fmi2SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(0.0), 1,
+                      ctypes.c_double(t_end))
             for k, v in comp.parameters.items():
                 var = inst.var(k)
                 if var.causality not in ("parameter", "input") and var.variability != "tunable":
@@ -254,7 +288,7 @@ def simulate(
 
         for comp in system.components:
             inst = insts[comp.name]
-            inst.check(inst.slave.fmi2EnterInitializationMode(inst._c), "fmi2EnterInitializationMode", 0.0)
+            inst.call("fmi2EnterInitializationMode")
         # propagate initial outputs along the connections (two passes settle a chain)
         for _ in range(2):
             for comp in system.components:
@@ -262,7 +296,7 @@ def simulate(
                     r.move(0.0)
         for comp in system.components:
             inst = insts[comp.name]
-            inst.check(inst.slave.fmi2ExitInitializationMode(inst._c), "fmi2ExitInitializationMode", 0.0)
+            inst.call("fmi2ExitInitializationMode")
 
         # recording
         if record is None:
@@ -335,7 +369,7 @@ def simulate(
         result = RunResult(system, times[:row].copy(), {n: out[:row, i].copy() for i, n in enumerate(names)},
                            _time.perf_counter() - wall0, {k_: list(v) for k_, v in logs.items()})
         for inst in insts.values():
-            inst.slave.fmi2Terminate(inst._c)
+            inst.fns["fmi2Terminate"](inst._c)
         return result
     finally:
         for inst in insts.values():
@@ -343,4 +377,5 @@ def simulate(
                 inst.slave.freeInstance()
             except Exception:
                 pass
+            _LOG_STORES.pop(inst.name, None)
         shutil.rmtree(tmp, ignore_errors=True)

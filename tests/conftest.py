@@ -13,3 +13,22 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def built_fmus():
+    """Every FMU of the registry (plus the test fixture FMU), built once per session.
+
+    Returns {name: path}.  Shares build_fmu's per-process cache with the
+    compliance tests, so the FMUs are built only once.
+    """
+    from pathlib import Path
+
+    import build_fmu
+
+    fixture = Path(__file__).resolve().parent / "imhyd_test_accumulator.py"
+    res = build_fmu.build_cached(extra=[fixture])
+    return {name: Path(path) for name, (path, _) in res.items()}

@@ -1,0 +1,79 @@
+"""Co-simulation master on the real FMUs: coupling accuracy and error reporting."""
+import math
+
+import numpy as np
+import pytest
+
+from cosim.master import CoSimError, simulate
+from cosim.system import Component, Connection, System
+from models.hydraulics.actuator import FourValveActuator
+from models.machines import load_machine
+
+DT = 1e-3
+T_END = 1.0
+CURRENTS = dict(i_sa=1.0, i_sb=0.0, i_at=0.0, i_bt=1.2)
+P_S_CMD = 12e6
+F_EXT = 5000.0
+X0 = 0.1
+
+
+def _open_loop_system(fmus, t_end=T_END):
+    table = f"0 0 {F_EXT} 0; 10 0 {F_EXT} 0"
+    comps = (
+        Component("duty", fmus["DutyCycle"], {"table": table}),
+        Component("actuator", fmus["Actuator"], {"machine": "backhoe_crowd", "x0": X0, **CURRENTS,
+                                                  "p_s_cmd": P_S_CMD}),
+        Component("load", fmus["RigidMass"], {"machine": "backhoe_crowd", "x0": X0}),
+    )
+    conns = (
+        Connection("load.x", "actuator.x"), Connection("load.v", "actuator.v"),
+        Connection("actuator.F_cyl", "load.F_cyl"), Connection("duty.F_ext", "load.F_ext"),
+    )
+    return System("open_loop", comps, conns, DT, t_end)
+
+
+def _monolithic(t_end=T_END):
+    m = load_machine("backhoe_crowd")
+    # the RigidMass FMU's F_const is 0; the whole external force comes from the duty cycle
+    act = FourValveActuator(m, mechanics=True, x0=X0)
+    n = int(round(t_end / DT))
+    xs, vs = [act.outputs()["x"]], [act.outputs()["v"]]
+    for _ in range(n):
+        o = act.step(DT, dict(CURRENTS, p_s_cmd=P_S_CMD, F_ext=F_EXT))
+        xs.append(o["x"])
+        vs.append(o["v"])
+    return np.array(xs), np.array(vs)
+
+
+def test_cosim_matches_monolithic_plant(built_fmus):
+    """Splitting actuator and load into two FMUs (one-step-delayed x, v) costs little accuracy."""
+    res = simulate(_open_loop_system(built_fmus), ["load.x", "load.v", "actuator.p_a", "actuator.E_pump"])
+    x_ref, v_ref = _monolithic()
+    v = res["load.v"]
+    peak = np.max(np.abs(v_ref))
+    assert peak > 0.05  # the stroke really moves
+    err = np.sqrt(np.mean((v - v_ref) ** 2)) / peak
+    print(f"co-simulation vs monolithic: velocity RMS error {100 * err:.3f} % of peak, "
+          f"x_end {res['load.x'][-1]:.5f} vs {x_ref[-1]:.5f} m")
+    assert err < 0.02
+    assert res["load.x"][-1] == pytest.approx(x_ref[-1], rel=5e-3)
+
+
+def test_parameter_error_names_instance_and_parameter(built_fmus):
+    s = _open_loop_system(built_fmus).with_component("actuator", machine="no_such_machine")
+    with pytest.raises(CoSimError) as exc:
+        simulate(s, ["load.x"])
+    msg = str(exc.value)
+    assert "actuator" in msg and "no_such_machine" in msg and "fmi2ExitInitializationMode" in msg
+
+
+def test_nan_input_stops_with_discard(built_fmus):
+    base = _open_loop_system(built_fmus, t_end=0.05)
+    # F_ext left unconnected, its start value NaN: the load must refuse the step
+    s = System(base.name, base.components,
+               tuple(c for c in base.connections if c.dst != "load.F_ext"), base.step_size, base.stop_time)
+    s = s.with_component("load", F_ext=float("nan"))
+    with pytest.raises(CoSimError) as exc:
+        simulate(s, ["load.x"])
+    assert "load" in str(exc.value) and "Discard" in str(exc.value)
+    assert exc.value.partial is not None and len(exc.value.partial.time) >= 1
