@@ -8,7 +8,7 @@ from models.beam import FlexibleBeamLoad
 from fmu_src.resources import machine_for
 from models.machines import ParameterError
 
-N_Q = 3  #: modal coordinates exposed (extra retained modes stay internal)
+N_Q = 3  #: modal tip deflections exposed (extra retained modes stay internal)
 
 
 class FlexibleBeam(ModelFmu):
@@ -27,7 +27,8 @@ class FlexibleBeam(ModelFmu):
         Var("theta", "output", "continuous", None, "rad", "rigid-body rotation about the hinge"),
         Var("omega", "output", "continuous", None, "rad/s", "rigid-body angular velocity"),
         Var("w_tip", "output", "continuous", None, "m", "tip deflection relative to the rigid line"),
-    ) + tuple(Var(f"q_{i + 1}", "output", "continuous", None, None, f"modal coordinate {i + 1} (mass-normalised)")
+    ) + tuple(Var(f"w_tip_{i + 1}", "output", "continuous", None, "m",
+                  f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
               for i in range(N_Q))
 
     def build(self):
@@ -43,9 +44,9 @@ class FlexibleBeam(ModelFmu):
         b = self.model
         self.x, self.v = b.x, b.v
         self.theta, self.omega, self.w_tip = b.theta, b.omega, b.tip_deflection
-        q = b.q
+        w = b.modal_tip_deflections
         for i in range(N_Q):
-            setattr(self, f"q_{i + 1}", float(q[i]) if i < len(q) else 0.0)
+            setattr(self, f"w_tip_{i + 1}", float(w[i]) if i < len(w) else 0.0)
 
     def step(self, t, dt):
         self.model.step(dt, self.F_cyl, self.M_ext)

@@ -198,3 +198,12 @@ def test_telehandler_boom_from_machine_file():
     m = load_machine("telehandler_boom")
     F_hold = b.params.gravity * b.modal.S1 * math.cos(0.0) / b.linkage.moment_arm(0.0)
     assert F_hold / m.cylinder.A_a < 25e6
+
+
+def test_modal_tip_deflections_sum_to_tip_deflection():
+    b = FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"), x0=0.3, n_modes=3)
+    for _ in range(200):
+        b.step(1e-3, 2.0e5, 0.0)
+    w = b.modal_tip_deflections
+    assert len(w) == 3 and abs(w[0]) > 1e-6
+    assert float(np.sum(w)) == pytest.approx(b.tip_deflection, rel=1e-12, abs=1e-15)

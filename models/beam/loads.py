@@ -305,6 +305,11 @@ class FlexibleBeamLoad:
         """w(L) = sum phi_i(L) q_i [m], relative to the rigid-rotation line."""
         return float(self._phi_L @ self._y[1:self.n + 1]) if self.n else 0.0
 
+    @property
+    def modal_tip_deflections(self) -> np.ndarray:
+        """Contribution phi_i(L) q_i of each flexural mode to the tip deflection [m]."""
+        return self._phi_L * self._y[1:self.n + 1] if self.n else np.zeros(0)
+
     def get_state(self) -> np.ndarray:
         return np.concatenate([[self._t], self._y])
 
