@@ -78,6 +78,7 @@ def test_rate_limit_and_stop_command():
     o = ctrl.step(0.30, meas_for(5e3, v_cmd=0.0005))  # below v_stop: stop
     assert o.currents == (0.0, 0.0, 0.0, 0.0)
     assert o.p_s_cmd == M.pump.p_min and o.mode == 0 and not o.fault
+    assert o.p_r_cmd == M.return_line.p_crack
     o = ctrl.step(0.31, meas_for(5e3, v_cmd=0.2))  # restart from standstill
     assert o.v_ref == pytest.approx(0.01)
 
@@ -97,7 +98,7 @@ def test_nonfinite_measurement_gives_safe_output(kind, field, bad, base):
     m[field] = bad
     o = ctrl.step(0.01, m)
     assert o.fault and o.mode == 0 and o.currents == (0.0, 0.0, 0.0, 0.0)
-    assert o.p_s_cmd == M.pump.p_min
+    assert o.p_s_cmd == M.pump.p_min and o.p_r_cmd == M.return_line.p_crack
     assert field in ctrl.fault_reason and logs and field in logs[0]
     # recovers at the next good sample (not latched)
     o2 = ctrl.step(0.02, meas_for(base))
@@ -138,6 +139,9 @@ def test_any_finite_measurement_never_raises_and_stays_in_range(kind, vals, t):
     for i, valve in zip(o.currents, M.valves.as_tuple()):
         assert 0.0 <= i <= valve.map.i_max
     assert M.pump.p_min <= o.p_s_cmd <= M.pump.p_max
+    # return request within [p_crack, p_max - P_min], and the pump can feed the makeup
+    assert M.return_line.p_crack <= o.p_r_cmd <= M.pump.p_max - M.control.P_min
+    assert o.p_s_cmd >= o.p_r_cmd + M.control.P_min * (1 - 1e-12)
     assert o.mode in range(10)
 
 
@@ -188,11 +192,15 @@ def test_position_switch_table_6_1():
     assert modes == [1, 1, 1, 3, 3, 3]  # latched for the stroke
 
 
-def sweep(kind, F_values, v_cmd=0.139, p_r=P_R):
+def sweep(kind, F_values, v_cmd=0.139, follow_p_r=False):
+    """Slow load sweep; ``follow_p_r``: the measured return pressure is the last
+    request p_r_cmd (contract v2), else the check's cracking pressure."""
     ctrl = make_controller(kind, M)
-    out = []
+    out, p_r = [], P_R
     for k, F in enumerate(F_values):
         o = ctrl.step(k * 0.01, meas_for(F, v_cmd=v_cmd, v=v_cmd, p_s=12e6, p_r=p_r))
+        if follow_p_r:
+            p_r = o.p_r_cmd
         out.append(o.conductances)
     return np.array(out)
 
@@ -205,7 +213,7 @@ def test_cvm_transition_never_interrupts_the_flow_path(kind, F0, F1, pair):
     modulated side are never both closed, and the mode really changes from one
     special case to the other (first valve alone at one end, second at the other)."""
     v_cmd = -0.1 if kind == "plsrr" else 0.139
-    K = sweep(kind, np.linspace(F0, F1, 600), v_cmd)
+    K = sweep(kind, np.linspace(F0, F1, 600), v_cmd, follow_p_r=True)
     i, j = pair
     assert np.all(K[:, i] + K[:, j] > 0.0)
     ends = [K[0], K[-1]]
@@ -214,10 +222,10 @@ def test_cvm_transition_never_interrupts_the_flow_path(kind, F0, F1, pair):
 
 def test_discrete_switch_interrupts_where_cvm_does_not():
     """Chapter 9 controller 2 swaps K_at for K_sa within one sample at 13.5 kN
-    (the interruption CVMs avoid, 8.1).  Return line held at 5 MPa so that LSRE can
-    still drive up to the switch load ((R - 1) A_b p_r = 15.6 kN)."""
+    (the interruption CVMs avoid, 8.1).  The return line follows the request
+    p_r_cmd (eq. 2.44-2.46), so LSRE drives up to the switch load."""
     F = np.linspace(-5e3, 20e3, 200)
-    K = sweep("ch9_2", F, p_r=5e6)
+    K = sweep("ch9_2", F, follow_p_r=True)
     k = int(np.argmax(F >= 13.5e3))
     assert K[k - 1, 2] > 0.0 and K[k - 1, 0] == 0.0  # LSRE: K_at open, K_sa closed
     assert K[k, 2] == 0.0 and K[k, 0] > 0.0  # PE: K_at closed, K_sa open

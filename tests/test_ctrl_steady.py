@@ -4,8 +4,10 @@ The reference plant here is independent of models.modes: the raw orifice laws
 (q = K sg(dp), eq. 5.12) and the force balance, solved with scipy's brentq for
 the head pressure.  The controller's currents are turned back into
 conductances with the valve's steady map (models.hydraulics.valve), the pump
-delivers the requested pressure (capped at p_max) and the measured pressures
-of the solution are fed back until the loop settles.
+delivers the requested pressure (capped at p_max), the return line sits at the
+requested return pressure p_r_cmd (contract v2: electro-proportional
+back-pressure valve, makeup from the pump through a reducing valve) and the
+measured pressures of the solution are fed back until the loop settles.
 """
 import math
 
@@ -22,6 +24,7 @@ M = load_machine("backhoe_crowd")
 CYL = M.cylinder
 A_a, A_b, R = CYL.A_a, CYL.A_b, CYL.R
 P_R = 0.7e6  # return pressure held by the back-pressure check (seed 3.2)
+assert M.return_line.p_crack == P_R
 Q_MAX = M.pump.q_max
 
 
@@ -30,7 +33,8 @@ def sg(x):
 
 
 def plant(K, F, p_s, p_r):
-    """Steady (v, p_a, p_b, Q_s) of the four-valve actuator, raw equations + brentq."""
+    """Steady (v, p_a, p_b, Q_s, Q_mk) of the four-valve actuator, raw equations + brentq;
+    Q_mk = makeup the return line needs from the pump (K_at draws more than K_bt returns)."""
     K_sa, K_sb, K_at, K_bt = K
 
     def resid(p_a):
@@ -43,12 +47,18 @@ def plant(K, F, p_s, p_r):
     p_b = (p_a * A_a - F) / A_b
     v = (K_sa * sg(p_s - p_a) + K_at * sg(p_r - p_a)) / A_a
     Q_s = K_sa * sg(p_s - p_a) + K_sb * sg(p_s - p_b)
-    return v, p_a, p_b, Q_s
+    Q_mk = max(0.0, K_at * sg(p_r - p_a) - K_bt * sg(p_b - p_r))
+    return v, p_a, p_b, Q_s, Q_mk
 
 
-def settle(ctrl, v_cmd, F, p_r=P_R, x=0.4, n=150):
-    """Run controller + quasi-static plant for n samples; returns the last state."""
+def settle(ctrl, v_cmd, F, p_r=None, x=0.4, n=150):
+    """Run controller + quasi-static plant for n samples; returns the last state.
+
+    p_r None: the plant's return line follows the request (p_r = p_r_cmd of the last
+    sample, starting at the check's cracking pressure); a number holds it there."""
     Ts = ctrl.params.sample_time
+    follow = p_r is None
+    p_r = P_R if follow else p_r
     p_b = p_r + max(0.0, -F) / A_b  # a held load: pressures that balance F
     p_a, p_s, v = (F + p_b * A_b) / A_a, M.pump.p_min, 0.0
     res = None
@@ -58,17 +68,19 @@ def settle(ctrl, v_cmd, F, p_r=P_R, x=0.4, n=150):
         K = [steady_conductance(valve, i, forward=f) if i > 0 else 0.0
              for valve, i, f in zip(M.valves.as_tuple(), out.currents, fwd)]
         p_s = min(out.p_s_cmd, M.pump.p_max)
+        if follow:
+            p_r = out.p_r_cmd
         if (K[0] + K[2] == 0.0) or (K[1] + K[3] == 0.0):
             v = 0.0
             continue
-        v, p_a, p_b, Q_s = plant(K, F, p_s, p_r)
-        res = dict(v=v, p_a=p_a, p_b=p_b, p_s=p_s, Q_s=Q_s, K=K, out=out)
+        v, p_a, p_b, Q_s, Q_mk = plant(K, F, p_s, p_r)
+        res = dict(v=v, p_a=p_a, p_b=p_b, p_s=p_s, p_r=p_r, Q_s=Q_s, Q_mk=Q_mk, K=K, out=out)
     return res
 
 
-def check_directions(res, p_r=P_R):
+def check_directions(res):
     """The valve curve the controller chose (forward/reverse) matches the solved flow."""
-    p_s, p_a, p_b = res["p_s"], res["p_a"], res["p_b"]
+    p_s, p_a, p_b, p_r = res["p_s"], res["p_a"], res["p_b"], res["p_r"]
     dps = (p_s - p_a, p_s - p_b, p_a - p_r, p_b - p_r)
     for k, dp, f in zip(res["K"], dps, FLOW_FORWARD[res["out"].mode]):
         if k > 0.0 and abs(dp) > 0.1 * M.control.P_min:  # a valve near zero drop passes ~no flow
@@ -115,21 +127,83 @@ def test_reaches_commanded_velocity_within_1pct(kind, params, v_cmd, F, mode):
     _check(res, kind, v_cmd, mode)
 
 
-@pytest.mark.parametrize("kind,F,mode", [("ch9_2", 10.0e3, 4), ("ch9_3", 12.0e3, 8),
-                                         ("ch9_3", 15.0e3, 8), ("ch9_4", 12.0e3, 8)])
-def test_chapter9_with_high_return_pressure(kind, F, mode):
-    """Return line at 5 MPa (other functions / a return-pressure set point, 2.44-2.46):
-    LSRE can then carry loads up to (R - 1) A_b p_r = 15.6 kN, the range of chapter 9."""
-    res = settle(make_controller(kind, M), 0.139, F, p_r=5e6)
-    _check(res, kind, 0.139, mode, p_r=5e6)
+def test_powered_modes_request_the_check_cracking_pressure():
+    for kind, v, F in (("pe", 0.1, 30e3), ("phsre", 0.2, 25e3), ("plsrr", -0.1, 3e3),
+                       ("pcls", 0.1, 30e3), ("ch9_2", 0.139, 20e3), ("discrete_rt", 0.2, 5e3),
+                       ("ch9_4", 0.139, 30e3), ("ch9_3", 0.139, 20e3)):
+        res = settle(make_controller(kind, M), v, F)
+        assert res["out"].p_r_cmd == M.return_line.p_crack, kind
 
 
-def _check(res, kind, v_cmd, mode, p_r=P_R):
+@pytest.mark.parametrize("kind,F,mode", [("ch9_2", 5.0e3, 4), ("ch9_2", 10.0e3, 4),
+                                         ("ch9_2", 13.4e3, 4), ("ch9_3", 12.0e3, 8),
+                                         ("ch9_3", 15.0e3, 8), ("ch9_4", 10.0e3, 8),
+                                         ("ch9_4", 13.4e3, 8), ("ch9_4", 15.0e3, 8)])
+def test_chapter9_lsre_carries_loads_up_to_the_switching_load(kind, F, mode):
+    """Contract v2: with the return line at the commanded p_r_cmd (eq. 2.44-2.46),
+    LSRE (and the LSRE part of controllers 3 and 4) drives loads up to chapter 9's
+    13.5 kN; with the 0.7 MPa check alone it could not move anything above
+    (R - 1) A_b p_crack - (R + 1) P_min A_b = -3 kN."""
+    assert (R - 1) * A_b * P_R - (R + 1) * M.control.P_min * A_b < 0.0
+    res = settle(make_controller(kind, M), 0.139, F)
+    _check(res, kind, 0.139, mode)
+    p_r = res["p_r"]
+    assert p_r > 2.0 * P_R  # the return line really was raised
+    # the pump can feed the makeup through the reducing valve (P_min across it)
+    assert res["p_s"] >= p_r + M.control.P_min * (1 - 1e-12)
+    assert res["Q_s"] + res["Q_mk"] <= Q_MAX * 1.01
+    K = res["K"]
+    assert K[2] > 0.0 and res["p_a"] < p_r  # K_at regenerates return -> head
+
+
+@pytest.mark.parametrize("F", [2e3, 8e3, 13.4e3])
+def test_lsre_return_setpoint_eq_2_45_on_raw_equations(F):
+    """At 0.139 m/s the P_min branch of eq. 2.46 governs: the return pressure set
+    point makes the mode's weighted valve drops R (p_r - p_a) + (p_b - p_r) equal to
+    P_eq,min = (R + 1) P_min (eq. 2.37/2.45).  Checked on the brentq solution of the
+    raw orifice equations with p_r = p_r_cmd; the speed branch (A_b v / K_eq)^2 is
+    below it here, checked with the equivalent opening of the solved valves."""
+    ctrl = make_controller("discrete", M, mode_extend=4)
+    res = settle(ctrl, 0.139, F)
+    assert res["out"].mode == 4
+    p_r, p_a, p_b = res["p_r"], res["p_a"], res["p_b"]
+    weighted = R * (p_r - p_a) + (p_b - p_r)
+    P_eq_min = (R + 1.0) * M.control.P_min
+    assert weighted == pytest.approx(P_eq_min, rel=1e-6)
+    assert p_r == pytest.approx((P_eq_min + F / A_b) / (R - 1.0), rel=1e-6)
+    assert res["v"] == pytest.approx(0.139, rel=1e-2)
+
+
+def test_lsre_return_setpoint_speed_branch():
+    """At 0.3 m/s the speed branch governs: (R - 1) p_r - F/A_b = (A_b v / K_eq)^2 with
+    K_eq the controller's set-point opening (90 % of the largest on alpha_opt,
+    fig. 2.13: alpha_opt = 1.46 > K_at,max/K_bt,max = 1, so the line leaves the box at
+    K_a = K_at,max, K_b = K_a / alpha_opt; K_eq = K_a K_b / sqrt(K_a^2 + R^3 K_b^2))."""
+    F, v = 6e3, 0.3
+    res = settle(make_controller("discrete", M, mode_extend=4), v, F)
+    a = R ** 0.75
+    assert a > M.valves.at.K_max / M.valves.bt.K_max
+    K_a = M.valves.at.K_max
+    K_b = K_a / a
+    keq = 0.9 * K_a * K_b / math.sqrt(K_a ** 2 + R ** 3 * K_b ** 2)
+    peq = (A_b * v / keq) ** 2
+    assert peq > (R + 1.0) * M.control.P_min
+    assert res["p_r"] == pytest.approx((peq + F / A_b) / (R - 1.0), rel=1e-6)
+    assert res["v"] == pytest.approx(v, rel=1e-2)
+    assert res["Q_mk"] == pytest.approx((A_a - A_b) * res["v"], rel=1e-6)  # makeup flow
+
+
+def test_lsrr_requests_the_minimum_return_pressure():
+    res = settle(make_controller("discrete", M, mode_retract=5), -0.1, 10e3)
+    assert res["out"].mode == 5 and res["out"].p_r_cmd == M.return_line.p_crack
+
+
+def _check(res, kind, v_cmd, mode):
     assert res is not None
     assert res["out"].mode == mode
     assert abs(res["v"] - v_cmd) <= 0.01 * abs(v_cmd), (kind, res["v"], v_cmd)
-    assert res["Q_s"] <= Q_MAX * 1.01
-    check_directions(res, p_r)
+    assert res["Q_s"] + res["Q_mk"] <= Q_MAX * 1.01
+    check_directions(res)
 
 
 SATURATE = [
@@ -150,7 +224,7 @@ def test_saturates_at_the_envelope(kind, v_cmd, F, v_env):
     ctrl = make_controller(kind, M)
     res = settle(ctrl, v_cmd, F, n=200)
     assert abs(res["v"] - v_env) <= 0.01 * v_env, (res["v"], v_env)
-    assert res["Q_s"] <= Q_MAX * 1.01
+    assert res["Q_s"] + res["Q_mk"] <= Q_MAX * 1.01
 
 
 def test_saturates_at_pressure_limit():
@@ -230,12 +304,23 @@ def test_anti_cavitation_ratio_with_overrunning_load():
 
 
 # ------------------------------------------------------ closed loop, dynamic
+def _plant_takes_p_r_cmd():
+    from models.hydraulics.actuator import INPUT_NAMES
+    return "p_r_cmd" in INPUT_NAMES
+
+
 @pytest.mark.parametrize("kind,v_cmd,F_ext", [("pe", 0.1, 5e3), ("ch9_4", 0.139, 8e3),
-                                              ("pcls", 0.1, 20e3), ("discrete_rt", 0.3, 5e3)])
+                                              ("pcls", 0.1, 20e3), ("discrete_rt", 0.3, 5e3),
+                                              ("ch9_2", 0.139, 10e3)])
 def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
-    """FourValveActuator (rigid load, dt = 1 ms) driven by the sampled controller."""
+    """FourValveActuator (rigid load, dt = 1 ms) driven by the sampled controller.
+    The return pressure request p_r_cmd reaches the plant when the plant has that
+    input (contract v2); LSRE at 10 kN (ch9_2) needs it and is skipped until then."""
     from models.hydraulics.actuator import FourValveActuator
 
+    takes_pr = _plant_takes_p_r_cmd()
+    if kind == "ch9_2" and not takes_pr:
+        pytest.skip("models.hydraulics.FourValveActuator has no p_r_cmd input yet")
     act = FourValveActuator(M, mechanics=True, x0=0.05)
     ctrl = make_controller(kind, M)
     out = act.outputs()
@@ -244,8 +329,11 @@ def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
         meas = {n: out[n] for n in ("p_a", "p_b", "p_s", "p_r", "x", "v")}
         meas["v_cmd"] = v_cmd
         o = ctrl.step(k * 1e-3, meas)
-        out = act.step(1e-3, dict(i_sa=o.i_sa, i_sb=o.i_sb, i_at=o.i_at, i_bt=o.i_bt,
-                                  p_s_cmd=o.p_s_cmd, F_ext=F_ext))
+        u = dict(i_sa=o.i_sa, i_sb=o.i_sb, i_at=o.i_at, i_bt=o.i_bt, p_s_cmd=o.p_s_cmd,
+                 F_ext=F_ext)
+        if takes_pr:
+            u["p_r_cmd"] = o.p_r_cmd
+        out = act.step(1e-3, u)
         vs.append(out["v"])
     v_end = np.mean(vs[-200:])
     assert abs(v_end - v_cmd) <= 0.01 * v_cmd, (kind, v_end)

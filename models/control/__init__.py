@@ -1,7 +1,7 @@
 """Controllers: sampled, stateful objects with one ``step(t, meas)`` method.
 
-Contract: docs/interfaces.md (inputs v_cmd, p_a, p_b, p_s, p_r, x, v; outputs
-i_sa, i_sb, i_at, i_bt, p_s_cmd, mode, fault).  Common behaviour (sampling,
+Contract: docs/interfaces.md, version 2 (inputs v_cmd, p_a, p_b, p_s, p_r, x, v;
+outputs i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, mode, fault).  Common behaviour (sampling,
 command rate limit and saturation, stop, safe output on bad measurements,
 state save/restore) lives in :mod:`models.control.base`.
 

@@ -5,8 +5,9 @@ controller FMU contract (docs/interfaces.md) ::
 
     v_cmd [m/s], p_a, p_b, p_s, p_r [Pa gauge], x [m], v [m/s]
 
-into four EHPV solenoid currents, a pump pressure request and a mode number,
-sampled like a valve ECU:
+into four EHPV solenoid currents, a pump pressure request ``p_s_cmd``, a
+return-line pressure request ``p_r_cmd`` (contract version 2) and a mode
+number, sampled like a valve ECU:
 
 * **Sampling.**  Outputs change only at sample instants ``t_k = k * sample_time``
   and are held in between.  The sample index is an integer computed as
@@ -16,13 +17,15 @@ sampled like a valve ECU:
 * **Command handling common to all controllers** (issue 4, item 5): the command
   is in m/s (+ = extension); ``|v_cmd| < v_stop`` is a *stop command*: all
   valves close at once (currents 0), the pump is asked for standby pressure
-  ``pump.p_min`` and the mode is 0 (off); the reference velocity ``v_ref`` follows
+  ``pump.p_min``, the return line for the check's cracking pressure and the
+  mode is 0 (off); the reference velocity ``v_ref`` follows
   the command through a rate limiter (``accel_limit`` m/s^2, applied over the
   time elapsed between samples) and each controller saturates it at the
   capability of its active mode (:meth:`Controller._capability`).
 * **Bad measurements** (NaN/inf, an absolute pressure below zero, i.e.
   gauge ``< -p_atm``, a position outside ``[-x_tol, stroke + x_tol]``) give the
-  *safe output*: currents 0, ``p_s_cmd = pump.p_min``, mode 0, ``fault = True``;
+  *safe output*: currents 0, ``p_s_cmd = pump.p_min``, ``p_r_cmd =
+  return_line.p_crack``, mode 0, ``fault = True``;
   the reason is kept in :attr:`Controller.fault_reason`, sent to the optional
   ``log`` callback and to the ``models.control`` logger.  Never an exception.
   With ``fault_latch`` the safe output stays until :meth:`Controller.reset`;
@@ -32,6 +35,17 @@ sampled like a valve ECU:
   memory (sample index, v_ref, mode, policy/hysteresis state, last output,
   fault code and value); :meth:`set_state` restores it, so an FMU can
   implement get/setFMUstate and a restored controller continues bit for bit.
+
+* **Return pressure request** ``p_r_cmd`` (contract v2): the setting of an
+  electro-proportional back-pressure valve in the return line; the plant feeds
+  makeup flow from the pump through a reducing valve at that pressure.  The
+  low-side regenerative modes need it: "no supply pressure from the pump is
+  needed but rather a minimum return pressure" (2.5, eq. 2.44-2.46).  Every
+  controller returns one; the base clips it to ``[p_crack, p_max - P_min]``
+  (the return check is the floor of the line; the reducing valve needs
+  ``P_min`` below the highest pump pressure) and raises the pump request to
+  ``p_s_cmd >= p_r_cmd + P_min`` so that the pump can always supply the makeup
+  (a no-op whenever p_r_cmd = p_crack, since standby > p_crack + P_min).
 
 Conductances to currents: each controller computes wanted conductances
 (m^3/(s sqrt(Pa))) and the base turns them into currents with the inverse
@@ -126,13 +140,15 @@ class Measurement:
 
 @dataclass(frozen=True)
 class ControllerOutput:
-    """Held controller output; the first seven fields are the FMU outputs."""
+    """Held controller output; the first eight fields are the FMU outputs."""
 
     i_sa: float
     i_sb: float
     i_at: float
     i_bt: float
     p_s_cmd: float
+    #: return-line pressure request [Pa] (contract v2, eq. 2.44-2.46)
+    p_r_cmd: float
     mode: int
     fault: bool
     #: wanted conductances [m^3/(s sqrt(Pa))] that the currents realise
@@ -143,18 +159,18 @@ class ControllerOutput:
     #: rate-limited, saturated reference velocity [m/s]
     v_ref: float = 0.0
 
-    _N = 12
+    _N = 13
 
     def as_array(self) -> np.ndarray:
         return np.array([self.i_sa, self.i_sb, self.i_at, self.i_bt, self.p_s_cmd,
-                         float(self.mode), float(self.fault), self.K_sa, self.K_sb,
-                         self.K_at, self.K_bt, self.v_ref], dtype=float)
+                         self.p_r_cmd, float(self.mode), float(self.fault), self.K_sa,
+                         self.K_sb, self.K_at, self.K_bt, self.v_ref], dtype=float)
 
     @classmethod
     def from_array(cls, a: np.ndarray) -> "ControllerOutput":
         a = [float(v) for v in a]
-        return cls(a[0], a[1], a[2], a[3], a[4], int(a[5]), bool(a[6]), a[7], a[8],
-                   a[9], a[10], a[11])
+        return cls(a[0], a[1], a[2], a[3], a[4], a[5], int(a[6]), bool(a[7]), a[8], a[9],
+                   a[10], a[11], a[12])
 
     @property
     def currents(self) -> tuple[float, float, float, float]:
@@ -205,8 +221,9 @@ def _check_params_type(params: Any, cls: type) -> Any:
 class Controller:
     """Base of all controllers; subclasses implement :meth:`_compute`.
 
-    Subclass contract: ``_compute(meas, v_ref, dt) -> (K4, p_s_cmd, mode)``
-    with ``K4`` the four wanted conductances (sa, sb, at, bt); ``_capability``
+    Subclass contract: ``_compute(meas, v_ref, dt) -> (K4, p_s_cmd, mode, p_r_cmd)``
+    with ``K4`` the four wanted conductances (sa, sb, at, bt) and ``p_r_cmd`` the
+    return-line request (:attr:`p_crack` for the powered modes); ``_capability``
     returns the largest achievable (v_lo <= 0 <= v_hi) for the present sample;
     ``_select(meas, v_target)`` updates the mode policy before the capability
     is evaluated; ``_extra_state`` / ``_set_extra_state`` serialise the
@@ -232,6 +249,11 @@ class Controller:
         self.p_max = machine.pump.p_max
         self.q_max = machine.pump.q_max
         self.P_min = machine.control.P_min
+        #: return-line floor: the return check's cracking pressure (seed 3.2, fig. 5.1)
+        self.p_crack = machine.return_line.p_crack
+        #: highest return pressure the makeup can hold: the reducing valve needs P_min
+        #: below the pump's highest pressure
+        self.p_r_max = max(self.p_crack, self.p_max - self.P_min)
         self.K_max = tuple(v.K_max for v in machine.valves.as_tuple())
         self.reset()
 
@@ -351,7 +373,7 @@ class Controller:
         return self._safe_output(fault=True)
 
     def _safe_output(self, fault: bool) -> ControllerOutput:
-        return ControllerOutput(0.0, 0.0, 0.0, 0.0, self.p_standby, MODE_OFF, fault)
+        return ControllerOutput(0.0, 0.0, 0.0, 0.0, self.p_standby, self.p_crack, MODE_OFF, fault)
 
     def _sample(self, t: float, m: Measurement, dt: float) -> ControllerOutput:
         code, var, value = self._validate(m)
@@ -376,14 +398,17 @@ class Controller:
         v_lo, v_hi = self._capability(meas)
         v_ref = min(max(v_target, v_lo), v_hi)
         self._v_ref = v_ref
-        K4, p_s_cmd, mode = self._compute(meas, v_ref, dt)
+        K4, p_s_cmd, mode, p_r_cmd = self._compute(meas, v_ref, dt)
         K4 = tuple(min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max))
-        p_s_cmd = min(max(float(p_s_cmd), self.p_standby), self.p_max)
-        if not all(math.isfinite(k) for k in K4) or not math.isfinite(p_s_cmd):
+        p_r_cmd = min(max(float(p_r_cmd), self.p_crack), self.p_r_max)
+        # the pump must be able to feed the makeup through the reducing valve
+        p_s_cmd = min(max(float(p_s_cmd), self.p_standby, p_r_cmd + self.P_min), self.p_max)
+        if (not all(math.isfinite(k) for k in K4) or not math.isfinite(p_s_cmd)
+                or not math.isfinite(p_r_cmd)):
             return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
         cur = self._currents(K4, mode)
-        return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, int(mode), False,
-                                K4[0], K4[1], K4[2], K4[3], v_ref)
+        return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, p_r_cmd, int(mode),
+                                False, K4[0], K4[1], K4[2], K4[3], v_ref)
 
     def _currents(self, K4: Sequence[float], mode: int) -> tuple[float, float, float, float]:
         fwd = FLOW_FORWARD[int(mode)]

@@ -13,7 +13,13 @@ interpolation being done between calculations for both LSRE and PE modes",
 speed, and the wanted openings and the supply set points are blended with
 w = clip((F - F_1)/(F_2 - F_1), 0, 1): K = (1 - w) K_LSRE + w K_PE; the supply
 request is the blend of the two set points but never below PE's (K_sa is open
-in the blend and must not flow back into the supply).  A plain
+in the blend and must not flow back into the supply).  Return request (contract
+v2): while w < 1, K_at regenerates from the return line, which needs p_r > p_a:
+the request is LSRE's set point of eq. 2.44-2.46 for the present load (a blend
+towards p_crack would make p_r < p_a inside the range and K_at would drain the
+head chamber to the return line); at w = 1 (K_at closed) it falls to p_crack.
+That step happens with K_at already closed, so the flow path K_sa - K_bt is not
+interrupted.  A plain
 blend of two openings that each give v_ref does not give v_ref (three valves
 open, the flows do not add linearly); with ``normalise`` (default, an
 addition of this project) the blended set is scaled by v_ref / v_blend, where
@@ -81,7 +87,8 @@ class InterpolatingController(DiscreteController):
             return super()._capability(meas)
         w = self.weight(self._F)
         v_pe = mode_speed_limit(self.machine, MODE_PE, self._F, meas.p_r, self._keq_sp[MODE_PE])
-        v_ls = mode_speed_limit(self.machine, MODE_LSRE, self._F, meas.p_r, self._keq_sp[MODE_LSRE])
+        v_ls = mode_speed_limit(self.machine, MODE_LSRE, self._F, self.p_r_max,
+                                self._keq_sp[MODE_LSRE])
         if w <= 0.0:
             return (0.0, v_ls)
         if w >= 1.0:
@@ -96,13 +103,15 @@ class InterpolatingController(DiscreteController):
         w = self.weight(F)
         if w <= 0.0 or w >= 1.0:
             K4, _ = self.openings(mode, v_ref, F, meas)
-            return K4, self.setpoint(mode, v_ref, F, meas), mode
+            ps, pr = self.setpoint(mode, v_ref, F, meas)
+            return K4, ps, mode, pr
         KL, _ = self.openings(MODE_LSRE, v_ref, F, meas)
         KP, _ = self.openings(MODE_PE, v_ref, F, meas)
         K4 = [(1.0 - w) * a + w * b for a, b in zip(KL, KP)]
-        ps_pe = self.setpoint(MODE_PE, v_ref, F, meas)
+        ps_pe, _ = self.setpoint(MODE_PE, v_ref, F, meas)
+        ps_ls, pr = self.setpoint(MODE_LSRE, v_ref, F, meas)
         # blended set point, but never below PE's: K_sa is open and must not back-flow
-        ps = max((1.0 - w) * self.setpoint(MODE_LSRE, v_ref, F, meas) + w * ps_pe, ps_pe)
+        ps = max((1.0 - w) * ps_ls + w * ps_pe, ps_pe)
         if self.params.normalise and v_ref > 0.0 and K4[0] + K4[2] > 0.0 and K4[1] + K4[3] > 0.0:
             st = steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=max(meas.p_s, meas.p_r),
                               p_r=meas.p_r)
@@ -110,4 +119,4 @@ class InterpolatingController(DiscreteController):
                 s = v_ref / st.v
                 s = min(s, min(km / k for km, k in zip(self.K_max, K4) if k > 0.0))
                 K4 = [s * k for k in K4]
-        return K4, ps, MODE_PLSRE
+        return K4, ps, MODE_PLSRE, pr

@@ -25,7 +25,24 @@ PLSRE - the valve control of section 8.6 (:func:`models.modes.plsre_valve_contro
 * supply set point: standby when w = 0 (pure LSRE); otherwise the larger of
   eq. 8.39 (:func:`models.modes.cvm_supply_setpoint`, at the desired pressures)
   and p_a,Des + max(P_min, (q_sa / (margin K_sa,max))^2) so that K_sa can pass
-  its share of the flow.
+  its share of the flow; always at least p_r_cmd + P_min (makeup, see below).
+* return request (contract v2).  The return-side drops of eq. 8.39 are
+  P_2 = p_r - p_a (K_at) and P_3 = p_b - p_r (K_bt); regeneration needs the
+  margin d = P_2 >= d_hi.  With P_a,Des = (F/A_b + P_b,Des)/R and P_b,Des =
+  p_r + dp_bt (8.26-8.27, dp_bt = (A_b v / K_bt)^2) the return pressure giving
+  d = d_hi is
+
+      p_r,plan = (R d_hi + F'/A_b + dp_bt) / (R - 1),   F' = min(F, regen_load)
+
+  (with d_hi = dp_bt = P_min this is exactly eq. 2.45).  Up to ``regen_load``
+  (13.5 kN, chapter 9's switching load) PLSRE therefore runs as LSRE (w = 0);
+  above it the request is held at its regen_load value, the margin shrinks as
+  the load rises and w goes continuously to 1 (PE) over R A_b (d_hi - d_lo).
+  The split is taken at the *planned* return pressure (a load schedule) and
+  raised further when the measured one gives less margin.  At w = 1 (K_at
+  closed) the request falls to p_crack: PE with a raised return line would
+  only waste A_b v p_r.  Below the cracking pressure (overrunning loads) the
+  request is p_crack, the minimum.
 
 PHSRE and PLSRR (no valve control printed in the thesis)
 --------------------------------------------------------
@@ -68,6 +85,9 @@ class CVMParams(ControllerParams):
         *assumed*: the margin can never exceed p_r - p_cav (K_bt keeps p_a >=
         p_cav), which is only 0.5 MPa with the 0.7 MPa return check of the
         backhoe, so the band must fit below it.
+    regen_load: 13.5 kN, PLSRE only: the highest load for which the return line is
+        raised to keep full regeneration (chapter 9's switching load, 9.3, so that
+        controllers 2, 3 and 4 regenerate over the same load range).
     F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = *assumed*:
         PHSRE 0.2 and 0.5 of HSRE's largest force p_max (A_a - A_b) (eq. 4.65),
         where the regeneration valve still sees P_min; PLSRR: the load LSRR
@@ -81,10 +101,12 @@ class CVMParams(ControllerParams):
     d_hi: float | None = None
     F_lo: float | None = None
     F_hi: float | None = None
+    regen_load: float = 13.5e3
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require_range("margin", self.margin, 0.05, 1.0)
+        require_finite("regen_load", self.regen_load)
         for n in ("d_lo", "d_hi", "F_lo", "F_hi"):
             if getattr(self, n) is not None:
                 require_finite(n, getattr(self, n))
@@ -157,18 +179,43 @@ class PLSREController(_CVMBase):
                                                     p.margin * vs.bt.K_max)
         self.p_cav = machine.control.p_cav
 
-    def plan(self, v: float, F: float, p_s: float, p_r: float):
-        """Openings (K_sa, K_at, K_bt), set point, split w and predicted (p_a, p_b) for
-        speed v > 0 at supply p_s; None when infeasible at this p_s."""
-        A_a, A_b, R = self.A_a, self.A_b, self.R
+    def _outlet(self, v: float, F: float, p_r: float) -> tuple[float, float, float]:
+        """K_bt for minimum outlet throttling and the desired (p_b, p_a), eq. 8.26-8.27."""
+        A_b, R = self.A_b, self.R
         K_bt = self.Kmax_bt
         p_b_min = R * self.p_cav - F / A_b
         if p_b_min > p_r:
             K_bt = min(K_bt, A_b * v / math.sqrt(p_b_min - p_r))
         p_b = p_r + (A_b * v / K_bt) ** 2
         p_a = (F / A_b + p_b) / R
+        return K_bt, p_b, p_a
+
+    def _split_of_margin(self, d: float) -> float:
+        return min(max((self.d_hi - d) / (self.d_hi - self.d_lo), 0.0), 1.0)
+
+    def return_plan(self, v: float, F: float) -> tuple[float, float]:
+        """(planned return pressure p_r,plan, scheduled split w) for speed v and load F
+        (module docstring); the request is p_r,plan while w < 1, else p_crack."""
+        A_b, R = self.A_b, self.R
+        dp_bt = (A_b * v / self.Kmax_bt) ** 2
+        F_c = min(F, self.params.regen_load)
+        p_r = (R * self.d_hi + F_c / A_b + dp_bt) / (R - 1.0)
+        p_r = min(max(p_r, self.p_crack), self.p_r_max)
+        _, _, p_a = self._outlet(v, F, p_r)
+        return p_r, self._split_of_margin(p_r - p_a)
+
+    def return_request(self, v: float, F: float) -> float:
+        p_r, w = self.return_plan(v, F)
+        return p_r if w < 1.0 else self.p_crack
+
+    def plan(self, v: float, F: float, p_s: float, p_r: float, w_min: float = 0.0):
+        """Openings (K_sa, K_at, K_bt), set point, split w and predicted (p_a, p_b) for
+        speed v > 0 at supply p_s and return p_r, split at least ``w_min``; None when
+        infeasible at this p_s."""
+        A_a, A_b, R = self.A_a, self.A_b, self.R
+        K_bt, p_b, p_a = self._outlet(v, F, p_r)
         d = p_r - p_a
-        w = min(max((self.d_hi - d) / (self.d_hi - self.d_lo), 0.0), 1.0)
+        w = max(self._split_of_margin(d), w_min)
         q_a = A_a * v
         if d > 0.0:  # regeneration valve capacity
             w = max(w, 1.0 - self.Kmax_at * math.sqrt(d) / q_a)
@@ -199,13 +246,20 @@ class PLSREController(_CVMBase):
                          p_a + max(self.P_min, (q_sa / self.Kmax_sa) ** 2))
         return (K_sa, K_at, K_bt), ps_cmd, w, p_a, p_b
 
+    def pump_flow(self, v: float, w: float) -> float:
+        """Pump delivery for speed v and split w: K_sa's share w A_a v plus the makeup
+        the return line needs when K_at draws more than K_bt returns."""
+        return w * self.A_a * v + max(0.0, (1.0 - w) * self.A_a * v - self.A_b * v)
+
     def _feasible(self, v: float, meas: Measurement) -> bool:
         if v <= 0.0:
             return True
-        pl = self.plan(v, self._F, self.p_max, meas.p_r)
+        p_r, w_s = self.return_plan(v, self._F)
+        pl = self.plan(v, self._F, self.p_max, p_r if w_s < 1.0 else self.p_crack, w_min=w_s)
         if pl is None:
             return False
-        return pl[1] <= self.p_max and pl[2] * self.A_a * v <= self.q_max
+        return (max(pl[1], (p_r + self.P_min) if pl[2] < 1.0 else 0.0) <= self.p_max
+                and self.pump_flow(v, pl[2]) <= self.q_max)
 
     def _capability(self, meas: Measurement) -> tuple[float, float]:
         return (0.0, _bisect_max(lambda v: self._feasible(v, meas), self._v_upper()))
@@ -213,18 +267,20 @@ class PLSREController(_CVMBase):
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         if v_ref <= 0.0:
             self.w = 0.0
-            return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE
+            return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self.p_crack
         F = self._F
-        pl = self.plan(v_ref, F, meas.p_s, meas.p_r)
+        p_r_plan, w_s = self.return_plan(v_ref, F)
+        p_r_cmd = p_r_plan if w_s < 1.0 else self.p_crack
+        pl = self.plan(v_ref, F, meas.p_s, meas.p_r, w_min=w_s)
         if pl is None:
             # supply not (yet) high enough for this command: hold the load (valves
             # closed) and ask for the pressure the plan needs at p_max
-            pl_max = self.plan(v_ref, F, self.p_max, meas.p_r)
+            pl_max = self.plan(v_ref, F, self.p_max, meas.p_r, w_min=w_s)
             ps = pl_max[1] if pl_max is not None else self.p_max
-            return (0.0, 0.0, 0.0, 0.0), ps, MODE_PLSRE
+            return (0.0, 0.0, 0.0, 0.0), ps, MODE_PLSRE, p_r_cmd
         (K_sa, K_at, K_bt), ps_cmd, w, _, _ = pl
         self.w = w
-        return (K_sa, 0.0, K_at, K_bt), ps_cmd, MODE_PLSRE
+        return (K_sa, 0.0, K_at, K_bt), ps_cmd, MODE_PLSRE, p_r_cmd
 
 
 # -------------------------------------------------------------- PHSRE / PLSRR
@@ -315,17 +371,21 @@ class _ScaledCVM(_CVMBase):
         F = self._F
         speed = abs(v_ref)
         if speed == 0.0:
-            return (0.0, 0.0, 0.0, 0.0), self.p_standby, self.cvm_mode
+            return (0.0, 0.0, 0.0, 0.0), self.p_standby, self.cvm_mode, self.p_crack
         w = self.split(F, meas)
         self.w = w
         K4u = self.unit_openings(w)
         ps_cmd = self.setpoint(K4u, speed, F, meas.p_r)
         st = self._steady(K4u, F, max(meas.p_s, meas.p_r), meas.p_r)
         v_unit = self.direction * st.v if st is not None else 0.0
+        # return request: the check's cracking pressure.  PHSRE regenerates on the high
+        # side; PLSRR regenerates into the rod chamber, which needs p_r > p_b, and a
+        # higher p_r only raises the load LSRR needs (2.5) and the supply of eq. 8.38
+        # ((R - 1) p_r term): the minimum is best
         if not v_unit > 0.0:
-            return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode
+            return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode, self.p_crack
         s = min(speed / v_unit, self._scale_max(K4u))
-        return tuple(s * k for k in K4u), ps_cmd, self.cvm_mode
+        return tuple(s * k for k in K4u), ps_cmd, self.cvm_mode, self.p_crack
 
 
 class PHSREController(_ScaledCVM):

@@ -19,10 +19,26 @@ faults):
    the critical ratio of eq. 3.17 (tested against eq. 3.17 directly);
 5. supply set point of eq. 2.36-2.43 (:func:`models.modes.supply_setpoint`) with
    the K_eq that the valves reach on the alpha_opt line at ``keq_margin`` of
-   full opening; for LSRE/LSRR the pump is asked for standby only (the flow
-   recirculates through the return line; the return pressure set point of
-   eq. 2.44-2.46 is reported as :attr:`DiscreteController.p_r_setpoint`, the
-   FMU contract has no output for it).
+   full opening; return request ``p_r_cmd`` = the return check's cracking
+   pressure in the powered modes;
+6. LSRE/LSRR (contract v2): "no supply pressure from the pump is needed but
+   rather a minimum return pressure is needed to allow for flow recirculation"
+   (2.5): LSRE requests the return pressure set point of eq. 2.44-2.46
+   (:func:`models.modes.return_setpoint`, floored at p_crack):
+
+       (R - 1) p_r = max((A_b v / K_eq)^2, P_eq,min) + F/A_b,  P_eq,min = (R + 1) P_min
+
+   (LSRE: p_na = p_nb = p_r, so P_eq = (R - 1) p_r - F/A_b by eq. 2.22; set equal
+   to the larger of the speed and the P_min requirement, as eq. 2.36-2.39 for
+   PE), and the pump request is p_r_cmd + P_min (at least standby): the makeup
+   flow (A_a - A_b) v comes from the pump through the reducing valve (2.3.4:
+   "the check valve builds the pressure necessary").  LSRR requests the
+   minimum, p_crack (2.5: a higher p_r only lowers LSRR's P_eq).
+   The LSRE capability is evaluated at the highest return pressure the
+   makeup can hold, p_max - P_min, with the makeup flow limit q_max / (A_a - A_b),
+   just as the powered modes' capability is evaluated at p_max: the openings
+   use the *measured* return pressure, so while the return line is still
+   rising (P_eq <= 0 at the measured p_r) the valves stay closed for that sample.
 """
 from __future__ import annotations
 
@@ -114,18 +130,21 @@ def keq_line_max(machine: Machine, mode: int, alpha: float | None = None) -> flo
 def _pump_area(machine: Machine, mode: int) -> float:
     """Piston area whose displacement the pump supplies (Q_s = A v), 0 if none."""
     cyl = machine.cylinder
+    # LSRE: the makeup (A_a - A_b) v comes from the pump through the reducing valve;
+    # LSRR: the excess head flow goes to tank, no pump flow
     return {MODE_PE: cyl.A_a, MODE_PR: cyl.A_b, MODE_HSRE: cyl.A_a - cyl.A_b,
-            MODE_LSRE: 0.0, MODE_LSRR: 0.0}[mode]
+            MODE_LSRE: cyl.A_a - cyl.A_b, MODE_LSRR: 0.0}[mode]
 
 
 def mode_speed_limit(machine: Machine, mode: int, F: float, p_r: float, keq: float) -> float:
     """Speed capability [m/s, >= 0] of a discrete mode for load F (section 6.3).
 
     The smaller of (i) the pump flow limit q_max / A_pump (eq. 4.66-4.67:
-    A_a for PE, A_a - A_b for HSRE, A_b for PR, none for LSRE/LSRR) and (ii) the
-    speed the valves reach with equivalent opening ``keq`` at the highest
-    supply pressure p_max (eq. 2.27 solved for the speed: A_b v = K_eq sqrt(P_eq));
-    for LSRE/LSRR the measured return pressure ``p_r`` drives (eq. 2.22, 2.25).
+    A_a for PE, A_a - A_b for HSRE and for the makeup of LSRE, A_b for PR, none
+    for LSRR) and (ii) the speed the valves reach with equivalent opening ``keq``
+    at the highest supply pressure p_max (eq. 2.27 solved for the speed:
+    A_b v = K_eq sqrt(P_eq)); for LSRE/LSRR the return pressure ``p_r`` drives
+    (eq. 2.22, 2.25): the controllers pass the highest requestable one for LSRE.
     0 when the mode cannot move the load at all (P_eq <= 0).
     """
     cyl = machine.cylinder
@@ -152,8 +171,8 @@ class DiscreteController(Controller):
         self._n_extra = 2 + self._policy.n_state
         self._keq_sp = {m: keq_line_max(machine, m) * p.keq_margin
                         for m in EXTEND_MODES + RETRACT_MODES}
-        self.p_r_setpoint = 0.0
         super().__init__(machine, p, log)
+        self.p_r_setpoint = self.p_crack
 
     # --------------------------------------------------------------- state
     @property
@@ -187,9 +206,14 @@ class DiscreteController(Controller):
             self._policy.reset()
             self._mode = self.params.mode_retract
 
+    def _p_r_capability(self, mode: int, meas: Measurement) -> float:
+        """Return pressure at which a mode's capability is evaluated."""
+        return self.p_r_max if mode == MODE_LSRE else meas.p_r
+
     def _capability(self, meas: Measurement) -> tuple[float, float]:
         m = self._mode
-        vmax = mode_speed_limit(self.machine, m, self._F, meas.p_r, self._keq_sp[m])
+        vmax = mode_speed_limit(self.machine, m, self._F, self._p_r_capability(m, meas),
+                                self._keq_sp[m])
         return (0.0, vmax) if m in EXTEND_MODES else (-vmax, 0.0)
 
     def openings(self, mode: int, v_ref: float, F: float, meas: Measurement):
@@ -207,20 +231,29 @@ class DiscreteController(Controller):
         K4[_VALVE_INDEX[vb]] = vo.K_b
         return K4, vo
 
-    def setpoint(self, mode: int, v_ref: float, F: float, meas: Measurement) -> float:
-        """Supply pressure request (eq. 2.36-2.43); standby for LSRE/LSRR."""
+    def setpoint(self, mode: int, v_ref: float, F: float, meas: Measurement) -> tuple[float, float]:
+        """(supply request, return request) of a discrete mode.
+
+        Powered modes: eq. 2.36-2.43 at the measured p_r, return request p_crack.
+        LSRE: return set point eq. 2.44-2.46 (floored at p_crack), supply
+        p_r_cmd + P_min for the makeup (at least standby).  LSRR: p_crack, standby.
+        """
         cyl = self.machine.cylinder
         keq = self._keq_sp[mode]
         if mode in (MODE_LSRE, MODE_LSRR):
-            self.p_r_setpoint = modes.return_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b,
-                                                      K_eq=keq, P_min=self.P_min)
-            return self.p_standby
-        self.p_r_setpoint = 0.0
-        return modes.supply_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_r=meas.p_r,
-                                     K_eq=keq, P_min=self.P_min)
+            p_r = modes.return_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, K_eq=keq,
+                                        P_min=self.P_min, p_r_min=self.p_crack)
+            p_r = min(p_r, self.p_r_max)
+            self.p_r_setpoint = p_r
+            p_s = self.p_standby if mode == MODE_LSRR else max(self.p_standby, p_r + self.P_min)
+            return p_s, p_r
+        self.p_r_setpoint = self.p_crack
+        return (modes.supply_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_r=meas.p_r,
+                                      K_eq=keq, P_min=self.P_min), self.p_crack)
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         mode = self._mode
         F = self._F
         K4, _ = self.openings(mode, v_ref, F, meas)
-        return K4, self.setpoint(mode, v_ref, F, meas), mode
+        p_s, p_r = self.setpoint(mode, v_ref, F, meas)
+        return K4, p_s, mode, p_r

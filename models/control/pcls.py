@@ -114,7 +114,7 @@ class PCLSController(Controller):
         sq = math.sqrt(p.P_m)
         K4 = [0.0, 0.0, 0.0, 0.0]
         if v_ref == 0.0:
-            return K4, self.p_standby, MODE_SPOOL if p.back_pressure is None else MODE_PE
+            return K4, self.p_standby, MODE_SPOOL if p.back_pressure is None else MODE_PE, self.p_crack
         ext = v_ref > 0.0
         A_in = self.A_a if ext else self.A_b
         A_out = self.A_b if ext else self.A_a
@@ -133,4 +133,6 @@ class PCLSController(Controller):
             K4[0], K4[3] = K_in_eff, K_out
         else:
             K4[1], K4[2] = K_in_eff, K_out
-        return K4, p_in + p.P_m, mode
+        # return line at the check's cracking pressure; the back pressure P_0 of 4.2.2
+        # is held in the outlet chamber by the outlet valve, not in the return line
+        return K4, p_in + p.P_m, mode, self.p_crack
