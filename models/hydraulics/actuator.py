@@ -257,10 +257,12 @@ class FourValveActuator:
                 require_finite("F_ext", u[5]), require_finite("x_in", u[6]), require_finite("v_in", u[7]))
 
     # ------------------------------------------------------------ physics RHS
-    def _rhs(self, z, ctx, full: bool = False):
+    def _rhs(self, z, ctx, full: bool = False, force: bool = False):
         """Right-hand side for dynamic states z (len >= 14); returns (f_dyn, g_acc) lists.
 
-        With ``full`` also returns a dict of algebraic outputs.
+        With ``full`` also returns a dict of algebraic outputs; with ``force``
+        (and not ``full``) returns (f_dyn, g_acc, F_cyl) - used by
+        :mod:`models.plant`, which integrates the load itself.
         """
         m = self.m
         cyl, fl, pump, ret = m.cylinder, m.fluid, m.pump, m.return_line
@@ -334,7 +336,7 @@ class FourValveActuator:
             1.0 - ga, 1.0 - gb,
         ]
         if not full:
-            return f, g
+            return (f, g, Fcyl) if force else (f, g)
         out = {
             "Q_sa": Qsa, "Q_sb": Qsb, "Q_at": Qat, "Q_bt": Qbt,
             "K_sa": Kout[0], "K_sb": Kout[1], "K_at": Kout[2], "K_bt": Kout[3],

@@ -1,0 +1,461 @@
+"""Monolithic actuator + load plant: hydraulics and mechanics in ONE implicit integrator.
+
+The four-valve hydraulics of eq. 5.22 (pump, four EHPVs of eq. 5.11,
+chambers eq. 5.13-5.17 with the cavitation floor, friction eq. 5.20, end
+stops, return line; :class:`models.hydraulics.FourValveActuator` with
+``mechanics=False`` supplies the right-hand side) and a load from
+:mod:`models.beam` - a :class:`~models.beam.RigidMass` (eq. 5.18) or a
+:class:`~models.beam.FlexibleBeamLoad` (eq. 7.5-7.7 with the linkage of
+eq. 7.18) - are integrated together by one TR-BDF2 stepper on the combined
+state, without operator splitting:
+
+    y_load' = f_load(y_load, F_cyl(x, v, p, K), external)     (x, v = linkage(y_load))
+    p', K', K'' = f_hyd(x, v, p, K, K', inputs)
+
+so F_cyl and the piston motion are consistent at every stage of every
+internal step.  This is the accuracy reference for the co-simulation of the
+Actuator FMU with a load FMU (which exchanges F_cyl and x, v once per
+communication step), and the physics of the monolithic ActuatorBeam FMU.
+
+Combined state (``get_state()``; names in :attr:`ActuatorLoadPlant.state_names`)
+------------------------------------------------------------------------------
+* load states: rigid ``x, v``; beam ``theta, q_1..q_n, omega, qd_1..qd_n``
+  (q_i mass-normalised modal coordinates [sqrt(kg) m], models.beam.loads);
+* hydraulic states ``w_a, w_b, w_s, w_r`` (pressure states, cavitation floor as
+  in :mod:`models.hydraulics.chamber`), ``K_*``, ``Kd_*``;
+* the 21 accumulators of :mod:`models.hydraulics.actuator` (``E_pump`` ...
+  ``t_cav_b``; ``W_load`` = int F_cyl v dt, the work delivered to the load),
+  then ``E_damp`` (modal damping loss int sum 2 zeta_i w_i qd_i^2 dt, beam) and
+  ``W_ext`` (work done against the external load: rigid int F_ext v dt; beam
+  int M_ext (omega + phi(L).qd / L) dt with the tip application of
+  models.beam.loads, or int M_ext omega dt), and ``t``;
+* the held inputs ``i_sa, i_sb, i_at, i_bt, p_s_cmd, ext`` and the TR-BDF2
+  memory (models/hydraulics/integrator.py): a restored state continues
+  bit for bit, in this or a fresh instance.
+
+Energy balance (:meth:`ActuatorLoadPlant.energy_balance`): the hydraulic
+balance of :mod:`models.energy` gives ``E_pump = losses + E_compression +
+W_friction + W_stop + W_load``, and the load receives
+``W_load = dE_mech + E_damp + W_ext`` with ``E_mech`` kinetic + elastic +
+gravitational energy (``FlexibleBeamLoad.energy``; rigid: M v^2/2), so
+
+    E_pump = losses + E_compression + W_friction + W_stop + dE_mech + E_damp + W_ext.
+
+Sign conventions as in models.beam.loads: F_cyl > 0 extends; the external
+load (``F_ext`` [N] on the rigid mass, ``M_ext`` [N m] about the beam hinge)
+resists extension when positive.  The rigid load here has no constant force
+of its own: ``F_ext`` is the whole external force, as for
+``FourValveActuator(mechanics=True)`` (default ``machine.load.F_ext``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Mapping
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
+from models.energy import energy_balance as _hyd_energy_balance
+from models.hydraulics import chamber as ch
+from models.hydraulics.actuator import INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES, FourValveActuator
+from models.hydraulics.integrator import IntegrationError, TRBDF2
+from models.machines import Machine, ParameterError, require_finite
+
+__all__ = ["ActuatorLoadPlant", "PLANT_INPUT_NAMES", "simulate_plant_reference"]
+
+#: plant inputs: four solenoid currents [A], pump pressure request [Pa], external load
+#: (rigid: force [N]; beam: moment about the hinge [N m]; also accepted as F_ext / M_ext)
+PLANT_INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "ext")
+_N_HYD = N_DYN - 2  #: hydraulic dynamic states (w_a..w_r, K_*, Kd_*)
+_ACC_NAMES = STATE_NAMES[N_DYN:N_ODE]  #: the 21 actuator accumulators
+_N_ACC = len(_ACC_NAMES)
+
+
+class ActuatorLoadPlant:
+    """Four-valve actuator and a rigid or flexible load integrated monolithically.
+
+    Parameters
+    ----------
+    machine: machine parameters (:func:`models.machines.load_machine`); the beam
+        needs its [beam] and [linkage] sections.
+    load: ``"rigid"`` (mass ``machine.load.mass``), ``"beam"``
+        (:meth:`FlexibleBeamLoad.from_machine`), or a ready RigidMass /
+        FlexibleBeamLoad instance (its own state is not used: the plant's is).
+    n_modes: flexural modes of the beam (default: the machine file's).
+    x0: initial piston position [m] (default 10 % of the stroke); for the beam
+        the rigid-beam angle at x0 (the static sag then shifts x slightly).
+    hold: start in static equilibrium with closed valves: the chamber pressure
+        that carries the initial external load (and gravity), and the beam's
+        static deflection; False: all gauge pressures 0, beam undeformed.
+    ext0: initial external load (default: machine.load.F_ext for the rigid
+        load, 0 for the beam).
+    rtol, clip_currents: as for :class:`FourValveActuator`.
+    """
+
+    def __init__(self, machine: Machine, load="rigid", n_modes: int | None = None,
+                 x0: float | None = None, hold: bool = True, ext0: float | None = None,
+                 rtol: float = 1e-5, clip_currents: bool = False):
+        if not isinstance(machine, Machine):
+            raise ParameterError(f"machine must be a models.machines.Machine, got {machine!r}")
+        self.m = machine
+        stroke = machine.cylinder.stroke
+        x0 = 0.1 * stroke if x0 is None else require_finite("x0", x0)
+        if not 0.0 <= x0 <= stroke:
+            raise ParameterError(f"x0 must be within [0, stroke = {stroke}] m, got {x0!r}")
+        self.act = FourValveActuator(machine, mechanics=False, x0=x0, rtol=rtol, clip_currents=clip_currents)
+        if isinstance(load, str):
+            if load == "rigid":
+                if n_modes not in (None, 0):
+                    raise ParameterError(f"n_modes applies to load='beam' only, got {n_modes!r}")
+                load = RigidMass(RigidMassParameters(machine.load.mass, 0.0), x0=x0)
+            elif load == "beam":
+                load = FlexibleBeamLoad.from_machine(machine, x0=x0, n_modes=n_modes)
+            else:
+                raise ParameterError(f"load must be 'rigid', 'beam' or a load object, got {load!r}")
+        if isinstance(load, RigidMass):
+            self.kind = "rigid"
+            self.nL = 2
+            self.n_modes = 0
+            load_atol, load_fd = [1e-6, 1e-5], [1e-3, 1e-3]
+            self.load_names = ("x", "v")
+        elif isinstance(load, FlexibleBeamLoad):
+            self.kind = "beam"
+            n = load.n
+            self.n_modes = n
+            self.nL = 2 * n + 2
+            load_atol = [1e-6] * (n + 1) + [1e-5] * (n + 1)
+            load_fd = [1e-3] * (2 * n + 2)
+            self.load_names = (("theta",) + tuple(f"q_{i + 1}" for i in range(n)) + ("omega",)
+                               + tuple(f"qd_{i + 1}" for i in range(n)))
+            L = load.params.beam.length
+            self._phi_L = load.modal.shape_at(L) if n else np.zeros(0)
+            self._2zw = 2.0 * load.params.zetas() * load.modal.omega if n else np.zeros(0)
+            self._tip_ext = bool(load.params.external_at_tip) and n > 0
+            self._L = L
+        else:
+            raise ParameterError(f"load must be 'rigid', 'beam' or a RigidMass/FlexibleBeamLoad, got {load!r}")
+        self.load = load
+        self.nz = self.nL + _N_HYD
+        self._atol = np.array(load_atol + list(self.act._atol[2:]))
+        self._fd = np.array(load_fd + list(self.act._fd[2:]))
+        self._stepper = TRBDF2(self._fun, self._atol, self.act.rtol, self._fd, n_tag=len(PLANT_INPUT_NAMES))
+        self.hyd_names = STATE_NAMES[2:N_DYN]
+        self.state_names = (self.load_names + self.hyd_names + _ACC_NAMES + ("E_damp", "W_ext", "t"))
+        self.n_phys = len(self.state_names)
+        self.full_state_names = (self.state_names + tuple(f"u_{n}" for n in PLANT_INPUT_NAMES)
+                                 + ("h_next", "jac_valid")
+                                 + tuple(f"zJ_{n}" for n in self.load_names + self.hyd_names)
+                                 + tuple(f"uJ_{n}" for n in PLANT_INPUT_NAMES))
+        if ext0 is None:
+            ext0 = machine.load.F_ext if self.kind == "rigid" else 0.0
+        self.reset(x0=x0, hold=hold, ext0=ext0)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, x0: float, hold: bool = True, ext0: float = 0.0) -> None:
+        """Initial state at rest (valves closed, pump at standby); see the class doc for ``hold``."""
+        x0 = require_finite("x0", x0)
+        ext0 = require_finite("ext0", ext0)
+        m = self.m
+        self.act.reset(x0=x0)
+        self.act.set_inputs(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0, p_s_cmd=m.pump.p_min)
+        self.ext = ext0
+        yL = np.zeros(self.nL)
+        if self.kind == "rigid":
+            yL[0] = x0
+            F = ext0
+        else:
+            n = self.n_modes
+            yL[0] = self.load.linkage.theta_of_x(x0)
+            F = 0.0
+            if hold:
+                F, q = self._static_beam(yL[0], ext0)
+                yL[1:n + 1] = q
+        w_a = w_b = 0.0
+        if hold:
+            # F_cyl = P(w_a) A_a - P(w_b) A_b exactly (friction is 0 at rest; P(0) is the
+            # small positive offset of the smooth cavitation floor, models.hydraulics.chamber)
+            cyl, fl = m.cylinder, m.fluid
+            p0 = ch.pressure_from_state(fl, 0.0)[0]
+            if F >= 0.0:
+                w_a = _state_for_pressure(fl, (F + p0 * cyl.A_b) / cyl.A_a)
+            else:
+                w_b = _state_for_pressure(fl, (p0 * cyl.A_a - F) / cyl.A_b)
+        y = np.zeros(self.n_phys)
+        y[:self.nL] = yL
+        y[self.nL:self.nL + 4] = (w_a, w_b, m.pump.p_min, 0.0)
+        self.y = y
+        self._stepper.reset_memory()
+
+    def _static_beam(self, theta: float, ext: float) -> tuple[float, np.ndarray]:
+        """Cylinder force and modal coordinates holding the beam at rest at angle theta."""
+        n = self.n_modes
+        ld = self.load
+
+        def res(u):
+            y = np.zeros(self.nL)
+            y[0] = theta
+            y[1:n + 1] = u[1:]
+            d = ld.derivatives(0.0, y, u[0] * 1e4, ext)
+            return d[n + 1:] * np.concatenate(([ld.modal.J / 1e4], np.ones(n)))
+
+        arm = ld.linkage.moment_arm(theta)
+        F0 = (ld.params.gravity * ld.modal.S1 * math.cos(theta) + ext) / arm
+        sol, info, ier, msg = fsolve(res, np.concatenate(([F0 / 1e4], np.zeros(n))), full_output=True,
+                                     xtol=1e-13)
+        if ier != 1:
+            raise ParameterError(f"no static equilibrium of the beam at theta = {theta!r}: {msg}")
+        return float(sol[0] * 1e4), sol[1:].copy()
+
+    @property
+    def t(self) -> float:
+        return float(self.y[-1])
+
+    def _tag(self) -> np.ndarray:
+        return np.concatenate([self.act.u[:5], [self.ext]])
+
+    def _set_tag(self, tag) -> None:
+        tag = np.asarray(tag, dtype=float)
+        u = self.act.u.copy()
+        u[:5] = tag[:5]
+        self.act.u = u
+        self.ext = float(tag[5])
+        self._ctx = self.act._context(self.act.u)
+
+    def get_state(self) -> np.ndarray:
+        """Flat copy: physical state, held inputs, stepper memory (names: :attr:`full_state_names`)."""
+        return np.concatenate([self.y, self._tag(), self._stepper.memory()])
+
+    def set_state(self, arr) -> None:
+        """Restore :meth:`get_state`; the continuation is bit-identical."""
+        a = np.array(arr, dtype=float)
+        n_full = len(self.full_state_names)
+        if a.shape != (n_full,):
+            raise ParameterError(f"plant state must have shape ({n_full},), got {a.shape}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            j = int(np.nonzero(bad)[0][0])
+            raise ParameterError(f"state[{j}] ({self.full_state_names[j]}) must be finite, got {a[j]!r}")
+        y = a[:self.n_phys]
+        tag = a[self.n_phys:self.n_phys + len(PLANT_INPUT_NAMES)]
+        mem = a[self.n_phys + len(PLANT_INPUT_NAMES):]
+        old_u, old_ext = self.act.u.copy(), self.ext
+        try:
+            for k, name in enumerate(INPUT_NAMES[:4]):  # validate (names the entry)
+                self.act.set_inputs(**{name: tag[k]})
+            self._stepper.set_memory(mem, self._set_tag)
+        except (ParameterError, ValueError) as exc:
+            self.act.u, self.ext = old_u, old_ext
+            raise ParameterError(f"plant state: {exc}") from None
+        self._set_tag(tag)
+        self.y = y.copy()
+        self._project(self.y[:self.nz])
+
+    # ----------------------------------------------------------------- physics
+    def _load_xv(self, yL) -> tuple[float, float]:
+        if self.kind == "rigid":
+            return float(yL[0]), float(yL[1])
+        return self.load.outputs(yL)
+
+    def _eval(self, z, ctx, ext):
+        """(dz, g) of the combined dynamic state z for hydraulic context ctx and external load."""
+        nL = self.nL
+        yL = z[:nL]
+        x, v = self._load_xv(yL)
+        zh = [x, v] + list(z[nL:])
+        c = ctx[:4] + (x, v)
+        f, g, Fcyl = self.act._rhs(zh, c, force=True)
+        dyL = self.load.derivatives(0.0, yL, Fcyl, ext)
+        if self.kind == "rigid":
+            extra = [0.0, ext * v]
+        else:
+            n = self.n_modes
+            om, qd = yL[n + 1], yL[n + 2:]
+            e_d = float(self._2zw @ (qd * qd)) if n else 0.0
+            rate = om + (float(self._phi_L @ qd) / self._L if self._tip_ext else 0.0)
+            extra = [e_d, ext * rate]
+        return np.concatenate([dyL, f[2:]]), np.array(g + extra)
+
+    def _fun(self, z):
+        return self._eval(z, self._ctx, self.ext)
+
+    def derivatives(self, t: float, y, inputs) -> np.ndarray:
+        """Pure d/dt of the ODE states (state without t) for an inputs array
+        (:data:`PLANT_INPUT_NAMES` order); for the Radau reference."""
+        y = np.asarray(y, dtype=float)
+        u = np.asarray(inputs, dtype=float)
+        u8 = np.zeros(len(INPUT_NAMES))
+        u8[:5] = u[:5]
+        ctx = self.act._context(u8)
+        dz, g = self._eval(y[:self.nz], ctx, float(u[5]))
+        return np.concatenate([dz, g])
+
+    def _project(self, z: np.ndarray) -> np.ndarray:
+        # valve anti-windup on the K, Kd entries: the actuator layout shifted by nL - 2
+        self.act._project(z[self.nL - 2:])
+        return z
+
+    # -------------------------------------------------------------------- step
+    def set_inputs(self, inputs: Mapping[str, float]) -> None:
+        """Set some inputs (``i_sa``..``i_bt``, ``p_s_cmd``, ``ext``/``F_ext``/``M_ext``); validates each."""
+        kw = {}
+        ext = None
+        for k, val in inputs.items():
+            if k in ("ext", "F_ext", "M_ext"):
+                ext = require_finite(k, val)
+            elif k in PLANT_INPUT_NAMES[:5]:
+                kw[k] = val
+            else:
+                raise ParameterError(f"unknown plant input {k!r} (expected one of {PLANT_INPUT_NAMES}, "
+                                     f"F_ext, M_ext)")
+        self.act.set_inputs(**kw)
+        if ext is not None:
+            self.ext = ext
+
+    def step(self, dt: float, inputs: Mapping[str, float] | None = None) -> dict:
+        """Advance by dt [s] with the inputs held; returns :meth:`outputs`."""
+        dt = require_finite("dt", dt)
+        if dt <= 0.0:
+            raise ParameterError(f"dt must be > 0, got {dt!r}")
+        if inputs:
+            self.set_inputs(inputs)
+        self._ctx = self.act._context(self.act.u)
+        self._stepper.tag = self._tag()
+        z0 = self.y[:self.nz]
+        q0 = self.y[self.nz:-1]
+        z1, q1 = self._stepper.integrate(z0, q0, dt, post=self._project)
+        ynew = np.concatenate([z1, q1, [self.y[-1] + dt]])
+        if not np.all(np.isfinite(ynew)):
+            j = int(np.nonzero(~np.isfinite(ynew))[0][0])
+            raise IntegrationError(f"non-finite plant state {self.state_names[j]} = {ynew[j]!r} "
+                                   f"at t = {ynew[-1]:.6g} s")
+        self.y = ynew
+        return self.outputs()
+
+    # ----------------------------------------------------------------- outputs
+    def actuator_state(self, y=None) -> np.ndarray:
+        """The 36-entry FourValveActuator physical state (x, v from the load) of plant state y."""
+        y = self.y if y is None else np.asarray(y, dtype=float)
+        x, v = self._load_xv(y[:self.nL])
+        s = np.empty(N_PHYS)
+        s[0], s[1] = x, v
+        s[2:N_DYN] = y[self.nL:self.nz]
+        s[N_DYN:N_ODE] = y[self.nz:self.nz + _N_ACC]
+        s[-1] = y[-1]
+        return s
+
+    def mechanical_energy(self, y=None) -> float:
+        """Kinetic + elastic + gravitational energy of the load [J] (beam: FlexibleBeamLoad.energy)."""
+        y = self.y if y is None else np.asarray(y, dtype=float)
+        yL = y[:self.nL]
+        if self.kind == "rigid":
+            return 0.5 * self.load.params.mass * float(yL[1]) ** 2
+        return float(self.load.energy(np.asarray(yL, dtype=float)))
+
+    def outputs(self) -> dict:
+        """All actuator outputs (see FourValveActuator.outputs) plus the load's."""
+        ya = self.actuator_state()
+        ctx = self.act._context(self.act.u)
+        x, v = float(ya[0]), float(ya[1])
+        _, _, out = self.act._rhs([x, v] + list(ya[2:N_DYN]), ctx[:4] + (x, v), full=True)
+        res = {"t": self.t, "x": x, "v": v}
+        res.update(out)
+        idx = {n: i for i, n in enumerate(self.state_names)}
+        for n in ("E_pump", "t_cav_a", "t_cav_b", "W_load", "W_fric", "E_damp", "W_ext"):
+            res[n] = float(self.y[idx[n]])
+        thr = 0.0
+        for n in ("sa", "sb", "at", "bt"):
+            res[f"E_thr_{n}"] = float(self.y[idx[f"E_thr_{n}"]])
+            thr += res[f"E_thr_{n}"]
+        res["E_throttle"] = thr
+        res["ext"] = self.ext
+        res["E_mech"] = self.mechanical_energy()
+        if self.kind == "beam":
+            n = self.n_modes
+            yL = self.y[:self.nL]
+            res["theta"] = float(yL[0])
+            res["omega"] = float(yL[n + 1])
+            w_tip = float(self._phi_L @ yL[1:n + 1]) if n else 0.0
+            res["w_tip"] = res["tip_deflection"] = w_tip
+            for i in range(n):
+                res[f"q_{i + 1}"] = float(yL[1 + i])
+                res[f"qd_{i + 1}"] = float(yL[n + 2 + i])
+        return res
+
+    def energy_balance(self, s0, s1) -> dict:
+        """Energy terms [J] between two plant states (``get_state`` or the physical part).
+
+        ``residual = E_pump - (losses + E_compression + W_friction + W_stop + dE_mech + E_damp + W_ext)``,
+        ``rel_residual`` = residual / E_pump; ``load_residual = W_load - (dE_mech + E_damp + W_ext)``.
+        """
+        s0 = np.asarray(s0, dtype=float)[:self.n_phys]
+        s1 = np.asarray(s1, dtype=float)[:self.n_phys]
+        out = _hyd_energy_balance(self.act, self.actuator_state(s0), self.actuator_state(s1))
+        idx = {n: i for i, n in enumerate(self.state_names)}
+        d = s1 - s0
+        out["dE_mech"] = self.mechanical_energy(s1) - self.mechanical_energy(s0)
+        out["E_damp"] = float(d[idx["E_damp"]])
+        out["W_ext"] = float(d[idx["W_ext"]])
+        out["load_residual"] = out["W_useful"] - (out["dE_mech"] + out["E_damp"] + out["W_ext"])
+        rhs = (out["losses"] + out["E_compression"] + out["W_friction"] + out["W_stop"]
+               + out["dE_mech"] + out["E_damp"] + out["W_ext"])
+        out["residual"] = out["E_pump"] - rhs
+        out["rel_residual"] = out["residual"] / out["E_pump"] if out["E_pump"] != 0.0 else math.inf
+        return out
+
+
+def _state_for_pressure(fluid, p: float) -> float:
+    """Inverse of chamber.pressure_from_state: the state w with P(w) = p (p > p_vapour)."""
+    z = (p - fluid.p_vapour) / ch.CAV_BAND
+    if z <= 0.0:
+        raise ParameterError(f"hold pressure {p!r} Pa is not above the vapour pressure {fluid.p_vapour!r} Pa")
+    if z > 35.0:
+        return p
+    return fluid.p_vapour + ch.CAV_BAND * math.log(math.expm1(z))
+
+
+def _inputs_array(plant: ActuatorLoadPlant, inputs: Mapping[str, float]) -> np.ndarray:
+    u = plant._tag().copy()
+    for k, val in inputs.items():
+        key = "ext" if k in ("F_ext", "M_ext") else k
+        u[PLANT_INPUT_NAMES.index(key)] = float(val)
+    return u
+
+
+def simulate_plant_reference(plant: ActuatorLoadPlant, schedule: Callable[[float], dict], t_end: float,
+                             dt: float, rtol: float = 1e-9):
+    """scipy Radau (rtol 1e-9) on the combined ODE from the plant's current state, inputs
+    ``schedule(t_k)`` held over [t_k, t_k + dt) (a restart at every input change).
+
+    Returns (t_grid, Y) with Y[k] the plant state without t.  The plant is not advanced.
+    """
+    n = int(round(t_end / dt))
+    t_grid = plant.t + np.arange(n + 1) * dt
+    y = plant.y[:-1].copy()
+    Y = np.empty((n + 1, y.size))
+    Y[0] = y
+    atol = np.empty(y.size)
+    atol[:plant.nz] = plant._atol * 1e-3
+    atol[plant.nz:] = 1e-4
+    names = plant.state_names
+    for nm in ("Vin_a", "Vin_b"):
+        atol[names.index(nm)] = 1e-10
+    for nm in ("t_cav_a", "t_cav_b"):
+        atol[names.index(nm)] = 1e-8
+    k = 0
+    base = plant._tag()
+    while k < n:
+        u = _inputs_array(plant, schedule(k * dt))
+        k2 = k + 1
+        while k2 < n and np.array_equal(_inputs_array(plant, schedule(k2 * dt)), u):
+            k2 += 1
+        sol = solve_ivp(lambda t, yy: plant.derivatives(t, yy, u), (t_grid[k], t_grid[k2]), y,
+                        method="Radau", rtol=rtol, atol=atol, t_eval=t_grid[k + 1:k2 + 1])
+        if not sol.success:
+            raise RuntimeError(f"Radau plant reference failed: {sol.message}")
+        Y[k + 1:k2 + 1] = sol.y.T
+        y = sol.y[:, -1].copy()
+        k = k2
+    assert np.array_equal(plant._tag(), base)
+    return t_grid, Y
