@@ -19,6 +19,7 @@ CONTROLLER_FMUS = {
     "pe": "ControllerPE",
     "discrete_rt": "ControllerDiscreteRT",
     "position_switch": "ControllerPositionSwitch",
+    "load_switch": "ControllerLoadSwitch",
     "ch9_1": "ControllerCh9PE",
     "ch9_2": "ControllerCh9Abrupt",
     "ch9_3": "ControllerCh9Interp",

@@ -23,7 +23,7 @@ from models.control.discrete import DiscreteController, DiscreteParams
 from models.control.pcls import PCLSController, PCLSParams
 from models.machines import Machine, ParameterError, load_machine
 
-__all__ = ["make_controller", "KINDS", "Controller", "ControllerOutput", "Measurement",
+__all__ = ["make_controller", "KINDS", "kind_defaults", "Controller", "ControllerOutput", "Measurement",
            "DiscreteController", "InterpolatingController", "PLSREController", "PHSREController",
            "PLSRRController", "PCLSController"]
 
@@ -56,6 +56,17 @@ _KINDS: dict[str, tuple[type, type, dict, str]] = {
 
 #: available controller kinds with a one-line description
 KINDS: dict[str, str] = {k: v[3] for k, v in _KINDS.items()}
+
+
+def kind_defaults(kind: str) -> dict[str, Any]:
+    """Tunable parameters of ``kind`` with their default values (the fields of the
+    kind's parameter dataclass that the kind does not fix)."""
+    from dataclasses import MISSING, fields
+
+    if kind not in _KINDS:
+        raise ParameterError(f"controller kind must be one of {sorted(_KINDS)}, got {kind!r}")
+    _, pcls, fixed, _ = _KINDS[kind]
+    return {f.name: f.default for f in fields(pcls) if f.name not in fixed and f.default is not MISSING}
 
 
 def make_controller(kind: str, machine: Machine | str, log=None, **params: Any) -> Controller:

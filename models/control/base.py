@@ -291,6 +291,10 @@ class Controller:
         name = MEAS_NAMES[self._fault_var] if 0 <= self._fault_var < 7 else "output"
         return f"{_F_TEXT[self._fault_code]}: {name}={self._fault_value!r}"
 
+    def safe_output(self, fault: bool = True) -> ControllerOutput:
+        """The safe output (currents 0, standby, p_crack, mode 0) without changing state."""
+        return self._safe_output(fault)
+
     def sample_index(self, t: float) -> int:
         """Integer sample index k of time t (``t_k = k sample_time <= t``)."""
         return int(math.floor(float(t) / self.params.sample_time + 1.0e-6))
