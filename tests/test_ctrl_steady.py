@@ -338,3 +338,16 @@ def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
     v_end = np.mean(vs[-200:])
     assert abs(v_end - v_cmd) <= 0.01 * v_cmd, (kind, v_end)
     assert not ctrl.fault
+
+
+@pytest.mark.parametrize("F", [3e3, 10e3, 13.4e3])
+def test_plsre_return_request_keeps_the_regeneration_margin(F):
+    """PLSRE below regen_load: the return request makes the raw-equation solution's
+    K_at drop p_r - p_a equal to the full-regeneration margin d_hi (here P_min =
+    0.4 MPa: min(3 P_min, 0.8 (p_crack - p_cav))), so the CVM runs as LSRE (K_sa closed)."""
+    ctrl = make_controller("plsre", M)
+    res = settle(ctrl, 0.139, F)
+    assert ctrl.d_hi == pytest.approx(min(3 * M.control.P_min, 0.8 * (P_R - M.control.p_cav)))
+    assert res["p_r"] - res["p_a"] == pytest.approx(ctrl.d_hi, rel=1e-6)
+    assert res["K"][0] == 0.0 and res["K"][2] > 0.0
+    assert res["v"] == pytest.approx(0.139, rel=1e-2)

@@ -221,6 +221,8 @@ class PLSREController(_CVMBase):
             w = max(w, 1.0 - self.Kmax_at * math.sqrt(d) / q_a)
         else:
             w = 1.0
+        if w < 1.0e-9:  # rounding of d ~ d_hi: pure LSRE, K_sa really closed
+            w = 0.0
         if w > 0.0 and not p_s > p_a:
             return None
         if w <= 0.0:
