@@ -82,7 +82,7 @@ def cmd_list(args) -> int:
 
 
 def _print_metrics(label: str, m: dict) -> None:
-    keys = ("stroke_time", "x_end", "E_pump", "E_throttle", "v_peak", "v_tracking_rms", "mode_changes",
+    keys = ("stroke_time", "x_end", "E_pump_stroke", "E_throttle_stroke", "E_pump", "v_peak", "v_tracking_rms", "mode_changes",
             "t_cav", "fault_samples")
     parts = []
     for k in keys:
@@ -107,7 +107,7 @@ def cmd_run(args) -> int:
 
 def _regressions(base: dict, cand: dict, args) -> list[str]:
     bad = []
-    checks = (("E_pump", args.max_energy_increase), ("stroke_time", args.max_stroke_time_increase))
+    checks = (("E_pump_stroke", args.max_energy_increase), ("stroke_time", args.max_stroke_time_increase))
     for key, tol in checks:
         b, c = base.get(key), cand.get(key)
         if b is None or c is None:
@@ -147,12 +147,13 @@ def cmd_compare(args) -> int:
     tmp = out / ".comparison.json.tmp"
     tmp.write_text(json.dumps(report, indent=2, sort_keys=True, default=lambda o: None) + "\n")
     tmp.replace(out / "comparison.json")
-    lines = ["| controller | stroke time [s] | pump energy [kJ] | throttling [kJ] | mode changes | verdict |",
+    lines = ["| controller | stroke time [s] | pump energy to stroke end [kJ] | throttling [kJ] | "
+             "mode changes | verdict |",
              "|---|---|---|---|---|---|"]
     for c, m in table.items():
         v = "baseline" if c == baseline else ("REGRESSION: " + "; ".join(verdict[c]) if verdict.get(c) else "ok")
-        lines.append(f"| {c} | {m.get('stroke_time', math.nan):.3f} | {m.get('E_pump', math.nan) / 1e3:.2f} | "
-                     f"{m.get('E_throttle', math.nan) / 1e3:.2f} | {m.get('mode_changes', 0)} | {v} |")
+        lines.append(f"| {c} | {m.get('stroke_time', math.nan):.3f} | {m.get('E_pump_stroke', math.nan) / 1e3:.2f} | "
+                     f"{m.get('E_throttle_stroke', math.nan) / 1e3:.2f} | {m.get('mode_changes', 0)} | {v} |")
     (out / "comparison.md").write_text("\n".join(lines) + "\n")
     if not args.no_plots:
         plot_compare(out / "comparison.png", runs)

@@ -40,6 +40,11 @@ from fmpy.fmi1 import calloc, free
 
 from cosim.system import System
 
+# Import the project's own packages before any FMU is loaded: an FMU puts its
+# resources folder (with its copy of ``models``) on sys.path, and a package
+# first imported from there would vanish with that folder when the FMU is freed.
+import fmu_src.fmubase  # noqa: E402,F401  (imports every models/ and fmu_src/ module)
+
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 

@@ -79,6 +79,13 @@ def actuator_metrics(res: RunResult, *, actuator: str = "actuator", load: str = 
     fault = d.get(f"{controller}.fault")
     if fault is not None:
         m["fault_samples"] = int(np.count_nonzero(fault))
+    st = m.get("stroke_time", math.nan)
+    if math.isfinite(st):
+        # energy spent until the stroke is done (what follows, e.g. holding at the stop, is excluded)
+        for name in ("E_pump", "E_throttle"):
+            key = f"{actuator}.{name}"
+            if key in d:
+                m[f"{name}_stroke"] = float(np.interp(st, t, d[key]))
     if "E_pump" in m and "stroke_time" in m and math.isfinite(m["stroke_time"]) and x is not None:
         # energy per metre of stroke: compares controllers that reach different positions
         m["E_pump_per_m"] = m["E_pump"] / max(abs(float(x[-1]) - float(x[0])), 1e-9)

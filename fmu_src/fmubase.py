@@ -58,6 +58,33 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+
+def _preload_shared_packages() -> None:
+    """Import every module of ``models`` and ``fmu_src`` now, while this FMU's folder exists.
+
+    All FMUs in one process share one imported ``models``/``fmu_src`` (Python
+    caches packages by name), taken from the resources folder of the first FMU
+    that loaded.  Importers such as ``fmpy.simulate_fmu`` delete that folder
+    when the FMU is freed; a module imported lazily afterwards (by a second FMU
+    of another kind) would then fail to import.  Importing everything at the
+    first load removes the dependency on the folder (data files are looked up
+    in each instance's own resources, see fmu_src/resources.py).  Plot and
+    command-line modules (matplotlib) are skipped.
+    """
+    import importlib
+    import pkgutil
+
+    import fmu_src
+    import models
+
+    for pkg in (models, fmu_src):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            leaf = info.name.rsplit(".", 1)[-1]
+            if leaf in ("plots", "examples", "__main__") or leaf.startswith("imhyd_"):
+                continue
+            importlib.import_module(info.name)
+
+
 __all__ = ["Var", "ModelFmu", "STATE_FORMAT"]
 
 #: version tag of the serialized FMU state (bump when the layout changes)
@@ -355,3 +382,7 @@ class ModelFmu(Fmi2Slave):
     @staticmethod
     def _fmu_state_from_bytes(state: bytes):
         return json.loads(state.decode("utf-8"))
+
+
+# at the end: the preloaded fmu_src modules import ModelFmu from this module
+_preload_shared_packages()
