@@ -84,8 +84,9 @@ class ActuatorLoadPlant:
         (:meth:`FlexibleBeamLoad.from_machine`), or a ready RigidMass /
         FlexibleBeamLoad instance (its own state is not used: the plant's is).
     n_modes: flexural modes of the beam (default: the machine file's).
-    x0: initial piston position [m] (default 10 % of the stroke); for the beam
-        the rigid-beam angle at x0 (the static sag then shifts x slightly).
+    x0: initial piston position [m] (default 10 % of the stroke); with ``hold``
+        the beam angle is chosen so that the statically deflected beam puts the
+        piston exactly at x0 (without ``hold``: the rigid-beam angle at x0).
     hold: start in static equilibrium with closed valves: the chamber pressure
         that carries the initial external load (and gravity), and the beam's
         static deflection; False: all gauge pressures 0, beam undeformed.
@@ -170,8 +171,18 @@ class ActuatorLoadPlant:
             yL[0] = self.load.linkage.theta_of_x(x0)
             F = 0.0
             if hold:
-                F, q = self._static_beam(yL[0], ext0)
-                yL[1:n + 1] = q
+                # the angle at which the statically deflected beam puts the piston at x0
+                for _ in range(30):
+                    F, q = self._static_beam(yL[0], ext0)
+                    yL[1:n + 1] = q
+                    x_now = self.load.outputs(yL)[0]
+                    if abs(x_now - x0) < 1e-12 * max(1.0, m.cylinder.stroke):
+                        break
+                    _, dx_dth, _ = self.load.linkage.jacobian(yL[0], float(self.load.modal.shape_at(
+                        self.load.linkage.L_a) @ q) if n else 0.0)
+                    yL[0] += (x0 - x_now) / dx_dth
+                else:
+                    raise ParameterError(f"no static hold position of the beam at x0 = {x0!r} m")
         w_a = w_b = 0.0
         if hold:
             # F_cyl = P(w_a) A_a - P(w_b) A_b exactly (friction is 0 at rest; P(0) is the
@@ -204,7 +215,7 @@ class ActuatorLoadPlant:
         F0 = (ld.params.gravity * ld.modal.S1 * math.cos(theta) + ext) / arm
         sol, info, ier, msg = fsolve(res, np.concatenate(([F0 / 1e4], np.zeros(n))), full_output=True,
                                      xtol=1e-13)
-        if ier != 1:
+        if ier != 1 and np.abs(res(sol)).max() > 1e-9:  # (fsolve may stall at machine precision)
             raise ParameterError(f"no static equilibrium of the beam at theta = {theta!r}: {msg}")
         return float(sol[0] * 1e4), sol[1:].copy()
 

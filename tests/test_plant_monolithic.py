@@ -143,6 +143,7 @@ def test_beam_outputs_and_static_hold():
     assert np.abs(d[:p.nL]).max() < 1e-7
     assert np.abs(d[p.nL:p.nL + 2]).max() < 1e-3  # chamber pressures at rest [Pa/s]
     assert o0["w_tip"] < 0.0  # the boom sags under gravity
+    assert o0["x"] == pytest.approx(0.3, abs=1e-9)  # ... and the piston is where it was asked
     # gravity moment about the hinge carried by the cylinder: F arm = g S1 cos(theta) (+ sag terms)
     ld = p.load
     arm = ld.linkage.moment_arm(o0["theta"])
