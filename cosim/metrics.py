@@ -71,7 +71,10 @@ def actuator_metrics(res: RunResult, *, actuator: str = "actuator", load: str = 
     if v is not None:
         m["v_peak"] = float(np.max(np.abs(v)))
         if vc is not None:
-            m["v_tracking_rms"] = tracking_error(v, vc)
+            # while the stroke lasts (the piston standing at the end stop is not a tracking error)
+            st = m.get("stroke_time", math.nan)
+            upto = t <= st if math.isfinite(st) else np.ones_like(t, dtype=bool)
+            m["v_tracking_rms"] = tracking_error(v[upto], vc[upto])
     mode = d.get(f"{controller}.mode")
     if mode is not None:
         m["mode_changes"] = count_changes(mode)
