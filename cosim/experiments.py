@@ -1,0 +1,477 @@
+"""Thesis experiments run through the co-simulation: Table 6.1 and the boom switch (7.7.2).
+
+    python -m cosim.experiments table61 --out results/table61 [--fmu-dir build/fmu] [--calibrate]
+    python -m cosim.experiments boom --out results/boom [--fmu-dir build/fmu]
+
+Exit codes: 0 ok, 1 a co-simulation run failed, 2 bad command line, 3 FMUs missing.
+
+No physics here: the experiments set up systems of the project's FMUs (duty
+cycle, controller, Actuator, RigidMass / FlexibleBeam), run them with
+:func:`cosim.master.simulate` and compute signal statistics of the recorded
+outputs.  Energies are the Actuator FMU's cumulative ``E_pump`` output.
+
+Table 6.1 (thesis 6.4.2, "Experimental Results"): telehandler extender, boom
+horizontal, fully retracted, then the maximum speed command for the full
+2350 mm stroke; "transition into High Side Regeneration Extension mode
+happening after three quarters of the stroke is performed in PE, then ... at
+half stroke, then at quarter the stroke, and finally the whole stroke is
+performed in HSRE".  So "switching at 3/4 stroke" is PE for x < 0.75 stroke,
+HSRE after: controller kind ``position_switch`` with ``switch_fraction`` 0.75
+(models.control.policies.PositionPolicy: HSRE once x >= fraction * stroke);
+"all HSRE" is ``switch_fraction = 0`` (HSRE from the first sample), "all PE"
+the kind ``pe``.
+
+Stroke time: from the start of the command (t = 0) until the piston first
+reaches :data:`STROKE_END` of the stroke (the record of the thesis ends at the
+end cap; the last 1 % is where the piston meets the cushion).  Energy: pump
+energy ``E_pump`` at that instant.
+
+The unknown extender parameters (Table 5.1 lost them) can be calibrated to the
+five measured rows with :func:`calibrate_extender`, which runs the plain
+models (``models.hydraulics.FourValveActuator`` with mechanics plus
+``models.control.make_controller``, the same code the FMUs wrap) for speed;
+the reported table always comes from the co-simulation.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import math
+import sys
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim.master import CoSimError, RunResult, simulate
+from cosim.metrics import first_crossing
+from cosim.scenarios import DEFAULT_FMU_DIR, SCENARIOS, build_system, default_record
+from cosim.system import System, SystemError_
+
+__all__ = ["TABLE_6_1", "Table61Row", "STROKE_END", "table_6_1", "extender_system", "stroke_stats",
+           "plain_stroke", "calibrate_extender", "boom_switch", "boom_systems", "main"]
+
+EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
+
+#: fraction of the stroke at which a stroke counts as done
+STROKE_END = 0.99
+EXTENDER = "telehandler_extender"
+BOOM = "telehandler_boom"
+
+
+@dataclass(frozen=True)
+class Table61Row:
+    label: str
+    kind: str  #: controller kind
+    params: dict
+    t_thesis: float  #: measured stroke time [s]
+    E_thesis: float  #: measured energy [J]
+    note: str = ""
+
+
+#: Table 6.1 of the thesis (6.4.2), measured on the telehandler.
+TABLE_6_1: tuple[Table61Row, ...] = (
+    Table61Row("all PE", "pe", {}, 6.6, 46.2e3,
+               "energy lost in the extraction; 66.7 kJ x (1 - 0.307) from the text's 30.7 % saving"),
+    Table61Row("HSRE from 3/4 stroke", "position_switch", {"switch_fraction": 0.75}, 5.9, 49.8e3),
+    Table61Row("HSRE from 1/2 stroke", "position_switch", {"switch_fraction": 0.5}, 5.6, 57.77e3),
+    Table61Row("HSRE from 1/4 stroke", "position_switch", {"switch_fraction": 0.25}, 4.7, 65.1e3),
+    Table61Row("all HSRE", "position_switch", {"switch_fraction": 0.0}, 4.1, 66.7e3),
+)
+
+
+def _machine(machine):
+    from models.machines import Machine, load_machine
+
+    return machine if isinstance(machine, Machine) else load_machine(machine)
+
+
+def _duty_table(v_cmd: float, F_ext: float, t_ramp: float = 0.1, t_start: float = 0.0) -> str:
+    rows = [(0.0, 0.0)]
+    if t_start > 0.0:
+        rows.append((t_start, 0.0))
+    rows += [(t_start + t_ramp, v_cmd), (t_start + 1000.0, v_cmd)]
+    return "; ".join(f"{t:.6g} {v:.6g} {F_ext:.10g}" for t, v in rows)
+
+
+def extender_system(row: Table61Row, fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = EXTENDER,
+                    stop_time: float = 8.0, v_cmd: float | None = None) -> System:
+    """The co-simulation system of one Table 6.1 row.
+
+    The duty cycle commands the machine's maximum speed (control.v_max, the
+    HSRE limit) after a 0.1 s ramp; its F_ext column carries the machine
+    file's [load] F_ext (force opposing extension).
+    """
+    m = _machine(machine)
+    v = m.control.v_max if v_cmd is None else float(v_cmd)
+    base = SCENARIOS["extender_full"]
+    sc = dataclasses.replace(base, machine=str(machine), table=_duty_table(v, m.load.F_ext),
+                             stop_time=float(stop_time), controller=row.kind, controller_params={})
+    return build_system(sc, row.kind, Path(fmu_dir), dict(row.params))
+
+
+def stroke_stats(t, x, E, stroke: float, end: float = STROKE_END) -> dict:
+    """Stroke time (first crossing of ``end * stroke``) and energy at that time (signal statistics)."""
+    ts = first_crossing(np.asarray(t), np.asarray(x), end * stroke)
+    Es = float(np.interp(ts, t, E)) if math.isfinite(ts) else math.nan
+    return {"stroke_time": ts, "energy": Es}
+
+
+def _missing(system: System) -> list[str]:
+    return [str(c.fmu) for c in system.components if not Path(c.fmu).is_file()]
+
+
+def _stale_machine(fmu_dir: Path, machine: str) -> str | None:
+    """A warning if the Actuator FMU carries a machine file other than the repository's."""
+    repo = Path(__file__).resolve().parent.parent / "models" / "machines" / f"{machine}.toml"
+    fmu = Path(fmu_dir) / "Actuator.fmu"
+    if not repo.is_file() or not fmu.is_file():
+        return None
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            inside = z.read(f"resources/models/machines/{machine}.toml")
+    except (KeyError, zipfile.BadZipFile):
+        return None
+    if inside != repo.read_bytes():
+        return (f"warning: {fmu} carries a {machine}.toml that differs from {repo}; rebuild the FMUs "
+                f"(python build_fmu.py --out {fmu_dir}) to run with the repository's values")
+    return None
+
+
+def table_6_1(fmu_dir: Path | str = DEFAULT_FMU_DIR, rows: tuple[Table61Row, ...] = TABLE_6_1, *,
+              machine: str = EXTENDER, stop_time: float = 8.0, keep_runs: bool = False) -> list[dict]:
+    """Run the Table 6.1 rows through the co-simulation; one dict per row.
+
+    Keys: label, kind, params, t_thesis, E_thesis, stroke_time [s], energy [J],
+    dt_rel, dE_rel (relative residuals sim/thesis - 1), mode_changes, wall_time;
+    with ``keep_runs`` also ``run`` (the RunResult).  Raises FileNotFoundError
+    when an FMU is missing and CoSimError when a run fails.
+    """
+    m = _machine(machine)
+    out = []
+    for row in rows:
+        system = extender_system(row, fmu_dir, machine=machine, stop_time=stop_time)
+        miss = _missing(system)
+        if miss:
+            raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
+        rec = ["duty.v_cmd", "controller.mode", "controller.fault", "actuator.p_a", "actuator.p_b",
+               "actuator.p_s", "actuator.E_pump", "actuator.Q_s", "load.x", "load.v"]
+        res = simulate(system, rec, progress=False)
+        st = stroke_stats(res.time, res["load.x"], res["actuator.E_pump"], m.cylinder.stroke)
+        mode = res["controller.mode"]
+        d = {"label": row.label, "kind": row.kind, "params": dict(row.params), "t_thesis": row.t_thesis,
+             "E_thesis": row.E_thesis, **st,
+             "dt_rel": st["stroke_time"] / row.t_thesis - 1.0, "dE_rel": st["energy"] / row.E_thesis - 1.0,
+             "mode_changes": int(np.count_nonzero(mode[1:] != mode[:-1])),
+             "fault_samples": int(np.count_nonzero(res["controller.fault"])), "wall_time": res.wall_time}
+        if keep_runs:
+            d["run"] = res
+        out.append(d)
+    return out
+
+
+# ---------------------------------------------------------------- calibration (plain models)
+def plain_stroke(machine, row: Table61Row, *, t_end: float = 8.0, v_cmd: float | None = None,
+                 dt: float = 0.01) -> dict:
+    """Stroke time and pump energy of one row with the plain models (no FMUs).
+
+    The controller (``make_controller``, 10 ms samples) and the actuator with
+    rigid-load mechanics (``FourValveActuator(mechanics=True)``) are stepped
+    sample by sample, as the co-simulation's controller FMU holds its output
+    between samples; used by :func:`calibrate_extender` for speed.
+    """
+    from models.control import make_controller
+    from models.hydraulics.actuator import FourValveActuator
+
+    m = _machine(machine)
+    v = m.control.v_max if v_cmd is None else float(v_cmd)
+    act = FourValveActuator(m, mechanics=True, x0=0.0)
+    ctrl = make_controller(row.kind, m, sample_time=dt, **row.params)
+    o = act.outputs()
+    stroke = m.cylinder.stroke
+    ts, xs, Es = [0.0], [o["x"]], [0.0]
+    n = int(round(t_end / dt))
+    for k in range(n):
+        t = k * dt
+        out = ctrl.step(t, dict(v_cmd=v * min(1.0, t / 0.1), p_a=o["p_a"], p_b=o["p_b"], p_s=o["p_s"],
+                                p_r=o["p_r"], x=o["x"], v=o["v"]))
+        i = out.currents
+        o = act.step(dt, dict(i_sa=i[0], i_sb=i[1], i_at=i[2], i_bt=i[3], p_s_cmd=out.p_s_cmd,
+                              F_ext=m.load.F_ext))
+        ts.append((k + 1) * dt)
+        xs.append(o["x"])
+        Es.append(o["E_pump"])
+        if o["x"] >= STROKE_END * stroke:
+            break
+    return stroke_stats(np.array(ts), np.array(xs), np.array(Es), stroke)
+
+
+def _with(machine, C: float | None = None, F_ext: float | None = None, mass: float | None = None):
+    m = _machine(machine)
+    fr, ld = m.friction, m.load
+    if C is not None:
+        fr = dataclasses.replace(fr, C=float(C))
+    if F_ext is not None or mass is not None:
+        ld = dataclasses.replace(ld, F_ext=float(ld.F_ext if F_ext is None else F_ext),
+                                 mass=float(ld.mass if mass is None else mass))
+    return dataclasses.replace(m, friction=fr, load=ld)
+
+
+def calibrate_extender(machine=EXTENDER, rows: tuple[Table61Row, ...] = TABLE_6_1,
+                       x0: tuple[float, float] = (20.0e3, 5.0e3), time_weight: float = 1.0) -> dict:
+    """Least-squares fit of the extender's viscous friction C [N s/m] and the
+    structural friction force F_s [N] (machine [load] F_ext: a constant force
+    opposing the extension stroke) to the stroke times and energies of Table 6.1.
+
+    Residuals: relative (sim/thesis - 1) for the five energies and, weighted by
+    ``time_weight``, the five stroke times.  Mass stays at the machine file's
+    value (the stroke times are pump-flow limited; the acceleration takes
+    < 0.1 s with any plausible mass).  Returns the fitted values, per-row
+    plain-model results and the residuals.
+    """
+    from scipy.optimize import least_squares
+
+    m0 = _machine(machine)
+
+    def sims(p):
+        mm = _with(m0, C=p[0] * 1e4, F_ext=p[1] * 1e4)
+        return [plain_stroke(mm, r) for r in rows]
+
+    def resid(p):
+        s = sims(p)
+        rE = [si["energy"] / r.E_thesis - 1.0 for si, r in zip(s, rows)]
+        rt = [time_weight * (si["stroke_time"] / r.t_thesis - 1.0) for si, r in zip(s, rows)]
+        return np.array(rE + rt)
+
+    sol = least_squares(resid, np.array(x0) / 1e4, bounds=([0.0, 0.0], [20.0, 10.0]), diff_step=0.02,
+                        xtol=1e-6, ftol=1e-6)
+    s = sims(sol.x)
+    return {"C": float(sol.x[0] * 1e4), "F_ext": float(sol.x[1] * 1e4), "mass": m0.load.mass,
+            "cost": float(sol.cost), "nfev": int(sol.nfev),
+            "rows": [{"label": r.label, "stroke_time": si["stroke_time"], "energy": si["energy"],
+                      "dt_rel": si["stroke_time"] / r.t_thesis - 1.0, "dE_rel": si["energy"] / r.E_thesis - 1.0}
+                     for r, si in zip(rows, s)]}
+
+
+# ---------------------------------------------------------------- boom (7.7.2)
+def boom_systems(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, switch_x: float = 0.4,
+                 t_settle: float = 6.0, t_move: float = 4.0, v_cmd: float = 0.3) -> dict[str, System]:
+    """The boom_switch scenario with the abrupt position switch and with PHSRE.
+
+    The boom starts fully lowered, resting on the cylinder's end stop (x0 = 0,
+    gauge pressures 0: the end cap carries the boom, no trapped pressure to
+    guess); the valves stay closed for ``t_settle`` while the beam sags onto
+    the stop, then the duty cycle ramps to ``v_cmd`` in 0.1 s.
+    Abrupt: PE, HSRE once x >= ``switch_x`` (kind position_switch with
+    switch_fraction = switch_x / stroke; the scenario's ``switch_position`` is
+    not a parameter of that FMU).  PHSRE: the CVM controller (kind phsre).
+    """
+    m = _machine(machine)
+    base = SCENARIOS["boom_switch"]
+    table = "; ".join(f"{t:.6g} {v:.6g} 0 0" for t, v in
+                      ((0.0, 0.0), (t_settle, 0.0), (t_settle + 0.1, v_cmd), (t_settle + 1000.0, v_cmd)))
+    sc = dataclasses.replace(base, machine=machine, table=table, stop_time=t_settle + t_move,
+                             controller_params={})
+    frac = switch_x / m.cylinder.stroke
+    return {"abrupt": build_system(sc, "position_switch", Path(fmu_dir), {"switch_fraction": frac}),
+            "phsre": build_system(sc, "phsre", Path(fmu_dir), {})}
+
+
+def boom_switch(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, switch_x: float = 0.4,
+                t_settle: float = 6.0, t_move: float = 4.0, window: float = 1.0,
+                keep_runs: bool = False) -> list[dict]:
+    """Run the boom with both controllers; metrics after the piston passes ``switch_x``.
+
+    Event time t_sw: the first time x >= switch_x (the abrupt run's switch;
+    for PHSRE the same position).  Metrics over [t_sw, t_sw + window] (signal
+    statistics of models.beam.metrics): velocity dip of the piston velocity
+    and of the boom's angular velocity (pre-event mean over 0.2 s), peak and
+    RMS of the tip deflection about its mean over the 0.2 s before the event
+    (the oscillation the switch excites), peak tip deflection over the whole
+    motion, and the number of mode changes.
+    """
+    from models.beam import metrics as bm
+
+    systems = boom_systems(fmu_dir, machine=machine, switch_x=switch_x, t_settle=t_settle, t_move=t_move)
+    out = []
+    for name, system in systems.items():
+        miss = _missing(system)
+        if miss:
+            raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
+        rec = default_record(SCENARIOS["boom_switch"])
+        res = simulate(system, rec, progress=False)
+        t, x, v = res.time, res["load.x"], res["load.v"]
+        w, om = res["load.w_tip"], res["load.omega"]
+        t_sw = first_crossing(t, x, switch_x)
+        d = {"controller": name, "t_switch": t_sw, "wall_time": res.wall_time,
+             "mode_changes": int(np.count_nonzero(res["controller.mode"][1:] != res["controller.mode"][:-1])),
+             "modes": sorted({int(k) for k in res["controller.mode"]}),
+             "fault_samples": int(np.count_nonzero(res["controller.fault"])),
+             "w_tip_peak_motion": bm.peak(t, w, t_settle)}
+        if math.isfinite(t_sw):
+            t1 = min(t_sw + window, float(t[-1]))
+            vd = bm.velocity_dip(t, v, t_sw, t1, pre_window=0.2)
+            od = bm.velocity_dip(t, om, t_sw, t1, pre_window=0.2)
+            pre = (t >= t_sw - 0.2) & (t <= t_sw)
+            w0 = float(np.mean(w[pre]))
+            d.update({"v_pre": vd["v_pre"], "v_dip": vd["dip"], "v_dip_rel": vd["relative"],
+                      "omega_pre": od["v_pre"], "omega_dip": od["dip"], "omega_dip_rel": od["relative"],
+                      "w_tip_osc_peak": bm.peak(t, w, t_sw, t1, baseline=w0),
+                      "w_tip_osc_rms": bm.rms(t, w, t_sw, t1, baseline=w0)})
+        if keep_runs:
+            d["run"] = res
+        out.append(d)
+    return out
+
+
+# ---------------------------------------------------------------- output
+def _fmt(v, spec=".3f"):
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def table61_markdown(rows: list[dict]) -> str:
+    lines = ["| row | thesis time [s] | sim time [s] | residual | thesis energy [kJ] | sim energy [kJ] | "
+             "residual |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['label']} | {r['t_thesis']:.1f} | {_fmt(r['stroke_time'], '.2f')} | "
+                     f"{_fmt(100 * r['dt_rel'], '+.1f')} % | {r['E_thesis'] / 1e3:.2f} | "
+                     f"{_fmt(r['energy'] / 1e3, '.2f')} | {_fmt(100 * r['dE_rel'], '+.1f')} % |")
+    return "\n".join(lines)
+
+
+def _write_table61(out: Path, rows: list[dict]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    keys = ("label", "kind", "params", "t_thesis", "stroke_time", "dt_rel", "E_thesis", "energy", "dE_rel",
+            "mode_changes", "fault_samples")
+    with (out / "table61.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow([r[k] if k != "params" else ";".join(f"{a}={b}" for a, b in r[k].items()) for k in keys])
+    (out / "table61.md").write_text(table61_markdown(rows) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot([r["stroke_time"] for r in rows], [r["energy"] / 1e3 for r in rows], "o-", label="co-simulation")
+    ax.plot([r["t_thesis"] for r in rows], [r["E_thesis"] / 1e3 for r in rows], "s--",
+            label="thesis Table 6.1 (measured)")
+    for r in rows:
+        ax.annotate(r["label"], (r["stroke_time"], r["energy"] / 1e3), fontsize=7, xytext=(4, 4),
+                    textcoords="offset points")
+    ax.set_xlabel("stroke time [s]")
+    ax.set_ylabel("pump energy over the stroke [kJ]")
+    ax.set_title("Telehandler extender: productivity vs energy (Table 6.1)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "table61.png", dpi=100)
+    plt.close(fig)
+
+
+def boom_markdown(rows: list[dict]) -> str:
+    lines = ["| controller | modes | v before [mm/s] | v dip [mm/s] | dip rel. | omega dip [rad/s] | "
+             "tip osc. peak [mm] | tip osc. RMS [mm] | peak tip deflection [mm] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['controller']} | {','.join(map(str, r['modes']))} | {_fmt(1e3 * r.get('v_pre', math.nan), '.1f')} | "
+                     f"{_fmt(1e3 * r.get('v_dip', math.nan), '.1f')} | {_fmt(r.get('v_dip_rel', math.nan), '.2f')} | "
+                     f"{_fmt(r.get('omega_dip', math.nan), '.4f')} | {_fmt(1e3 * r.get('w_tip_osc_peak', math.nan), '.2f')} | "
+                     f"{_fmt(1e3 * r.get('w_tip_osc_rms', math.nan), '.2f')} | {_fmt(1e3 * r['w_tip_peak_motion'], '.2f')} |")
+    return "\n".join(lines)
+
+
+def _write_boom(out: Path, rows: list[dict]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    keys = [k for k in rows[0] if k != "run"]
+    with (out / "boom.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow([r.get(k) for k in keys])
+    (out / "boom.md").write_text(boom_markdown(rows) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for r in rows:
+        res = r["run"]
+        t = res.time
+        axes[0].plot(t, res["load.v"] * 1e3, label=r["controller"])
+        axes[1].plot(t, res["load.w_tip"] * 1e3, label=r["controller"])
+        axes[2].step(t, res["controller.mode"], where="post", label=r["controller"])
+        if math.isfinite(r["t_switch"]):
+            for a in axes:
+                a.axvline(r["t_switch"], ls=":", lw=0.8, color=axes[0].lines[-1].get_color())
+    axes[0].set_ylabel("piston velocity [mm/s]")
+    axes[1].set_ylabel("tip deflection [mm]")
+    axes[2].set_ylabel("mode (1 PE, 3 HSRE, 6 PHSRE)")
+    axes[2].set_xlabel("time [s]")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.suptitle("Telehandler boom: PE -> HSRE at 400 mm, abrupt vs PHSRE (thesis 7.7.2, 8.8)")
+    fig.tight_layout()
+    fig.savefig(out / "boom.png", dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m cosim.experiments", description=__doc__.split("\n\n")[0])
+    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
+    sub = p.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("table61", help="Table 6.1: extender stroke time and energy, five switch positions")
+    t.add_argument("--out", required=True)
+    t.add_argument("--calibrate", action="store_true",
+                   help="also fit C and F_ext with the plain models and print the fit (machine file unchanged)")
+    b = sub.add_parser("boom", help="boom PE -> HSRE at 400 mm: abrupt switch vs PHSRE")
+    b.add_argument("--out", required=True)
+    try:
+        args = p.parse_args(argv)
+    except SystemExit as exc:
+        return EXIT_USAGE if exc.code else EXIT_OK
+    fmu_dir = Path(args.fmu_dir)
+    try:
+        if args.cmd == "table61":
+            warn = _stale_machine(fmu_dir, EXTENDER)
+            if warn:
+                print(warn, file=sys.stderr)
+            if args.calibrate:
+                cal = calibrate_extender()
+                print(f"calibration (plain models): C = {cal['C']:.0f} N s/m, F_ext = {cal['F_ext']:.0f} N, "
+                      f"mass = {cal['mass']:.0f} kg (fixed)")
+                for r in cal["rows"]:
+                    print(f"  {r['label']:22s} t = {r['stroke_time']:.2f} s ({100 * r['dt_rel']:+.1f} %), "
+                          f"E = {r['energy'] / 1e3:.2f} kJ ({100 * r['dE_rel']:+.1f} %)")
+            rows = table_6_1(fmu_dir)
+            _write_table61(Path(args.out), rows)
+            print(table61_markdown(rows))
+            rms_t = math.sqrt(np.mean([r["dt_rel"] ** 2 for r in rows]))
+            rms_E = math.sqrt(np.mean([r["dE_rel"] ** 2 for r in rows]))
+            print(f"RMS residual: time {100 * rms_t:.1f} %, energy {100 * rms_E:.1f} %")
+            print(f"written {args.out}/table61.csv, table61.md, table61.png")
+        else:
+            rows = boom_switch(fmu_dir, keep_runs=True)
+            _write_boom(Path(args.out), rows)
+            print(boom_markdown(rows))
+            print(f"written {args.out}/boom.csv, boom.md, boom.png")
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_MISSING
+    except SystemError_ as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except CoSimError as exc:
+        print(f"co-simulation failed: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
