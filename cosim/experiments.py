@@ -319,7 +319,11 @@ def boom_switch(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, s
             d.update({"v_pre": vd["v_pre"], "v_dip": vd["dip"], "v_dip_rel": vd["relative"],
                       "omega_pre": od["v_pre"], "omega_dip": od["dip"], "omega_dip_rel": od["relative"],
                       "w_tip_osc_peak": bm.peak(t, w, t_sw, t1, baseline=w0),
-                      "w_tip_osc_rms": bm.rms(t, w, t_sw, t1, baseline=w0)})
+                      "w_tip_osc_rms": bm.rms(t, w, t_sw, t1, baseline=w0),
+                      # the same statistic over the window before the event: the FlexibleBeam FMU
+                      # starts undeformed, so the sag transient (zeta = 0.02) is still ringing
+                      "w_tip_osc_peak_before": bm.peak(t, w, max(t_sw - window, t_settle), t_sw, baseline=w0)})
+            d["w_tip_osc_growth"] = d["w_tip_osc_peak"] / max(d["w_tip_osc_peak_before"], 1e-12)
         if keep_runs:
             d["run"] = res
         out.append(d)
@@ -375,12 +379,13 @@ def _write_table61(out: Path, rows: list[dict]) -> None:
 
 def boom_markdown(rows: list[dict]) -> str:
     lines = ["| controller | modes | v before [mm/s] | v dip [mm/s] | dip rel. | omega dip [rad/s] | "
-             "tip osc. peak [mm] | tip osc. RMS [mm] | peak tip deflection [mm] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "tip osc. peak after [mm] | before [mm] | growth | tip osc. RMS after [mm] | peak tip deflection [mm] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['controller']} | {','.join(map(str, r['modes']))} | {_fmt(1e3 * r.get('v_pre', math.nan), '.1f')} | "
                      f"{_fmt(1e3 * r.get('v_dip', math.nan), '.1f')} | {_fmt(r.get('v_dip_rel', math.nan), '.2f')} | "
                      f"{_fmt(r.get('omega_dip', math.nan), '.4f')} | {_fmt(1e3 * r.get('w_tip_osc_peak', math.nan), '.2f')} | "
+                     f"{_fmt(1e3 * r.get('w_tip_osc_peak_before', math.nan), '.2f')} | {_fmt(r.get('w_tip_osc_growth', math.nan), '.2f')} | "
                      f"{_fmt(1e3 * r.get('w_tip_osc_rms', math.nan), '.2f')} | {_fmt(1e3 * r['w_tip_peak_motion'], '.2f')} |")
     return "\n".join(lines)
 

@@ -1,0 +1,93 @@
+"""Thesis experiments through the co-simulation (cosim.experiments).
+
+FMUs are built from the working tree into a temporary folder once per module
+(about 5 s), so the runs use the repository's current models and machine files.
+"""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import experiments as ex
+
+ROOT = Path(__file__).resolve().parent.parent
+NEEDED = ("Actuator", "RigidMass", "FlexibleBeam", "DutyCycle", "ControllerPE", "ControllerPositionSwitch",
+          "ControllerPHSRE")
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmu_exp")
+    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out), "--no-validate",
+                        "--only", *NEEDED], cwd=ROOT, capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.fail(f"FMU build failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
+    return out
+
+
+def test_stroke_stats_golden_ramp():
+    # x = 0.5 t, E = 1000 t: 0.99 * 2.0 m is reached at t = 3.96 s exactly, E = 3960 J
+    t = np.linspace(0.0, 5.0, 501)
+    s = ex.stroke_stats(t, 0.5 * t, 1000.0 * t, stroke=2.0)
+    assert s["stroke_time"] == pytest.approx(3.96, abs=1e-9)
+    assert s["energy"] == pytest.approx(3960.0, rel=1e-9)
+    s = ex.stroke_stats(t, 0.1 * t, t, stroke=2.0)  # never reaches the end
+    assert math.isnan(s["stroke_time"]) and math.isnan(s["energy"])
+
+
+def test_table_rows_follow_the_thesis_text():
+    # 6.4.2: "transition ... after three quarters of the stroke is performed in PE", ...
+    fr = [r.params.get("switch_fraction") for r in ex.TABLE_6_1]
+    assert fr == [None, 0.75, 0.5, 0.25, 0.0]
+    assert ex.TABLE_6_1[0].kind == "pe"
+    # all-PE energy from the text: 30.7 % saving against all-HSRE
+    assert ex.TABLE_6_1[0].E_thesis == pytest.approx(ex.TABLE_6_1[-1].E_thesis * (1 - 0.307), rel=2e-3)
+
+
+def test_cli_missing_fmus_exit_code(tmp_path):
+    assert ex.main(["--fmu-dir", str(tmp_path / "none"), "table61", "--out", str(tmp_path / "o")]) == 3
+    assert ex.main(["boom"]) == 2  # --out is required
+
+
+@pytest.mark.slow
+def test_table61_switching_earlier_is_faster_and_costs_more(fmu_dir):
+    rows = (ex.TABLE_6_1[1], ex.TABLE_6_1[3])  # HSRE from 3/4 and from 1/4 of the stroke
+    res = ex.table_6_1(fmu_dir, rows, stop_time=7.0, keep_runs=True)
+    late, early = res
+    for r in res:
+        assert math.isfinite(r["stroke_time"]), r["label"]
+        assert r["fault_samples"] == 0
+        assert r["mode_changes"] == 2  # off -> PE -> HSRE
+        run = r["run"]
+        x, mode = run["load.x"], run["controller.mode"]
+        i = int(np.nonzero(mode == 3)[0][0])  # first HSRE sample
+        frac = r["params"]["switch_fraction"]
+        # the controller samples every 10 ms: the switch is within 10 ms of travel after frac * stroke
+        assert frac * 2.35 <= x[i] <= frac * 2.35 + 0.012, (frac, x[i])
+    # Table 6.1's ordering: switching earlier to HSRE shortens the stroke and costs more energy
+    assert early["stroke_time"] < late["stroke_time"] - 0.5
+    assert early["energy"] > late["energy"] * 1.05
+    # the co-simulation of the FMUs and the plain models agree (calibration used the latter)
+    plain = ex.plain_stroke("telehandler_extender", rows[0])
+    assert late["stroke_time"] == pytest.approx(plain["stroke_time"], rel=0.02)
+    assert late["energy"] == pytest.approx(plain["energy"], rel=0.02)
+
+
+@pytest.mark.slow
+def test_boom_phsre_has_no_velocity_dip(fmu_dir):
+    res = {r["controller"]: r for r in ex.boom_switch(fmu_dir, t_settle=1.0, t_move=3.5)}
+    ab, ph = res["abrupt"], res["phsre"]
+    assert 3 in ab["modes"] and 1 in ab["modes"] and 6 not in ab["modes"]
+    assert set(ph["modes"]) <= {0, 6}
+    for r in (ab, ph):
+        assert math.isfinite(r["t_switch"]) and r["fault_samples"] == 0
+    # fig 7.3: the abrupt PE -> HSRE change makes the motion dip; the CVM (fig 8.18) does not
+    assert ab["v_dip_rel"] > 0.5
+    assert ph["v_dip_rel"] < 0.5 * ab["v_dip_rel"]
+    # (no assertion on the tip oscillation: the FlexibleBeam FMU starts undeformed, and the sag
+    # transient, zeta = 0.02, still rings at the switch and dominates it; see docs/experiments.md)
