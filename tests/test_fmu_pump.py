@@ -225,3 +225,39 @@ def test_nan_in_a_used_slot_discards_the_step(built_fmus):
     assert s.getReal([vr["p_sys"]])[0] == p1
     s.terminate()
     s.freeInstance()
+
+
+def test_fmu_state_round_trip_mid_transient(built_fmus):
+    """Saved in the middle of a pressure transient (TR-BDF2 memory, held inputs, energies):
+    restore and serialize/deserialize continue bit for bit."""
+    s, vr, _ = _instantiate_with_logger(built_fmus["Pump"])
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    outs = [vr[n] for n in ("p_sys", "p_s_1", "p_s_2", "Q_pump", "E_pump", "E_prv", "E_compression")]
+
+    def run(t0, n, swap_at):
+        rows = []
+        for k in range(n):
+            t = t0 + k * DT
+            hi = k >= swap_at
+            s.setReal([vr["p_s_cmd_1"], vr["p_s_cmd_2"], vr["Q_s_1"], vr["Q_s_2"]],
+                      [4e6 if hi else 14e6, 16e6 if hi else 6e6, 0.2 * QM, 0.3 * QM])
+            s.doStep(t, DT)
+            rows.append(s.getReal(outs))
+        return np.array(rows)
+
+    run(0.0, 60, 1000)
+    state = s.getFMUstate()
+    first = run(0.06, 40, 10)
+    s.setFMUstate(state)
+    second = run(0.06, 40, 10)
+    blob = s.serializeFMUstate(state)
+    s.freeFMUstate(state)
+    s.setFMUstate(s.deSerializeFMUstate(blob))
+    third = run(0.06, 40, 10)
+    np.testing.assert_array_equal(first, second)
+    np.testing.assert_array_equal(first, third)
+    assert first[-1, 5] > first[0, 5] > 0.0  # reducing valve losses accumulate across the swap
+    s.terminate()
+    s.freeInstance()
