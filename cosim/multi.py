@@ -138,8 +138,12 @@ def two_actuator_system(
 
 def default_record(system: System | None = None) -> list[str]:
     """What a two-actuator run records: per function motion, pressures, flows, energies; the pump."""
+    from cosim.scenarios import CONTROLLER_OUTPUTS
+
     rec = []
     for f, slot, _ in FUNCTIONS:
+        if "p_r_cmd" in CONTROLLER_OUTPUTS:  # contract v2 return-line request, when wired
+            rec.append(f"ctrl_{f}.p_r_cmd")
         rec += [f"duty_{f}.v_cmd", f"ctrl_{f}.mode", f"ctrl_{f}.fault", f"ctrl_{f}.p_s_cmd",
                 f"ctrl_{f}.i_sa", f"ctrl_{f}.i_sb", f"ctrl_{f}.i_at", f"ctrl_{f}.i_bt",
                 f"act_{f}.p_a", f"act_{f}.p_b", f"act_{f}.p_s", f"act_{f}.p_r", f"act_{f}.F_cyl",
