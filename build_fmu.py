@@ -413,6 +413,9 @@ def build_cached(names=None, extra=()) -> dict:
     key = (tuple(names or ()), tuple(str(p) for p in extra))
     if key not in _CACHE:
         out = Path(tempfile.mkdtemp(prefix="imhyd_fmus_"))
+        import atexit
+
+        atexit.register(shutil.rmtree, out, True)  # no FMU folders left in /tmp per session
         _CACHE[key] = build(names, out, quiet=True, extra=extra)
     return _CACHE[key]
 

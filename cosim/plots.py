@@ -9,6 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from cosim.master import RunResult  # noqa: E402
+from models.units import LPH_PER_SQRT_MPA  # noqa: E402
 
 
 def _get(res: RunResult, key: str):
@@ -38,7 +39,7 @@ def plot_run(folder: Path, res: RunResult, title: str | None = None) -> list[Pat
     for v in ("sa", "sb", "at", "bt"):
         y = _get(res, f"actuator.K_{v}")
         if y is not None:
-            ax.plot(t, y / 2.7777777777777776e-10, label=f"K_{v}")
+            ax.plot(t, y / LPH_PER_SQRT_MPA, label=f"K_{v}")
     ax.set_ylabel("K [LPH/sqrt(MPa)]")
     ax.legend(loc="best", fontsize=8, ncol=4)
     ax = axes[3]

@@ -34,6 +34,13 @@ def fmus():
     return {n: p for n, (p, _) in build_fmu.build_cached(extra=[FIXTURE]).items()}
 
 
+def _unavailable(reason: str):
+    """Skip, or fail where CI promised the native host (IMHYD_REQUIRE_NATIVE=1, set by .ci/run)."""
+    if os.environ.get("IMHYD_REQUIRE_NATIVE") == "1":
+        pytest.fail(f"native host required but unavailable: {reason}")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="session")
 def ecos(tmp_path_factory):
     try:
@@ -42,10 +49,10 @@ def ecos(tmp_path_factory):
     except Exception:  # pragma: no cover
         spec = None
     if spec is None or not spec.submodule_search_locations:
-        pytest.skip("ecospy is not installed (pip install ecospy; it needs apt-get install -y libtbb12)")
+        _unavailable("ecospy is not installed (pip install ecospy; it needs apt-get install -y libtbb12)")
     src = Path(list(spec.submodule_search_locations)[0]) / "binaries"
     if not (src / "ecos").exists():
-        pytest.skip(f"ecospy has no Linux ecos binary in {src}")
+        _unavailable(f"ecospy has no Linux ecos binary in {src}")
     # the wheel ships the programs without the executable bit: use copies
     d = tmp_path_factory.mktemp("ecos")
     for name in ("ecos", "proxyfmu"):
@@ -54,7 +61,7 @@ def ecos(tmp_path_factory):
             os.chmod(d / name, os.stat(d / name).st_mode | stat.S_IXUSR)
     res = subprocess.run([str(d / "ecos"), "--version"], capture_output=True, text=True)
     if res.returncode != 0:
-        pytest.skip(f"ecos does not start (libtbb12 missing? apt-get install -y libtbb12): {res.stderr.strip()}")
+        _unavailable(f"ecos does not start (libtbb12 missing? apt-get install -y libtbb12): {res.stderr.strip()}")
     return d / "ecos"
 
 

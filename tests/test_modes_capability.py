@@ -24,14 +24,15 @@ KW = dict(A_a=CYL.A_a, A_b=CYL.A_b, p_s=EXT.pump.p_max, p_r=EXT.return_line.p_cr
 
 
 def test_extender_capability_maxima_against_section_6_3():
-    """6.3: PE about 97 kN / 0.4 m/s, HSRE about 50.3 kN / 0.8 m/s.  With the machine file
-    (p_s,max = 25 MPa, p_r = 0.7 MPa) the physics gives PE 94.85 kN (-2.2 %), HSRE
-    48.09 kN (-4.4 %), 0.3985 and 0.7971 m/s.  The speeds fit; the two forces cannot both
-    be met with one p_s and p_r = 0 (their ratio 1.93 vs A_a/(A_a - A_b) = 2.0)."""
+    """6.3: PE about 97 kN / 0.4 m/s, HSRE about 50.3 kN / 0.8 m/s.  The machine file's
+    p_max (25.85 MPa) is calibrated to these two forces (least squares, p_r = 0.7 MPa):
+    this is a calibration check, residuals PE +1.16 %, HSRE -1.14 %.  The speeds are not
+    calibrated (q_max is the seed value): 0.3985 and 0.7971 m/s.  The two forces cannot
+    both be met with one p_s (their ratio 1.93 vs A_a/(A_a - A_b) = 2.0)."""
     f_pe, v_pe = capability_curve(Mode.PE, EXT, 60, F_min=0.0)
     f_hs, v_hs = capability_curve(Mode.HSRE, EXT, 60, F_min=0.0)
-    assert f_pe.max() == pytest.approx(97e3, rel=0.03)
-    assert f_hs.max() == pytest.approx(50.3e3, rel=0.05)
+    assert f_pe.max() == pytest.approx(97e3, rel=0.013)
+    assert f_hs.max() == pytest.approx(50.3e3, rel=0.013)
     assert v_pe.max() == pytest.approx(0.4, rel=0.01)
     assert v_hs.max() == pytest.approx(0.8, rel=0.01)
     # closed forms (eq. 6.48-6.49, 4.66-4.67) agree with the curves
