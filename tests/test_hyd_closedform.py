@@ -1,0 +1,127 @@
+"""Closed-form checks of the hydraulic component laws (independent of the code under test).
+
+Every expected value here is derived by hand (formula in the test) from the
+machine file's numbers (models/machines/backhoe_crowd.toml, written out again
+below and checked against the loader), never by calling the function under
+test.  Sources of the laws: thesis eq. 5.11 (valve dynamics), 5.13-5.17
+(chamber compressibility), 5.20 (friction); pump lag and relief/check laws:
+module docstrings of models.hydraulics.pump / return_line (assumed models).
+"""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from models.hydraulics import FourValveActuator
+from models.hydraulics.integrator import TRBDF2
+from models.hydraulics.valve import valve_rates
+from models.machines import load_machine
+
+M = load_machine("backhoe_crowd")
+
+# ---- machine numbers by hand (backhoe_crowd.toml), SI
+LPH_PER_SQRT_MPA = 1e-3 / 3600.0 / math.sqrt(1e6)  # (L/h)/sqrt(MPa) -> m^3/(s sqrt(Pa))
+K_MAX = 8000 * LPH_PER_SQRT_MPA  # every EHPV, fig 2.8 / 8.13
+K_CHECK = 20000 * LPH_PER_SQRT_MPA  # return check (assumed in the toml)
+OMEGA_N, ZETA = 72.05, 1.25  # seed 5.3.3, eq. 5.11
+A_A, A_B, STROKE = 7854e-6, 4737e-6, 0.810  # seed 9.2
+V0_A, V0_B = 0.3e-3, 0.3e-3
+B_OIL = 700e6
+P_ATM, N_POLY = 0.101325e6, 1.4
+A1, A2, C_VISC, V_SMOOTH = 60e-6, 30e-6, 3000.0, 0.005
+P_MIN, P_MAX, Q_MAX, TAU, V_SUPPLY = 3e6, 25e6, 8316e-3 / 3600.0, 0.05, 1.0e-3
+P_CRACK, P_FULL_OPEN = 0.7e6, 0.3e6
+
+
+def test_hand_numbers_are_the_machine_file():
+    """Guards the hand-written constants above against a changed machine file."""
+    for vp in M.valves.as_tuple():
+        assert vp.K_max == pytest.approx(K_MAX, rel=1e-12)
+        assert (vp.omega_n, vp.zeta) == (OMEGA_N, ZETA)
+    c = M.cylinder
+    assert (c.A_a, c.A_b, c.stroke, c.V0_a, c.V0_b) == pytest.approx((A_A, A_B, STROKE, V0_A, V0_B), rel=1e-12)
+    assert M.fluid.bulk_modulus == pytest.approx(B_OIL) and M.fluid.air_fraction == 0.0
+    assert (M.fluid.p_atm, M.fluid.polytropic_n) == pytest.approx((P_ATM, N_POLY))
+    f = M.friction
+    assert (f.a1, f.a2, f.C, f.v_smooth) == pytest.approx((A1, A2, C_VISC, V_SMOOTH), rel=1e-12)
+    p = M.pump
+    assert (p.p_min, p.p_max, p.q_max, p.tau, p.V_supply) == pytest.approx((P_MIN, P_MAX, Q_MAX, TAU, V_SUPPLY))
+    r = M.return_line
+    assert (r.p_crack, r.p_full_open, r.K_check, r.p_tank) == pytest.approx((P_CRACK, P_FULL_OPEN, K_CHECK, 0.0))
+
+
+# =================================================================== 1. eq. 5.11
+def step_response(K_f, t):
+    """Overdamped step response of K'' + 2 zeta w K' + w^2 K = w^2 K_f from rest.
+
+    Roots r1,2 = -w (zeta -/+ sqrt(zeta^2 - 1)) (real, zeta > 1);
+    K = K_f (1 + c1 e^{r1 t} + c2 e^{r2 t}) with K(0) = 0, K'(0) = 0:
+    c1 + c2 = -1, r1 c1 + r2 c2 = 0  ->  c1 = -r2/(r2 - r1), c2 = r1/(r2 - r1).
+    """
+    s = math.sqrt(ZETA * ZETA - 1.0)
+    r1, r2 = -OMEGA_N * (ZETA - s), -OMEGA_N * (ZETA + s)
+    t = np.asarray(t, dtype=float)
+    return K_f * (1.0 - (r2 * np.exp(r1 * t) - r1 * np.exp(r2 * t)) / (r2 - r1))
+
+
+def test_step_response_formula_solves_eq_5_11():
+    """The hand formula itself: residual of the ODE by finite differences and the initial state."""
+    K_f = 0.4 * K_MAX
+    t = np.linspace(0.0, 0.2, 4001)
+    K = step_response(K_f, t)
+    h = t[1] - t[0]
+    Kd = np.gradient(K, h, edge_order=2)
+    Kdd = np.gradient(Kd, h, edge_order=2)
+    res = Kdd + 2 * ZETA * OMEGA_N * Kd + OMEGA_N**2 * K - OMEGA_N**2 * K_f
+    assert np.max(np.abs(res[5:-5])) < 1e-3 * OMEGA_N**2 * K_f
+    # from rest K(0) = K'(0) = 0 and K''(0) = w^2 K_f, so K(h) = K_f w^2 h^2 / 2 (1 + O(zeta w h))
+    h0 = 1e-5
+    assert K[0] == 0.0
+    assert float(step_response(K_f, h0)) == pytest.approx(K_f * OMEGA_N**2 * h0**2 / 2, rel=5 * ZETA * OMEGA_N * h0)
+    assert np.all(np.diff(K) >= 0.0) and K[-1] < K_f  # over-damped: monotone, no overshoot
+
+
+def test_valve_rates_integrated_by_trbdf2_match_step_response():
+    """valve_rates (eq. 5.11 as two first-order equations) through the project's TR-BDF2."""
+    K_f = 0.4 * K_MAX
+
+    def fun(z):
+        return np.array(valve_rates(z[0], z[1], K_f, OMEGA_N, ZETA)), np.zeros(0)
+
+    st = TRBDF2(fun, np.array([1e-6 * K_MAX, 1e-4 * K_MAX]), 1e-7, np.array([1e-2 * K_MAX, 1e-1 * K_MAX]))
+    z, q = np.zeros(2), np.zeros(0)
+    dt = 2e-3
+    for k in range(1, 101):
+        z, q = st.integrate(z, q, dt)
+        assert abs(z[0] - step_response(K_f, k * dt)) <= 1e-4 * K_f, k
+
+
+@pytest.mark.parametrize("i_cmd, frac", [(1.0, 0.50), (0.9, 0.40), (1.6, 1.0)])
+def test_actuator_conductance_step_with_large_constant_dp(i_cmd, frac):
+    """Current step on K_sa in the actuator with a large, nearly constant dp = p_s - p_a.
+
+    Target by hand from the toml table (forward curve): 1.0 A -> 0.50,
+    0.9 A -> (0.30 + 0.50)/2 = 0.40 (linear interpolation), 1.6 A -> 1.0
+    (i_max).  To keep dp constant the supply and head volumes are made huge
+    (10 m^3): over 0.6 s p_s and p_a move by < 1 MPa while dp > 15 MPa,
+    so the forward/reverse blend weight is 1 to machine precision.
+
+    Tolerance: the actuator's error control holds the conductance states to an
+    absolute 1e-4 K_max per step (FourValveActuator._atol, independent of
+    rtol), which accumulates to 3.8e-4 K_f over the rise; the transient is
+    therefore checked to 5e-4 K_f here (the stepper itself meets 1e-4 with a
+    tighter atol, test above), the settled value to 1e-5 K_f.
+    """
+    big = replace(M, cylinder=replace(M.cylinder, V0_a=10.0), pump=replace(M.pump, V_supply=10.0))
+    a = FourValveActuator(big, mechanics=False, x0=0.4, rtol=1e-6)
+    a.reset(x0=0.4, p_a=3e6, p_s=20e6)
+    K_f = frac * K_MAX
+    dt = 5e-3
+    for k in range(1, 121):
+        o = a.step(dt, {"i_sa": i_cmd, "p_s_cmd": 20e6, "v": 0.0})
+        assert abs(o["K_sa"] - float(step_response(K_f, k * dt))) <= 5e-4 * K_f, (k, o["K_sa"])
+        assert o["p_s"] - o["p_a"] > 15e6
+        assert o["K_sb"] == o["K_at"] == o["K_bt"] == 0.0
+    # settled: e^{r1 t} = e^{-36.0 * 0.6} = 4e-10
+    assert o["K_sa"] == pytest.approx(K_f, rel=1e-5)
