@@ -102,7 +102,7 @@ def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
 
 
 CONTROLLER_INPUTS = ("p_a", "p_b", "p_s", "p_r")
-CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd")
+CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd")
 
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
@@ -131,7 +131,7 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
 
 
 def default_record(sc: Scenario) -> list[str]:
-    rec = ["duty.v_cmd", "controller.mode", "controller.fault", "controller.p_s_cmd",
+    rec = ["duty.v_cmd", "controller.mode", "controller.fault", "controller.p_s_cmd", "controller.p_r_cmd",
            "controller.i_sa", "controller.i_sb", "controller.i_at", "controller.i_bt",
            "actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.p_r", "actuator.F_cyl",
            "actuator.K_sa", "actuator.K_sb", "actuator.K_at", "actuator.K_bt",

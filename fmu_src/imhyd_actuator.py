@@ -32,7 +32,8 @@ class Actuator(ModelFmu):
     description = ("Four-valve independent-metering actuator (thesis eq 5.12-5.22): "
                    "pressure-controlled pump, four EHPVs with second-order dynamics, "
                    "cylinder chambers with compressibility and cavitation floor, return "
-                   "line with back-pressure check. Piston motion x, v is an input.")
+                   "line with an electro-proportional back-pressure valve and makeup reducing valve "
+                   "(return pressure request p_r_cmd). Piston motion x, v is an input.")
     variables = (
         Var("machine", "parameter", "fixed", "backhoe_crowd", None,
             "machine file: name in models/machines or path to a TOML file"),
@@ -44,6 +45,9 @@ class Actuator(ModelFmu):
         Var("i_at", "input", "continuous", 0.0, "A", "solenoid current of K_at"),
         Var("i_bt", "input", "continuous", 0.0, "A", "solenoid current of K_bt"),
         Var("p_s_cmd", "input", "continuous", 0.0, "Pa", "pump pressure request"),
+        Var("p_r_cmd", "input", "continuous", 0.0, "Pa",
+            "return-line pressure request (contract v2): back-pressure valve at max(p_crack, p_r_cmd), "
+            "makeup from the pump through a reducing valve set to p_r_cmd; 0 = plain check valve"),
         Var("x", "input", "continuous", 0.0, "m", "piston position"),
         Var("v", "input", "continuous", 0.0, "m/s", "piston velocity"),
     ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in _OUT) + (
@@ -68,5 +72,5 @@ class Actuator(ModelFmu):
 
     def step(self, t, dt):
         o = self.model.step(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,
-                                     p_s_cmd=self.p_s_cmd, x=self.x, v=self.v))
+                                     p_s_cmd=self.p_s_cmd, p_r_cmd=self.p_r_cmd, x=self.x, v=self.v))
         self._publish(o)

@@ -6,6 +6,7 @@ multiply each node's continuity equation by its pressure and add,
 
     p_s Q_pump = sum_valves dp_j Q_j                       (throttling, eq. 5.12 flows)
                + (p_r - p_t) Q_check + (p_t - p_r) Q_makeup + (p_s - p_t) Q_relief
+               + (p_s - p_r) Q_reducer                    (makeup reducing valve, p_r_cmd)
                + p_t (Q_check + Q_relief - Q_makeup)      (delivered to the tank; 0 if vented)
                + F_hyd v                                  (F_hyd = p_a A_a - p_b A_b)
                + sum_nodes p_i (Q_net,i - dV_i/dt)        (compression power)
@@ -13,7 +14,7 @@ multiply each node's continuity equation by its pressure and add,
 and, for the rigid load, F_hyd v = d/dt(M v^2/2) + F_ext v + F_f v - F_stop v.
 Integrated over a run:
 
-    E_pump = E_throttle + E_check + E_makeup + E_relief + E_tank
+    E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank
              + W_useful + dE_kin + W_friction + W_stop + E_compression.
 
 All terms are accumulator states integrated with the same TR-BDF2 tableau as
@@ -71,7 +72,7 @@ def energy_balance(act: FourValveActuator, y0, y1) -> dict[str, float]:
     """Energy terms [J] between two states of ``act`` (from ``get_state``) and the residual.
 
     Returns a dict with E_pump, E_throttle_<valve>, E_throttle, E_check,
-    E_makeup, E_relief, E_tank, W_useful, dE_kin, W_friction, W_stop,
+    E_makeup, E_reducer, E_relief, E_tank, W_useful, dE_kin, W_friction, W_stop,
     E_compression (path integral, per node too), stored_state_function (change
     of sum V p^2/2B), residual and rel_residual (residual / E_pump).
     """
@@ -86,7 +87,7 @@ def energy_balance(act: FourValveActuator, y0, y1) -> dict[str, float]:
         out[f"E_throttle_{n}"] = e
         thr += e
     out["E_throttle"] = thr
-    for k in ("E_check", "E_makeup", "E_relief", "E_tank"):
+    for k in ("E_check", "E_makeup", "E_reducer", "E_relief", "E_tank"):
         out[k] = float(d[IDX[k]])
     out["W_useful"] = float(d[IDX["W_load"]])
     out["W_friction"] = float(d[IDX["W_fric"]])
@@ -104,7 +105,7 @@ def energy_balance(act: FourValveActuator, y0, y1) -> dict[str, float]:
     out["E_compression"] = comp
     s0, s1 = _stored_all(act, y0), _stored_all(act, y1)
     out["stored_state_function"] = sum(s1.values()) - sum(s0.values())
-    losses = thr + out["E_check"] + out["E_makeup"] + out["E_relief"] + out["E_tank"]
+    losses = thr + out["E_check"] + out["E_makeup"] + out["E_reducer"] + out["E_relief"] + out["E_tank"]
     out["losses"] = losses
     rhs = losses + out["W_useful"] + out["dE_kin"] + out["W_friction"] + out["W_stop"] + comp
     out["residual"] = out["E_pump"] - rhs

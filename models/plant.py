@@ -23,13 +23,13 @@ Combined state (``get_state()``; names in :attr:`ActuatorLoadPlant.state_names`)
   (q_i mass-normalised modal coordinates [sqrt(kg) m], models.beam.loads);
 * hydraulic states ``w_a, w_b, w_s, w_r`` (pressure states, cavitation floor as
   in :mod:`models.hydraulics.chamber`), ``K_*``, ``Kd_*``;
-* the 21 accumulators of :mod:`models.hydraulics.actuator` (``E_pump`` ...
+* the 22 accumulators of :mod:`models.hydraulics.actuator` (``E_pump`` ...
   ``t_cav_b``; ``W_load`` = int F_cyl v dt, the work delivered to the load),
   then ``E_damp`` (modal damping loss int sum 2 zeta_i w_i qd_i^2 dt, beam) and
   ``W_ext`` (work done against the external load: rigid int F_ext v dt; beam
   int M_ext (omega + phi(L).qd / L) dt with the tip application of
   models.beam.loads, or int M_ext omega dt), and ``t``;
-* the held inputs ``i_sa, i_sb, i_at, i_bt, p_s_cmd, ext`` and the TR-BDF2
+* the held inputs ``i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, ext`` and the TR-BDF2
   memory (models/hydraulics/integrator.py): a restored state continues
   bit for bit, in this or a fresh instance.
 
@@ -59,17 +59,19 @@ from scipy.optimize import fsolve
 from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
 from models.energy import energy_balance as _hyd_energy_balance
 from models.hydraulics import chamber as ch
-from models.hydraulics.actuator import INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES, FourValveActuator
+from models.hydraulics.actuator import CTX_XV, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES, FourValveActuator
 from models.hydraulics.integrator import IntegrationError, TRBDF2
 from models.machines import Machine, ParameterError, require_finite
 
 __all__ = ["ActuatorLoadPlant", "PLANT_INPUT_NAMES", "simulate_plant_reference"]
 
-#: plant inputs: four solenoid currents [A], pump pressure request [Pa], external load
+#: plant inputs: four solenoid currents [A], pump pressure request [Pa], return pressure
+#: request [Pa] (contract v2; 0 = plain check valve), external load
 #: (rigid: force [N]; beam: moment about the hinge [N m]; also accepted as F_ext / M_ext)
-PLANT_INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "ext")
+PLANT_INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "ext")
+_N_HU = len(PLANT_INPUT_NAMES) - 1  #: hydraulic inputs: the first entries of INPUT_NAMES
 _N_HYD = N_DYN - 2  #: hydraulic dynamic states (w_a..w_r, K_*, Kd_*)
-_ACC_NAMES = STATE_NAMES[N_DYN:N_ODE]  #: the 21 actuator accumulators
+_ACC_NAMES = STATE_NAMES[N_DYN:N_ODE]  #: the 22 actuator accumulators
 _N_ACC = len(_ACC_NAMES)
 
 
@@ -160,7 +162,7 @@ class ActuatorLoadPlant:
         ext0 = require_finite("ext0", ext0)
         m = self.m
         self.act.reset(x0=x0)
-        self.act.set_inputs(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0, p_s_cmd=m.pump.p_min)
+        self.act.set_inputs(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0, p_s_cmd=m.pump.p_min, p_r_cmd=0.0)
         self.ext = ext0
         yL = np.zeros(self.nL)
         if self.kind == "rigid":
@@ -224,14 +226,14 @@ class ActuatorLoadPlant:
         return float(self.y[-1])
 
     def _tag(self) -> np.ndarray:
-        return np.concatenate([self.act.u[:5], [self.ext]])
+        return np.concatenate([self.act.u[:_N_HU], [self.ext]])
 
     def _set_tag(self, tag) -> None:
         tag = np.asarray(tag, dtype=float)
         u = self.act.u.copy()
-        u[:5] = tag[:5]
+        u[:_N_HU] = tag[:_N_HU]
         self.act.u = u
-        self.ext = float(tag[5])
+        self.ext = float(tag[_N_HU])
         self._ctx = self.act._context(self.act.u)
 
     def get_state(self) -> np.ndarray:
@@ -275,7 +277,7 @@ class ActuatorLoadPlant:
         yL = z[:nL]
         x, v = self._load_xv(yL)
         zh = [x, v] + list(z[nL:])
-        c = ctx[:4] + (x, v)
+        c = ctx[:CTX_XV] + (x, v)
         f, g, Fcyl = self.act._rhs(zh, c, force=True)
         dyL = self.load.derivatives(0.0, yL, Fcyl, ext)
         if self.kind == "rigid":
@@ -296,10 +298,10 @@ class ActuatorLoadPlant:
         (:data:`PLANT_INPUT_NAMES` order); for the Radau reference."""
         y = np.asarray(y, dtype=float)
         u = np.asarray(inputs, dtype=float)
-        u8 = np.zeros(len(INPUT_NAMES))
-        u8[:5] = u[:5]
-        ctx = self.act._context(u8)
-        dz, g = self._eval(y[:self.nz], ctx, float(u[5]))
+        u9 = np.zeros(len(INPUT_NAMES))
+        u9[:_N_HU] = u[:_N_HU]
+        ctx = self.act._context(u9)
+        dz, g = self._eval(y[:self.nz], ctx, float(u[_N_HU]))
         return np.concatenate([dz, g])
 
     def _project(self, z: np.ndarray) -> np.ndarray:
@@ -309,13 +311,13 @@ class ActuatorLoadPlant:
 
     # -------------------------------------------------------------------- step
     def set_inputs(self, inputs: Mapping[str, float]) -> None:
-        """Set some inputs (``i_sa``..``i_bt``, ``p_s_cmd``, ``ext``/``F_ext``/``M_ext``); validates each."""
+        """Set some inputs (``i_sa``..``i_bt``, ``p_s_cmd``, ``p_r_cmd``, ``ext``/``F_ext``/``M_ext``); validates each."""
         kw = {}
         ext = None
         for k, val in inputs.items():
             if k in ("ext", "F_ext", "M_ext"):
                 ext = require_finite(k, val)
-            elif k in PLANT_INPUT_NAMES[:5]:
+            elif k in PLANT_INPUT_NAMES[:_N_HU]:
                 kw[k] = val
             else:
                 raise ParameterError(f"unknown plant input {k!r} (expected one of {PLANT_INPUT_NAMES}, "
@@ -346,7 +348,7 @@ class ActuatorLoadPlant:
 
     # ----------------------------------------------------------------- outputs
     def actuator_state(self, y=None) -> np.ndarray:
-        """The 36-entry FourValveActuator physical state (x, v from the load) of plant state y."""
+        """The FourValveActuator physical state (N_PHYS entries; x, v from the load) of plant state y."""
         y = self.y if y is None else np.asarray(y, dtype=float)
         x, v = self._load_xv(y[:self.nL])
         s = np.empty(N_PHYS)
@@ -369,7 +371,7 @@ class ActuatorLoadPlant:
         ya = self.actuator_state()
         ctx = self.act._context(self.act.u)
         x, v = float(ya[0]), float(ya[1])
-        _, _, out = self.act._rhs([x, v] + list(ya[2:N_DYN]), ctx[:4] + (x, v), full=True)
+        _, _, out = self.act._rhs([x, v] + list(ya[2:N_DYN]), ctx[:CTX_XV] + (x, v), full=True)
         res = {"t": self.t, "x": x, "v": v}
         res.update(out)
         idx = {n: i for i, n in enumerate(self.state_names)}
@@ -392,6 +394,7 @@ class ActuatorLoadPlant:
             for i in range(n):
                 res[f"q_{i + 1}"] = float(yL[1 + i])
                 res[f"qd_{i + 1}"] = float(yL[n + 2 + i])
+                res[f"w_tip_{i + 1}"] = float(self._phi_L[i] * yL[1 + i])  # tip deflection of mode i
         return res
 
     def energy_balance(self, s0, s1) -> dict:

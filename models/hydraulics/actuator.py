@@ -3,6 +3,9 @@
 Plant: pump -> supply node p_s -> K_sa / K_sb -> head chamber a / rod chamber b
 -> K_at / K_bt -> return node p_r -> back-pressure check -> tank (fig. 5.1,
 5.9), with the makeup check tank -> return node, the relief supply -> tank,
+the return pressure set point (contract v2: the back-pressure valve cracks at
+max(p_crack, p_r_cmd), a reducing valve feeds makeup from the supply node
+into the return node below p_r_cmd; :mod:`models.hydraulics.return_line`),
 the four EHPV second-order conductance models (eq. 5.11), the cylinder with
 friction (eq. 5.20) and end stops and, with ``mechanics=True``, a rigid load.
 
@@ -11,7 +14,7 @@ Conventions
 * Pressures gauge [Pa].  Flows positive in the direction of eq. 5.12 / fig.
   5.2: Q_sa = supply -> a, Q_sb = supply -> b, Q_at = a -> return,
   Q_bt = b -> return, Q_check = return -> tank, Q_makeup = tank -> return,
-  Q_relief = supply -> tank.  x = 0 fully retracted, v > 0 extending.
+  Q_reducer = supply -> return (makeup reducing valve), Q_relief = supply -> tank.  x = 0 fully retracted, v > 0 extending.
 * Valve flow direction (forward = normal flow) per valve: see
   :mod:`models.hydraulics.valve`.
 * Force: ``F_hyd = p_a A_a - p_b A_b``; the load sees
@@ -25,8 +28,8 @@ Equations (eq. 5.16-5.17, 5.22 with the pump and return nodes):
 
     dp_a/dt = B_a/V_a (Q_sa - Q_at - dV_a/dt)
     dp_b/dt = B_b/V_b (Q_sb - Q_bt - dV_b/dt)       (dV_b/dt = -A_b v)
-    dp_s/dt = B_s/V_s (Q_pump - Q_sa - Q_sb - Q_relief)
-    dp_r/dt = B_r/V_r (Q_at + Q_bt + Q_makeup - Q_check)
+    dp_s/dt = B_s/V_s (Q_pump - Q_sa - Q_sb - Q_relief - Q_reducer)
+    dp_r/dt = B_r/V_r (Q_at + Q_bt + Q_makeup + Q_reducer - Q_check)
     K'' + 2 zeta omega K' + omega^2 K = omega^2 f(i, Phi)   (each valve)
 
 State vector layout (flat numpy array, ``get_state``/``set_state``)
@@ -45,30 +48,32 @@ idx   name        meaning
 15-18 E_thr_*     throttling loss per valve int dp Q dt [J]
 19    E_check     loss in the back-pressure check
 20    E_makeup    loss in the makeup check
-21    E_relief    loss in the relief valve
-22    E_tank      int p_tank (net flow to tank) dt (0 for a vented tank)
-23    W_hyd       int F_hyd v dt (hydraulic work on the piston)
-24    W_fric      int F_friction v dt (>= 0)
-25    W_stop      int -F_stop v dt (work into the end stops)
-26    W_load      useful work: int F_ext v dt (rigid load) / int F_cyl v dt
-27-30 E_comp_*    compression work int p (Q_net - dV/dt) dt of a, b, s, r
-31-32 Vin_a,b     int net flow into chamber a, b [m^3]
-33-34 t_cav_a,b   time at the cavitation floor [s]
-35    t           time [s]
+21    E_reducer   loss in the makeup reducing valve int (p_s - p_r) Q_reducer dt
+22    E_relief    loss in the relief valve
+23    E_tank      int p_tank (net flow to tank) dt (0 for a vented tank)
+24    W_hyd       int F_hyd v dt (hydraulic work on the piston)
+25    W_fric      int F_friction v dt (>= 0)
+26    W_stop      int -F_stop v dt (work into the end stops)
+27    W_load      useful work: int F_ext v dt (rigid load) / int F_cyl v dt
+28-31 E_comp_*    compression work int p (Q_net - dV/dt) dt of a, b, s, r
+32-33 Vin_a,b     int net flow into chamber a, b [m^3]
+34-35 t_cav_a,b   time at the cavitation floor [s]
+36    t           time [s]
 ====  ==========  ==========================================================
 
-Inputs ``u`` (array of 8, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
-p_s_cmd [Pa], F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics).
+Inputs ``u`` (array of 9, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
+p_s_cmd [Pa], p_r_cmd [Pa] (return pressure request; default 0 = the plain
+check valve), F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics).
 
 Full saved state (``get_state()``, length :data:`N_STATE`, names
-:data:`FULL_STATE_NAMES`): the 36 physical entries above, then the held
-inputs ``u_*`` (8) and the TR-BDF2 memory (:mod:`models.hydraulics.integrator`):
+:data:`FULL_STATE_NAMES`): the 37 physical entries above, then the held
+inputs ``u_*`` (9) and the TR-BDF2 memory (:mod:`models.hydraulics.integrator`):
 ``h_next`` (next internal step size [s]), ``jac_valid`` (0/1), ``zJ_*`` (the 14
-dynamic states where the reused Jacobian was evaluated) and ``uJ_*`` (the 8
+dynamic states where the reused Jacobian was evaluated) and ``uJ_*`` (the 9
 inputs in force then).  ``set_state`` re-evaluates the Jacobian there, so a
 run continued from a restored state - in this or a fresh instance - is
 identical bit for bit to the original continuation.  ``set_state`` also
-accepts the 36 physical entries alone (e.g. a hand-made initial state); the
+accepts the 37 physical entries alone (e.g. a hand-made initial state); the
 stepper then restarts from its initial memory (as after :meth:`reset`).
 """
 from __future__ import annotations
@@ -83,7 +88,8 @@ from models.hydraulics import chamber as ch
 from models.hydraulics.integrator import IntegrationError, TRBDF2
 from models.hydraulics.orifice import orifice_flow_scalar
 from models.hydraulics.pump import pressure_setpoint, pump_flow, relief_flow
-from models.hydraulics.return_line import MakeupCheck, check_flow, default_makeup, makeup_flow
+from models.hydraulics.return_line import (MakeupCheck, MakeupReducer, back_pressure_setting, check_flow,
+                                           default_makeup, default_reducer, makeup_flow, reducer_flow)
 from models.hydraulics.valve import check_current, direction_weight
 from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
 
@@ -103,7 +109,7 @@ STATE_NAMES = (
     "x", "v", "p_a", "p_b", "p_s", "p_r",
     "K_sa", "K_sb", "K_at", "K_bt", "Kd_sa", "Kd_sb", "Kd_at", "Kd_bt",
     "E_pump", "E_thr_sa", "E_thr_sb", "E_thr_at", "E_thr_bt",
-    "E_check", "E_makeup", "E_relief", "E_tank",
+    "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank",
     "W_hyd", "W_fric", "W_stop", "W_load",
     "E_comp_a", "E_comp_b", "E_comp_s", "E_comp_r",
     "Vin_a", "Vin_b", "t_cav_a", "t_cav_b", "t",
@@ -112,7 +118,10 @@ IDX = {n: i for i, n in enumerate(STATE_NAMES)}
 N_DYN = 14  #: dynamic states (feed back into the right-hand side)
 N_ODE = len(STATE_NAMES) - 1  #: ODE states (without time)
 N_PHYS = len(STATE_NAMES)  #: physical state entries (time last)
-INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "F_ext", "x_in", "v_in")
+INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x_in", "v_in")
+_IU = {n: i for i, n in enumerate(INPUT_NAMES)}
+#: context tuple (see FourValveActuator._context): (f_fwd, f_rev, p_set, p_r_cmd, F_ext, x_in, v_in)
+CTX_XV = 5  #: index of x_in in the context; ctx[:CTX_XV] + (x, v) replaces the motion
 N_INPUT = len(INPUT_NAMES)
 #: names of the full saved state: physical state, held inputs, stepper memory
 FULL_STATE_NAMES = (STATE_NAMES + tuple(f"u_{n}" for n in INPUT_NAMES) + ("h_next", "jac_valid")
@@ -132,17 +141,19 @@ class FourValveActuator:
     rtol: relative tolerance of the internal error control.
     clip_currents: clip out-of-range currents instead of raising.
     makeup: makeup-check parameters (default :func:`default_makeup`).
+    reducer: makeup reducing valve supply -> return (default :func:`default_reducer`).
     """
 
     def __init__(self, machine: Machine, mechanics: bool = True, x0: float | None = None,
                  rtol: float = 1e-5, clip_currents: bool = False,
-                 makeup: MakeupCheck | None = None):
+                 makeup: MakeupCheck | None = None, reducer: MakeupReducer | None = None):
         if not isinstance(machine, Machine):
             raise ParameterError(f"machine must be a models.machines.Machine, got {machine!r}")
         self.m = machine
         self.mechanics = bool(mechanics)
         self.clip_currents = bool(clip_currents)
         self.makeup = makeup if makeup is not None else default_makeup(machine.return_line)
+        self.reducer = reducer if reducer is not None else default_reducer(machine.return_line)
         self.rtol = require_finite("rtol", rtol)
         if not 0.0 < self.rtol < 0.1:
             raise ParameterError(f"rtol must be in (0, 0.1), got {rtol!r}")
@@ -155,7 +166,7 @@ class FourValveActuator:
         self._stepper = TRBDF2(self._fun, self._atol, self.rtol, self._fd, n_tag=N_INPUT)
         self.u = np.zeros(len(INPUT_NAMES))
         self.u[4] = machine.pump.p_min
-        self.u[5] = machine.load.F_ext if self.mechanics else 0.0
+        self.u[_IU["F_ext"]] = machine.load.F_ext if self.mechanics else 0.0
         self._ctx = None
         self.y = np.zeros(N_PHYS)
         self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
@@ -172,7 +183,7 @@ class FourValveActuator:
         y[4] = require_finite("p_s", self.m.pump.p_min if p_s is None else p_s)
         y[5] = require_finite("p_r", p_r)
         self.y = y
-        self.u[6], self.u[7] = y[0], y[1]
+        self.u[_IU["x_in"]], self.u[_IU["v_in"]] = y[0], y[1]
         self._stepper.reset_memory()
         self._ctx = None
 
@@ -184,7 +195,7 @@ class FourValveActuator:
         """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate).
 
         The continuation is then bit-identical to the one after the
-        ``get_state`` call.  A length-36 array (physical state only) keeps the
+        ``get_state`` call.  A length-37 array (physical state only) keeps the
         held inputs and restarts the stepper memory.
         """
         a = np.array(arr, dtype=float)
@@ -229,9 +240,10 @@ class FourValveActuator:
     def set_inputs(self, i_sa: float | None = None, i_sb: float | None = None,
                    i_at: float | None = None, i_bt: float | None = None,
                    p_s_cmd: float | None = None, F_ext: float | None = None,
-                   x: float | None = None, v: float | None = None) -> None:
+                   x: float | None = None, v: float | None = None,
+                   p_r_cmd: float | None = None) -> None:
         """Set some or all inputs (None keeps the previous value). Validates each."""
-        vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, F_ext, x, v)
+        vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, F_ext, x, v)
         u = self.u.copy()
         for k, val in enumerate(vals):
             if val is None:
@@ -253,8 +265,8 @@ class FourValveActuator:
             ff.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.forward)))
             fr.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.reverse)))
         p_cmd = require_finite("p_s_cmd", u[4])
-        return (tuple(ff), tuple(fr), pressure_setpoint(self.m.pump, p_cmd),
-                require_finite("F_ext", u[5]), require_finite("x_in", u[6]), require_finite("v_in", u[7]))
+        return (tuple(ff), tuple(fr), pressure_setpoint(self.m.pump, p_cmd), require_finite("p_r_cmd", u[5]),
+                require_finite("F_ext", u[6]), require_finite("x_in", u[7]), require_finite("v_in", u[8]))
 
     # ------------------------------------------------------------ physics RHS
     def _rhs(self, z, ctx, full: bool = False, force: bool = False):
@@ -266,7 +278,7 @@ class FourValveActuator:
         """
         m = self.m
         cyl, fl, pump, ret = m.cylinder, m.fluid, m.pump, m.return_line
-        ff, fr, p_set, F_ext, _x_in, v_in = ctx
+        ff, fr, p_set, p_r_cmd, F_ext, _x_in, v_in = ctx
         x, v = z[0], z[1]
         pv = fl.p_vapour
         pa_, pb_, ps_, pr_ = z[2], z[3], z[4], z[5]  # node states w (below the floor: void)
@@ -301,13 +313,15 @@ class FourValveActuator:
         Br = ch.bulk_modulus(fl, pr)
         Qout = Qsa + Qsb
         Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, valves[0].p_laminar)
-        Qpump = pump_flow(pump, p_set, ps, Qout, pump.V_supply / Bs0)
-        Qchk = check_flow(ret, pr)
+        Qchk = check_flow(ret, pr, back_pressure_setting(ret, p_r_cmd))
         Qmk = makeup_flow(self.makeup, ret.p_tank, pr)
+        Qred = reducer_flow(self.reducer, ret, p_r_cmd, ps, pr)
+        # the compensator sees everything drawn from the supply node: valves and makeup reducer
+        Qpump = pump_flow(pump, p_set, ps, Qout + Qred, pump.V_supply / Bs0)
         na = Qsa - Qat - dVa
         nb = Qsb - Qbt - dVb
-        ns = Qpump - Qout - Qrel
-        nr = Qat + Qbt + Qmk - Qchk
+        ns = Qpump - Qout - Qrel - Qred
+        nr = Qat + Qbt + Qmk + Qred - Qchk
         dpa = Ba / Va * na
         dpb = Bb / Vb * nb
         dps_ = Bs / pump.V_supply * ns
@@ -328,7 +342,7 @@ class FourValveActuator:
         g = [
             ps * Qpump,
             dps[0] * Qsa, dps[1] * Qsb, dps[2] * Qat, dps[3] * Qbt,
-            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pt) * Qrel,
+            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pr) * Qred, (ps - pt) * Qrel,
             pt * (Qchk + Qrel - Qmk),
             Fhyd * v, Ff * v, -Fst * v, Pload,
             pa * na, pb * nb, ps * ns, pr * nr,
@@ -341,6 +355,7 @@ class FourValveActuator:
             "Q_sa": Qsa, "Q_sb": Qsb, "Q_at": Qat, "Q_bt": Qbt,
             "K_sa": Kout[0], "K_sb": Kout[1], "K_at": Kout[2], "K_bt": Kout[3],
             "Q_pump": Qpump, "Q_s": Qout, "Q_r": Qchk - Qmk, "Q_check": Qchk, "Q_makeup": Qmk,
+            "Q_reducer": Qred, "p_r_set": back_pressure_setting(ret, p_r_cmd),
             "Q_relief": Qrel, "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
             "P_pump": ps * Qpump, "V_a": Va, "V_b": Vb, "p_set": p_set,
             "B_a": Ba, "B_b": Bb, "p_a": pa, "p_b": pb, "p_s": ps, "p_r": pr,
@@ -360,7 +375,7 @@ class FourValveActuator:
         ctx = self._context(np.asarray(u, dtype=float))
         z = y[:N_DYN].tolist()
         if not self.mechanics:
-            z[1] = ctx[5]
+            z[1] = ctx[CTX_XV + 1]
         f, g = self._rhs(z, ctx)
         return np.array(f + g)
 
@@ -394,7 +409,7 @@ class FourValveActuator:
             kw = {}
             for k, val in inputs.items():
                 key = {"x_in": "x", "v_in": "v"}.get(k, k)
-                if key not in ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "F_ext", "x", "v"):
+                if key not in ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x", "v"):
                     raise ParameterError(f"unknown actuator input {k!r}")
                 kw[key] = val
             self.set_inputs(**kw)
@@ -403,7 +418,7 @@ class FourValveActuator:
         y = self.y
         if not self.mechanics:
             y = y.copy()
-            y[0], y[1] = self.u[6], self.u[7]
+            y[0], y[1] = self.u[_IU["x_in"]], self.u[_IU["v_in"]]
         z0 = y[:N_DYN]
         q0 = y[N_DYN:N_ODE]
 
@@ -426,7 +441,7 @@ class FourValveActuator:
         y = self.y
         z = y[:N_DYN].tolist()
         if not self.mechanics:
-            z[1] = self._ctx[5]
+            z[1] = self._ctx[CTX_XV + 1]
         _, _, out = self._rhs(z, self._ctx, full=True)
         res = {
             "t": float(y[-1]), "x": z[0], "v": z[1],
