@@ -125,3 +125,108 @@ def test_actuator_conductance_step_with_large_constant_dp(i_cmd, frac):
         assert o["K_sb"] == o["K_at"] == o["K_bt"] == 0.0
     # settled: e^{r1 t} = e^{-36.0 * 0.6} = 4e-10
     assert o["K_sa"] == pytest.approx(K_f, rel=1e-5)
+
+
+# ============================================================ 2. eq. 5.13-5.17
+def blocked_chamber_run(machine, x0, v, T, p_a0, p_b0, n=250, every=10):
+    """All valves closed, piston driven at constant v (mechanics=False); yields (x, p_a, p_b) every few steps.
+
+    2 ms co-simulation steps: the actuator's pressure atol is a fixed 2 kPa
+    (FourValveActuator._atol, not scaled by rtol), so with 20 ms steps its
+    internal steps grow until the error is kPa-sized (5 kPa of 4 MPa in the
+    air case); at 2 ms it is below 30 Pa.
+    """
+    a = FourValveActuator(machine, mechanics=False, x0=x0, rtol=1e-7)
+    a.reset(x0=x0, p_a=p_a0, p_b=p_b0)
+    dt = T / n
+    for k in range(n):
+        o = a.step(dt, {"x": x0 + v * k * dt, "v": v, "p_s_cmd": P_MIN})
+        assert o["K_sa"] == o["K_sb"] == o["K_at"] == o["K_bt"] == 0.0
+        assert o["Q_sa"] == o["Q_sb"] == o["Q_at"] == o["Q_bt"] == 0.0
+        if (k + 1) % every == 0:
+            yield o["x"], o["p_a"], o["p_b"]
+
+
+def V_a(x):
+    return V0_A + A_A * x  # eq. 5.13
+
+
+def V_b(x):
+    return V0_B + A_B * (STROKE - x)  # eq. 5.14 (V0_b at full extension, models.machines.Cylinder)
+
+
+@pytest.mark.parametrize("v", [-0.02, 0.02])
+def test_blocked_chamber_constant_bulk_modulus_log_law(v):
+    """dp/dt = -B/V dV/dt with constant B (eq. 5.16-5.17, no flow)  =>  p = p0 + B ln(V0/V1).
+
+    Retraction (v < 0) compresses a and expands b; extension the reverse;
+    Delta x = 1 cm gives |Delta p| ~ 16 MPa in a and 15 MPa in b.
+    """
+    x0, p_a0, p_b0 = 0.4, 20e6, 18e6
+    n = 0
+    for x, pa, pb in blocked_chamber_run(M, x0, v, 0.5, p_a0, p_b0):
+        pa_ref = p_a0 + B_OIL * math.log(V_a(x0) / V_a(x))
+        pb_ref = p_b0 + B_OIL * math.log(V_b(x0) / V_b(x))
+        assert pa == pytest.approx(pa_ref, rel=1e-5, abs=100.0)
+        assert pb == pytest.approx(pb_ref, rel=1e-5, abs=100.0)
+        n += 1
+    assert n == 25 and x == pytest.approx(x0 + 0.5 * v, rel=1e-12)
+    assert abs(pa - p_a0) > 9e6 and abs(pb - p_b0) > 9e6  # the test moved the pressures a lot
+
+
+def test_blocked_chamber_entrained_air_incompressible_oil_closed_form():
+    """Entrained air with (nearly) incompressible oil: the polytropic gas law in closed form.
+
+    Oil volume V_o fixed, air V_g = V_o a0/(1-a0) (P_atm/P)^(1/n) (P absolute);
+    V = V_o (1 + r(P)), r = a0/(1-a0) (P_atm/P)^(1/n).  From V(x0) at P0:
+    V_o = V(x0)/(1 + r0); at x: r(P) = V(x)/V_o - 1, so
+    P = P_atm (a0/(1-a0) / r)^n.  (B_oil = 1e17 Pa: the oil term of the
+    series compliance is < 1e-6 of the air term here.)
+    """
+    a0 = 0.01
+    fl = replace(M.fluid, air_fraction=a0, bulk_modulus=1e17)
+    mach = replace(M, fluid=fl)
+    c = a0 / (1.0 - a0)
+
+    def r_of(P):
+        return c * (P_ATM / P) ** (1.0 / N_POLY)
+
+    x0, v, T, p_a0, p_b0 = 0.4, -1e-3, 0.5, 1e6, 1e6
+    Vo_a = V_a(x0) / (1.0 + r_of(p_a0 + P_ATM))
+    Vo_b = V_b(x0) / (1.0 + r_of(p_b0 + P_ATM))
+    for x, pa, pb in blocked_chamber_run(mach, x0, v, T, p_a0, p_b0):
+        pa_ref = P_ATM * (c / (V_a(x) / Vo_a - 1.0)) ** N_POLY - P_ATM
+        pb_ref = P_ATM * (c / (V_b(x) / Vo_b - 1.0)) ** N_POLY - P_ATM
+        assert pa == pytest.approx(pa_ref, rel=2e-5)
+        assert pb == pytest.approx(pb_ref, rel=2e-5)
+    assert pa > 4e6 and pb < 0.5e6  # 0.5 mm of stroke: the air makes a 1 -> 4.2 MPa rise
+
+
+def test_blocked_chamber_entrained_air_with_oil_compressibility_vs_quadrature():
+    """Air + oil: ln(V0/V1) = int_{p0}^{p1} dp / B(p) solved with scipy (quad + brentq).
+
+    B(p) written here from the volumes at P = p + P_atm (oil 1 - a0, air
+    a0 (P_atm/P)^(1/n), in series): B = (V_oil + V_air) / (V_oil/B_oil + V_air/(n P)).
+    """
+    from scipy.integrate import quad
+    from scipy.optimize import brentq
+
+    a0 = 0.005
+    mach = replace(M, fluid=replace(M.fluid, air_fraction=a0))
+
+    def B_ref(p):
+        P = p + P_ATM
+        Vair = a0 * (P_ATM / P) ** (1.0 / N_POLY)
+        Voil = 1.0 - a0
+        return (Voil + Vair) / (Voil / B_OIL + Vair / (N_POLY * P))
+
+    def p_after(p0, lnV):
+        def g(p1):
+            return quad(lambda p: 1.0 / B_ref(p), p0, p1, epsabs=0.0, epsrel=1e-12)[0] - lnV
+        return brentq(g, -0.09e6, 60e6, xtol=1e-3, rtol=1e-14)
+
+    x0, v, T, p_a0, p_b0 = 0.4, -0.01, 0.5, 0.5e6, 8e6
+    for x, pa, pb in blocked_chamber_run(mach, x0, v, T, p_a0, p_b0, n=100):
+        assert pa == pytest.approx(p_after(p_a0, math.log(V_a(x0) / V_a(x))), rel=2e-5, abs=100.0)
+        assert pb == pytest.approx(p_after(p_b0, math.log(V_b(x0) / V_b(x))), rel=2e-5, abs=100.0)
+    assert pa > 3e6 and pb < 6e6
