@@ -76,7 +76,7 @@ SCENARIOS: dict[str, Scenario] = {
             "telehandler_boom", "beam",
             "0 0 0 0; 0.1 0.3 0 0; 10 0.3 0 0",
             4.0, controller="position_switch",
-            controller_params={"switch_position": 0.4},
+            controller_params={"switch_fraction": 0.400 / 0.845},  # 400 mm of the 845 mm stroke
         ),
     )
 }
