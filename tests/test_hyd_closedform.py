@@ -230,3 +230,57 @@ def test_blocked_chamber_entrained_air_with_oil_compressibility_vs_quadrature():
         assert pa == pytest.approx(p_after(p_a0, math.log(V_a(x0) / V_a(x))), rel=2e-5, abs=100.0)
         assert pb == pytest.approx(p_after(p_b0, math.log(V_b(x0) / V_b(x))), rel=2e-5, abs=100.0)
     assert pa > 3e6 and pb < 6e6
+
+
+# ==================================================================== 3. eq. 5.20
+from hypothesis import given, strategies as st  # noqa: E402
+
+from models.hydraulics.chamber import friction_force  # noqa: E402
+
+E_SMOOTH = 10.0  # [N] band of the |.| rounding (models.hydraulics.chamber._ABS_EPS, documented there)
+
+
+@pytest.mark.parametrize("pa, pb, v, F_hand", [
+    # F = |a1 (pa - pb)| + |a2 pb| + C v (signs of the seal terms follow v), a1 = 60 mm^2, a2 = 30 mm^2
+    (10e6, 4e6, 0.12, 360.0 + 120.0 + 360.0),  # 840 N: the reviewer's case (old smoothing: 820.9 N)
+    (10e6, 4e6, -0.12, -(360.0 + 120.0 + 360.0)),
+    (2e6, 12e6, 0.05, 600.0 + 360.0 + 150.0),  # p_a < p_b: |a1 (p_a - p_b)| = 600 N
+    (2e6, 12e6, -0.30, -(600.0 + 360.0 + 900.0)),
+    (25e6, 0.5e6, 0.2, 1470.0 + 15.0 + 600.0),  # a2 p_b = 15 N, just above the 10 N band
+    (0.0, -0.05e6, 0.1, 3.0 + 1.5 + 300.0),  # both seal terms (3 N, 1.5 N) inside the 10 N band
+])
+def test_friction_equals_eq_5_20_magnitudes_away_from_zero(pa, pb, v, F_hand):
+    """At |v| >= 10 v_smooth (tanh = 1 - 4e-9 at worst) each seal term whose size is >= 10 N is exact."""
+    F = friction_force(M.friction, pa, pb, v)
+    a1dp, a2pb = abs(A1 * (pa - pb)), abs(A2 * pb)
+    if a1dp >= E_SMOOTH and a2pb >= E_SMOOTH:
+        assert F == pytest.approx(F_hand, rel=1e-8)
+    else:  # a term inside the band: only rounded down, by at most 4 e / 27 per term
+        assert 0.0 <= abs(F_hand) - abs(F) <= 2 * 4 * E_SMOOTH / 27 + 1e-9
+
+
+@given(st.floats(-3e7, 3e7), st.floats(-0.1e6, 3e7), st.floats(0.2, 2.0), st.sampled_from([-1.0, 1.0]))
+def test_friction_bias_bounded_and_zero_outside_band(pa, pb, speed, sgn):
+    """F - eq. 5.20 (magnitudes): 0 when both seal terms are >= 10 N, else within [-8e/27, 0]."""
+    v = sgn * speed  # |v| >= 40 v_smooth: 1 - tanh < 1e-34
+    F = friction_force(M.friction, pa, pb, v)
+    s1, s2 = abs(A1 * (pa - pb)), abs(A2 * pb)
+    F_520 = sgn * (s1 + s2) + C_VISC * v
+    bias = sgn * (F - F_520)  # <= 0: the rounding only lowers a seal term
+    tol = 1e-12 * (s1 + s2 + abs(C_VISC * v))
+    bound = sum(4 * E_SMOOTH / 27 for s in (s1, s2) if s < E_SMOOTH)
+    assert -bound - tol <= bias <= tol
+
+
+def test_friction_seal_term_c1_at_band_edge():
+    """The rounding is C1: dF/dp_a continuous through |a1 (p_a - p_b)| = e (slope a1 on both sides)."""
+    v, pb = 0.1, 5e6
+    pa_edge = pb + E_SMOOTH / A1
+    h = 1.0  # [Pa]
+    for pa in (pa_edge - 50 * h, pa_edge, pa_edge + 50 * h):
+        d = (friction_force(M.friction, pa + h, pb, v) - friction_force(M.friction, pa - h, pb, v)) / (2 * h)
+        assert d == pytest.approx(A1 * math.tanh(v / V_SMOOTH), rel=2e-2)
+    # inside the band the slope falls to 0 at p_a = p_b (smooth through zero)
+    d0 = (friction_force(M.friction, pb + h, pb, v) - friction_force(M.friction, pb - h, pb, v)) / (2 * h)
+    assert abs(d0) < 1e-3 * A1
+

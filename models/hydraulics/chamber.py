@@ -47,8 +47,21 @@ taken as magnitudes times a smooth sign of v,
 
     F_f = (|a1 (p_a - p_b)| + |a2 p_b|) tanh(v / v_smooth) + C v,
 
-so that F_f v >= 0 always (friction always dissipates).  |.| is smoothed with
-sqrt(x^2 + e^2) - e, e = 10 N, to keep the Jacobian continuous.
+so that F_f v >= 0 always (friction always dissipates).  |.| is smoothed to
+keep the Jacobian continuous, but only inside a band |x| < e, e = 10 N
+(``_ABS_EPS``, assumed; 10 N is a1 x 0.17 MPa or a2 x 0.33 MPa for the
+backhoe):
+
+    sabs(x) = |x|                     for |x| >= e,
+    sabs(x) = 2 x^2/e - |x|^3/e^2     for |x| <  e.
+
+Derivation: an even C1 function with sabs(0) = 0, sabs'(0) = 0 and value e,
+slope 1 at |x| = e: a x^2 + b |x|^3 with a e^2 + b e^3 = e and
+2 a e + 3 b e^2 = 1 gives b = -1/e^2, a = 2/e.  It is monotone in |x|
+(slope |x|/e (4 - 3|x|/e) > 0) and 0 <= |x| - sabs(x) = |x| (1 - |x|/e)^2 <= 4e/27,
+so away from zero the seal friction equals eq. 5.20 exactly.  (The earlier
+sqrt(x^2 + e^2) - e was biased by -e for |x| >> e: about 20 N below eq. 5.20
+on the two seal terms, e.g. 820.9 N for 840 N.)
 
 End stops: one-sided spring-damper at x < 0 and x > stroke; the damper acts
 only in contact and the contact force never pulls:
@@ -74,7 +87,7 @@ __all__ = [
 
 MIN_VOLUME_FRACTION = 0.05  #: assumed: V_min = 5 % of the dead volume
 CAV_BAND = 0.02e6  #: [Pa] assumed width of the cavitation (air-release) band above p_vapour
-_ABS_EPS = 10.0  #: [N] smoothing of |.| in the seal friction
+_ABS_EPS = 10.0  #: [N] assumed: |.| of each seal term rounded (C1) below 10 N only, exact above
 
 
 def _soft_min_volume(V_raw: float, V_min: float) -> tuple[float, float]:
@@ -120,7 +133,11 @@ def cavitation_indicator(fluid: Fluid, w: float) -> float:
 
 
 def _sabs(x: float) -> float:
-    return math.sqrt(x * x + _ABS_EPS * _ABS_EPS) - _ABS_EPS
+    """|x| rounded C1 inside |x| < _ABS_EPS only (module docstring)."""
+    a = abs(x)
+    if a >= _ABS_EPS:
+        return a
+    return a * a * (2.0 - a / _ABS_EPS) / _ABS_EPS
 
 
 def friction_force(fr: Friction, p_a: float, p_b: float, v: float) -> float:
