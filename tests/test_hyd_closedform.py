@@ -284,3 +284,62 @@ def test_friction_seal_term_c1_at_band_edge():
     d0 = (friction_force(M.friction, pb + h, pb, v) - friction_force(M.friction, pb - h, pb, v)) / (2 * h)
     assert abs(d0) < 1e-3 * A1
 
+
+# ====================================================================== 4. pump lag
+from models.hydraulics.pump import PUMP_CLIP_W, PUMP_CLIP_W_ZERO, pump_flow  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["backhoe_crowd", "telehandler_extender"])
+def test_pump_lag_with_closed_valves_is_the_exponential(name):
+    """Valves closed, request step p_min -> 15 MPa: p_s = p_set - (p_set - p_min) e^{-t/tau}.
+
+    With Q_out = 0 the compensator demand is (p_set - p_s) C_s/tau and dp_s/dt
+    = (p_set - p_s)/tau exactly while the demand is within the exact range of
+    the clip (pump module docstring): an exponential of time constant tau
+    (0.05 s, both machines' toml files).  Checked to 0.5 % of the step over
+    10 tau (before the fix the zero-flow rounding over 2 % of q_max gave a 1/t
+    tail: 14.60 instead of 14.78 MPa at 0.2 s on the backhoe, 1.5 % of the step).
+    """
+    m = load_machine(name)
+    p0, p_set, tau = m.pump.p_min, 15e6, 0.05
+    assert m.pump.tau == tau
+    a = FourValveActuator(m, mechanics=False, x0=0.4)
+    assert a.outputs()["p_s"] == p0
+    dt, worst = 2e-3, 0.0
+    for k in range(1, 251):
+        o = a.step(dt, {"p_s_cmd": p_set, "v": 0.0})
+        ref = p_set - (p_set - p0) * math.exp(-k * dt / tau)
+        worst = max(worst, abs(o["p_s"] - ref) / (p_set - p0))
+        assert o["Q_s"] == 0.0 and o["Q_relief"] == 0.0
+        if k * dt == pytest.approx(0.2):
+            assert o["p_s"] == pytest.approx(ref, abs=0.005 * (p_set - p0))
+    assert worst <= 0.005
+    # and, numbers of the brief: exponential 0.2 s after the backhoe's 3 -> 15 MPa request
+    assert 15e6 - 12e6 * math.exp(-4.0) == pytest.approx(14.78e6, abs=0.005e6)
+
+
+def test_pump_cannot_lower_pressure_with_closed_valves():
+    """Request below p_s, valves closed: Q_dem < 0, Q_pump = 0, nothing leaves the node: p_s holds."""
+    a = FourValveActuator(M, mechanics=False, x0=0.4)
+    a.reset(x0=0.4, p_s=12e6)
+    for _ in range(50):
+        o = a.step(2e-3, {"p_s_cmd": 5e6, "v": 0.0})
+    assert o["Q_pump"] == 0.0 and o["p_s"] == pytest.approx(12e6, abs=1.0)
+
+
+@given(st.floats(0.0, 1.0), st.floats(-5e6, 20e6), st.floats(3e6, 25e6))
+def test_pump_flow_equals_demand_inside_exact_range(frac_out, dp, p_set):
+    """pump_flow = Q_dem = Q_out + (p_set - p_s) C_s/tau whenever 2 w0 q_max <= Q_dem <= (1 - 2 w) q_max."""
+    C_s = V_SUPPLY / B_OIL
+    Q_out = frac_out * Q_MAX
+    p_s = p_set - dp
+    q_dem = Q_out + dp * C_s / TAU
+    q = pump_flow(M.pump, p_set, p_s, Q_out, C_s)
+    if 2 * PUMP_CLIP_W_ZERO * Q_MAX <= q_dem <= (1 - 2 * PUMP_CLIP_W) * Q_MAX:
+        assert q == pytest.approx(q_dem, rel=1e-12)
+    elif q_dem <= 0.0:
+        assert q == 0.0
+    elif q_dem >= Q_MAX:
+        assert q == Q_MAX
+    else:  # rounded corners: between 0 and the demand, or between the demand and q_max
+        assert 0.0 <= q <= q_dem if q_dem < 0.5 * Q_MAX else q_dem <= q <= Q_MAX

@@ -109,6 +109,24 @@ def test_soft_clip_exact_in_the_middle():
     assert np.all(np.diff(y) >= 0)
 
 
+@pytest.mark.parametrize("w, wl", [(0.01, 0.01), (0.01, 1e-4), (0.1, 0.02)])
+def test_soft_clip_asymmetric_corners(w, wl):
+    """Identity on [2 wl, 1 - 2w]; C1 at both joins (value and slope by hand: 2 wl and 1, 1 - 2w and 1)."""
+    for z in np.linspace(2 * wl, 1 - 2 * w, 17):
+        assert soft_clip01_exact(z, w, wl) == pytest.approx(z, rel=1e-14)
+    h = 1e-9
+    for z0 in (2 * wl, 1 - 2 * w):
+        assert soft_clip01_exact(z0 - h, w, wl) == pytest.approx(z0 - h, abs=1e-12)
+        d = (soft_clip01_exact(z0, w, wl) - soft_clip01_exact(z0 - h, w, wl)) / h
+        assert d == pytest.approx(1.0, abs=1e-5)
+    # slope 0 at the corners: y ~ z^2/wl near 0 and 1 - (1-z)^2/w near 1
+    assert soft_clip01_exact(1e-3 * wl, w, wl) == pytest.approx(1e-6 * wl, rel=1e-3)
+    assert 1 - soft_clip01_exact(1 - 1e-3 * w, w, wl) == pytest.approx(1e-6 * w, rel=1e-3)
+    z = np.linspace(-0.1, 1.1, 4001)
+    y = np.array([soft_clip01_exact(t, w, wl) for t in z])
+    assert np.all(np.diff(y) >= 0) and y[0] == 0.0 and y[-1] == 1.0
+
+
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("field", ["A_a", "A_b", "stroke", "V0_a", "V0_b"])
 @pytest.mark.parametrize("bad", [0.0, -1e-3, float("nan")])

@@ -103,18 +103,22 @@ def smooth_clip01(z: float, w: float = 0.1) -> float:
     return 1.0
 
 
-def soft_clip01_exact(z: float, w: float = 0.01) -> float:
-    """Clip z to [0, 1], exact (identity) on [2w, 1 - 2w], exactly 0 for z <= 0 and 1 for z >= 1.
+def soft_clip01_exact(z: float, w: float = 0.01, w_low: float | None = None) -> float:
+    """Clip z to [0, 1], exact (identity) on [2 w_low, 1 - 2w], exactly 0 for z <= 0 and 1 for z >= 1.
 
-    C1 cubic rounding y = z^2/w - z^3/(4 w^2) on [0, 2w] (value 0 and slope 0 at
-    z = 0, value 2w and slope 1 at z = 2w; monotone), mirrored at the top.
+    C1 cubic rounding y = z^2/w_low - z^3/(4 w_low^2) on [0, 2 w_low] (value 0
+    and slope 0 at z = 0, value 2 w_low and slope 1 at z = 2 w_low; monotone),
+    and the mirrored cubic of half-width ``w`` on [1 - 2w, 1] at the top.
+    ``w_low`` defaults to ``w`` (symmetric rounding).  Requires
+    2 (w + w_low) <= 1.
     """
+    wl = w if w_low is None else w_low
     if z <= 0.0:
         return 0.0
     if z >= 1.0:
         return 1.0
-    if z < 2.0 * w:
-        return z * z / w - z * z * z / (4.0 * w * w)
+    if z < 2.0 * wl:
+        return z * z / wl - z * z * z / (4.0 * wl * wl)
     if z > 1.0 - 2.0 * w:
         u = 1.0 - z
         return 1.0 - (u * u / w - u * u * u / (4.0 * w * w))
