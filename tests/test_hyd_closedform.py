@@ -343,3 +343,111 @@ def test_pump_flow_equals_demand_inside_exact_range(frac_out, dp, p_set):
         assert q == Q_MAX
     else:  # rounded corners: between 0 and the demand, or between the demand and q_max
         assert 0.0 <= q <= q_dem if q_dem < 0.5 * Q_MAX else q_dem <= q <= Q_MAX
+
+
+# ============================================== 5. check, makeup check and relief flow laws
+from models.hydraulics.pump import relief_flow  # noqa: E402
+from models.hydraulics.return_line import check_flow, default_makeup, makeup_flow  # noqa: E402
+
+
+def ramp_by_hand(z):
+    """The documented C1 opening ramp (pump.ramp01, w = 0.1), written out piecewise.
+
+    ramp(z) = smooth_clip01(-0.1 + 1.2 z, 0.1): 0 for z <= 0; 3.6 z^2 on [0, 1/6];
+    1.2 z - 0.1 on [1/6, 5/6] (0.5 at z = 1/2); 1 - 3.6 (1 - z)^2 on [5/6, 1]; 1 above.
+    """
+    if z <= 0.0:
+        return 0.0
+    if z <= 1.0 / 6.0:
+        return 3.6 * z * z
+    if z <= 5.0 / 6.0:
+        return 1.2 * z - 0.1
+    if z < 1.0:
+        return 1.0 - 3.6 * (1.0 - z) ** 2
+    return 1.0
+
+
+def test_ramp_by_hand_is_c1():
+    for z0 in (0.0, 1 / 6, 5 / 6, 1.0):
+        lo, hi = ramp_by_hand(z0 - 1e-9), ramp_by_hand(z0 + 1e-9)
+        assert lo == pytest.approx(hi, abs=1e-8)
+    assert ramp_by_hand(0.5) == 0.5 and ramp_by_hand(1.0) == 1.0
+
+
+# (p_r [MPa], expected fraction of full opening): crack 0.7 MPa, full open 0.3 MPa above (toml)
+@pytest.mark.parametrize("p_r, frac", [
+    (0.3, 0.0), (0.7, 0.0),  # below / at cracking
+    (0.725, 3.6 * (0.025 / 0.3) ** 2),  # in the rounded corner: z = 1/12
+    (0.85, 0.5),  # half open: z = 1/2
+    (0.9, 1.2 * (0.2 / 0.3) - 0.1),  # z = 2/3 (linear part, slope 1.2)
+    (1.0, 1.0), (2.5, 1.0),  # fully open and beyond
+])
+def test_back_pressure_check_flow_law(p_r, frac):
+    """Q = K_check ramp((p_r - p_tank - p_crack)/p_full_open) sqrt(p_r - p_tank), K_check = 20000 (L/h)/sqrt(MPa)."""
+    p = p_r * 1e6
+    q_hand = K_CHECK * frac * math.sqrt(p)
+    assert frac == pytest.approx(ramp_by_hand((p - P_CRACK) / P_FULL_OPEN), abs=1e-12)
+    assert check_flow(M.return_line, p) == pytest.approx(q_hand, rel=1e-12, abs=1e-18)
+    # fully open at 1 MPa: 20000 L/h at sqrt(1 MPa) = 1 -> 5.556e-3 m^3/s
+    if p_r == 1.0:
+        assert check_flow(M.return_line, p) == pytest.approx(20000e-3 / 3600.0, rel=1e-12)
+    # a raised setting (back_pressure_setting = 2 MPa) shifts the same law by 1.3 MPa
+    assert check_flow(M.return_line, p + 1.3e6, 2.0e6) == pytest.approx(
+        K_CHECK * frac * math.sqrt(p + 1.3e6), rel=1e-12, abs=1e-18)
+
+
+@pytest.mark.parametrize("p_r, frac", [
+    (0.0, 0.0), (-0.01e6, 0.0), (-0.02e6, 0.0),  # tank - p_r below / at the 0.02 MPa cracking
+    (-0.025e6, 3.6 * 0.1**2),  # z = 0.1
+    (-0.045e6, 0.5),  # half open: z = 1/2 of the 0.05 MPa opening band
+    (-0.07e6, 1.0), (-0.09e6, 1.0),  # fully open
+])
+def test_makeup_check_flow_law(p_r, frac):
+    """Q = K ramp((p_tank - p_r - 0.02 MPa)/0.05 MPa) sqrt(p_tank - p_r), K = K_check (assumed defaults)."""
+    mk = default_makeup(M.return_line)
+    assert (mk.K, mk.p_crack, mk.p_full_open) == pytest.approx((K_CHECK, 0.02e6, 0.05e6), rel=1e-12)
+    dp = 0.0 - p_r
+    q_hand = K_CHECK * frac * math.sqrt(dp)
+    assert makeup_flow(mk, 0.0, p_r) == pytest.approx(q_hand, rel=1e-12, abs=1e-18)
+    assert makeup_flow(mk, 0.0, -p_r) == 0.0  # one-way: return above tank never flows back through it
+
+
+@pytest.mark.parametrize("p_s, frac", [
+    (20.0, 0.0), (25.0, 0.0),  # below / at p_max
+    (25.1, 3.6 * 0.1**2),  # z = 0.1
+    (25.5, 0.5),  # half open (fully open 1 MPa above p_max, assumed)
+    (26.0, 1.0), (28.0, 1.0),
+])
+def test_relief_flow_law(p_s, frac):
+    """Q = K_check ramp((p_s - p_max)/1 MPa) sqrt(p_s - p_tank), p_max = 25 MPa (seed 9.2)."""
+    p = p_s * 1e6
+    q_hand = K_CHECK * frac * math.sqrt(p)
+    q = relief_flow(M.pump, M.return_line.K_check, p, 0.0, M.valves.sa.p_laminar)
+    assert q == pytest.approx(q_hand, rel=1e-12, abs=1e-18)
+    if p_s == 26.0:  # 20000 L/h x sqrt(26) = 0.02833 m^3/s, 12x the pump's q_max: it holds p_s below 26 MPa
+        assert q == pytest.approx(20000e-3 / 3600.0 * math.sqrt(26.0), rel=1e-12) and q > 12 * Q_MAX
+
+
+def test_return_node_steady_pressure_through_the_actuator():
+    """K_at open on a large, nearly constant head pressure: the return node settles where eq. 5.12
+    through K_at equals the back-pressure check law (solved here with brentq on the hand laws).
+
+    K_at = 0.14 K_max (0.6 A, forward table), p_a ~ 5 MPa, so Q ~ 0.7 L/s and
+    p_r ~ 0.76 MPa, in the linear part of the check's opening ramp.
+    """
+    from scipy.optimize import brentq
+
+    big = replace(M, cylinder=replace(M.cylinder, V0_a=10.0))
+    a = FourValveActuator(big, mechanics=False, x0=0.4, rtol=1e-7)
+    a.reset(x0=0.4, p_a=5e6, p_r=0.0)
+    for _ in range(300):
+        o = a.step(2e-3, {"i_at": 0.6, "v": 0.0})
+    K_at = 0.14 * K_MAX
+    assert o["K_at"] == pytest.approx(K_at, rel=1e-6)
+    pa = o["p_a"]
+    p_r = brentq(lambda p: K_at * math.sqrt(pa - p) - K_CHECK * ramp_by_hand((p - P_CRACK) / P_FULL_OPEN)
+                 * math.sqrt(p), P_CRACK, pa, xtol=1e-6, rtol=1e-15)
+    assert 0.72e6 < p_r < 0.8e6
+    assert o["p_r"] == pytest.approx(p_r, abs=5.0)
+    assert o["Q_at"] == pytest.approx(K_at * math.sqrt(pa - p_r), rel=1e-4)
+    assert o["Q_check"] == pytest.approx(o["Q_at"], rel=1e-4) and o["Q_makeup"] == 0.0
