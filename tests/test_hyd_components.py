@@ -151,9 +151,34 @@ def test_current_out_of_range_names_valve_and_value(name, bad):
 
 
 def test_current_clip_option():
+    """Out-of-range currents are clipped to [0, i_max]: the valve targets are the map at i_max and at 0.
+
+    Backhoe table (toml): i_max = 1.6 A with forward fraction 1.0, i.e. K_max =
+    8000 (L/h)/sqrt(MPa); 0 A is in the dead band (fraction 0).  Checked three
+    ways: the held inputs, a bit-identical run of an actuator driven at exactly
+    (1.6 A, 0 A), and the K_sa trajectory of eq. 5.11 toward K_max from rest
+    (K(t) = K_f (1 - (r2 e^{r1 t} - r1 e^{r2 t})/(r2 - r1)), dp = p_s - p_a ~ 3 MPa
+    so the forward curve applies) while K_bt stays exactly closed.
+    """
+    K_max = 8000 * 1e-3 / 3600.0 / 1e3  # (L/h)/sqrt(MPa) -> m^3/(s sqrt(Pa))
+    assert M.valves.sa.map.i_max == 1.6 and M.valves.sa.K_max == pytest.approx(K_max, rel=1e-12)
     a = FourValveActuator(M, clip_currents=True)
-    o = a.step(1e-3, {"i_sa": 5.0, "i_bt": -1.0})
-    assert np.isfinite(o["v"])
+    b = FourValveActuator(M)
+    w, z = 72.05, 1.25
+    r1, r2 = -w * (z - math.sqrt(z * z - 1)), -w * (z + math.sqrt(z * z - 1))
+    dt = 2e-3
+    for k in range(1, 6):
+        o = a.step(dt, {"i_sa": 5.0, "i_bt": -1.0})
+        ob = b.step(dt, {"i_sa": 1.6, "i_bt": 0.0})
+        assert a.u[0] == 1.6 and a.u[3] == 0.0
+        np.testing.assert_array_equal(a.get_state(), b.get_state())
+        t = k * dt
+        K_ref = K_max * (1 - (r2 * math.exp(r1 * t) - r1 * math.exp(r2 * t)) / (r2 - r1))
+        assert o["K_sa"] == pytest.approx(K_ref, rel=2e-3, abs=2e-4 * K_max)
+        assert o["K_bt"] == 0.0 and ob["K_bt"] == 0.0
+        assert o["p_s"] - o["p_a"] > 1e6
+    with pytest.raises(ParameterError, match="i_sa"):
+        b.step(dt, {"i_sa": 5.0})
 
 
 @pytest.mark.parametrize("name", ["p_s_cmd", "F_ext"])
