@@ -207,3 +207,96 @@ def test_modal_tip_deflections_sum_to_tip_deflection():
     w = b.modal_tip_deflections
     assert len(w) == 3 and abs(w[0]) > 1e-6
     assert float(np.sum(w)) == pytest.approx(b.tip_deflection, rel=1e-12, abs=1e-15)
+
+
+# ------------------------------------------------------------------ static hold
+def _potential_gradient(b, y, F, M_ext, h=1e-7):
+    """d/d(theta, q) of Pi = V(theta, q) - F x(theta, q) + (work of M_ext), by central differences.
+
+    Independent of ``derivatives``: only the energy (V, eq. 7.5-7.7's potential) and the
+    linkage output x (eq. 7.18) enter; at a static equilibrium under the constant
+    cylinder force F every component vanishes (principle of stationary potential).
+    """
+    n = b.n
+    L = b.params.beam.length
+    phi_L = b.modal.shape_at(L) if n else np.zeros(0)
+
+    def Pi(z):
+        yy = np.zeros_like(y)
+        yy[:n + 1] = z
+        ext_disp = z[0] + (float(phi_L @ z[1:]) / L if (b.params.external_at_tip and n) else 0.0)
+        return b.energy(yy) - F * b.outputs(yy)[0] + M_ext * ext_disp
+
+    z0 = y[:n + 1].copy()
+    g = np.empty(n + 1)
+    for i in range(n + 1):
+        e = np.zeros(n + 1)
+        e[i] = h
+        g[i] = (Pi(z0 + e) - Pi(z0 - e)) / (2 * h)
+    return g
+
+
+@settings(max_examples=12)
+@given(x0=st.floats(0.02, 0.82), M_ext=st.floats(-2.0e4, 6.0e4), n_modes=st.integers(0, 3),
+       at_tip=st.booleans())
+def test_static_hold_is_an_equilibrium_with_the_piston_at_x0(x0, M_ext, n_modes, at_tip):
+    m = load_machine("telehandler_boom")
+    b = FlexibleBeamLoad.from_machine(m, x0=0.1, n_modes=n_modes, external_at_tip=at_tip)
+    y, F = b.static_hold(x0, M_ext)
+    n = b.n
+    assert y.shape == (2 * n + 2,) and np.all(y[n + 1:] == 0.0)  # at rest
+    assert b.outputs(y)[0] == pytest.approx(x0, abs=1e-11)    # piston exactly at x0 (deflected)
+    assert b.outputs(y)[1] == 0.0
+    # residual of the equations of motion: all accelerations vanish
+    d = b.derivatives(0.0, y, F, M_ext)
+    F_scale = abs(F) * b.linkage.moment_arm(y[0]) + abs(M_ext) + b.params.gravity * b.modal.S1
+    assert abs(d[n + 1]) * b.modal.J < 1e-9 * F_scale   # moment residual [N m]
+    if n:
+        assert np.abs(d[n + 2:]).max() < 1e-9 * np.abs(b.modal.omega**2 * y[1:n + 1]).max()
+    # independent check: stationary total potential (finite differences of energy and x only)
+    g = _potential_gradient(b, y, F, M_ext)
+    assert abs(g[0]) < 1e-5 * F_scale
+    if n:
+        assert np.abs(g[1:]).max() < 1e-5 * F_scale
+    # the boom sags under gravity (tip below the rigid line)
+    if n and M_ext >= 0.0:
+        assert float(b.modal.shape_at(b.params.beam.length) @ y[1:n + 1]) < 0.0
+    # rigid estimate of the holding force is within the (small) flexural correction
+    F_rigid = (b.params.gravity * b.modal.S1 * math.cos(y[0]) + M_ext) / b.linkage.moment_arm(y[0])
+    assert F == pytest.approx(F_rigid, rel=0.05)
+
+
+def test_beam_at_hold_with_its_force_stays_still():
+    m = load_machine("telehandler_boom")
+    b = FlexibleBeamLoad.from_machine(m, x0=0.1, n_modes=2)
+    F = b.reset_hold(0.25, 3.0e3)
+    x0, w0 = b.x, b.tip_deflection
+    assert x0 == pytest.approx(0.25, abs=1e-11) and w0 < -1e-3
+    for _ in range(1000):
+        b.step(1e-3, F, 3.0e3)
+    assert abs(b.tip_deflection - w0) < 1e-9 and abs(b.x - x0) < 1e-9 and abs(b.v) < 1e-9
+    # the undeformed start at the rigid angle (the old FMU start) rings instead
+    u = FlexibleBeamLoad.from_machine(m, x0=0.25, n_modes=2)
+    for _ in range(300):
+        u.step(1e-3, F, 3.0e3)
+    assert abs(u.tip_deflection) > 1e-3
+
+
+def test_rigid_mass_static_hold():
+    r = RigidMass(RigidMassParameters(500.0, F_const=1.2e3), x0=0.0)
+    y, F = r.static_hold(0.3, 800.0)
+    assert F == 2.0e3 and list(y) == [0.3, 0.0]
+    assert np.all(r.derivatives(0.0, y, F, 800.0) == 0.0)
+    assert r.reset_hold(0.3, 800.0) == 2.0e3 and r.x == 0.3
+    r.step(1.0, F, 800.0)
+    assert r.x == 0.3 and r.v == 0.0
+    with pytest.raises(ParameterError, match="external"):
+        r.static_hold(0.3, float("nan"))
+
+
+def test_static_hold_bad_position_raises():
+    b = FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"), n_modes=1)
+    with pytest.raises(ParameterError, match="x0"):
+        b.static_hold(float("nan"))
+    with pytest.raises(ParameterError, match="out of reach"):
+        b.static_hold(50.0)

@@ -6,7 +6,12 @@ master, which exchanges F_cyl (in) and x, v (out) every communication step:
 * ``step(dt, F_cyl, external)`` advances by dt with F_cyl held constant;
 * properties ``x``, ``v`` (piston position and velocity), ``t``;
 * ``derivatives(t, y, F_cyl, external)``: pure right-hand side on a state y;
-* ``get_state()`` / ``set_state(s)``: a flat numpy copy (FMU state saving).
+* ``get_state()`` / ``set_state(s)``: a flat numpy copy (FMU state saving);
+* ``static_hold(x0, external)`` -> (state y, F_hold): the load at rest in static
+  equilibrium with the piston exactly at x0, and the cylinder force that holds
+  it there; ``reset_hold(x0, external)`` starts the load in that state and
+  returns F_hold (the force an actuator must deliver at rest,
+  ``FourValveActuator.reset_hold``).
 
 Sign conventions: F_cyl > 0 pushes the rod out (extension).  ``external`` is
 a load that resists extension when positive: a force [N] on the rigid mass, a
@@ -19,6 +24,7 @@ from dataclasses import dataclass
 from typing import Union
 
 import numpy as np
+from scipy.optimize import fsolve
 
 from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
 from .linkage import ConstantArmLinkage, PinLinkage, linkage_from_dict
@@ -61,6 +67,19 @@ class RigidMass:
     def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
         a = (F_cyl - self.params.F_const - external) / self.params.mass
         return np.array([y[1], a])
+
+    def static_hold(self, x0: float, external: float = 0.0) -> tuple[np.ndarray, float]:
+        """Rest state (x0, 0) and the holding force F_hold = F_const + external
+        (eq. 5.18 with dv/dt = 0)."""
+        x0 = require_finite("x0", x0)
+        external = require_finite("external", external)
+        return np.array([x0, 0.0]), self.params.F_const + external
+
+    def reset_hold(self, x0: float, external: float = 0.0) -> float:
+        """Start at rest at x0 (time kept); returns the holding force (:meth:`static_hold`)."""
+        y, F = self.static_hold(x0, external)
+        self._y = y
+        return F
 
     def step(self, dt: float, F_cyl: float, external: float = 0.0) -> None:
         require_positive("dt", dt)
@@ -222,6 +241,73 @@ class FlexibleBeamLoad:
                 f = f - (external / self.params.beam.length) * self._phi_L
             dy[n + 2:] = f - self._2zw * qd - self._w2 * q
         return dy
+
+    def static_force(self, theta: float, external: float = 0.0) -> tuple[float, np.ndarray]:
+        """Cylinder force F and modal coordinates q holding the beam at rest at angle theta.
+
+        Solves the equations of motion of the class doc with all velocities and
+        accelerations zero (eq. 7.5, 7.7 at rest), n + 1 equations in (F, q)::
+
+            0 = F dx/dtheta(theta, w_a) - g (S1 cos(theta) - sin(theta) Gamma.q) - M_ext
+            0 = F cos(gamma) phi_i(L_a) - g cos(theta) Gamma_i [- M_ext phi_i(L)/L] - w_i^2 q_i
+
+        (w_a = phi(L_a).q; the dependence of dx/dtheta on w_a makes it
+        nonlinear) with scipy's fsolve, from the rigid estimate
+        F0 = (g S1 cos(theta) + M_ext) / (L_a cos(gamma)), q = 0.
+        """
+        n = self.n
+        theta = require_finite("theta", theta)
+        external = require_finite("external", external)
+        scale = np.concatenate(([self.modal.J / 1e4], np.ones(n)))
+
+        def res(u):
+            y = np.zeros(2 * n + 2)
+            y[0] = theta
+            y[1:n + 1] = u[1:]
+            d = self.derivatives(0.0, y, u[0] * 1e4, external)
+            return d[n + 1:] * scale
+
+        arm = self.linkage.moment_arm(theta)
+        F0 = (self.params.gravity * self.modal.S1 * math.cos(theta) + external) / arm
+        sol, _, ier, msg = fsolve(res, np.concatenate(([F0 / 1e4], np.zeros(n))), full_output=True, xtol=1e-13)
+        if ier != 1 and np.abs(res(sol)).max() > 1e-9:  # (fsolve may stall at machine precision)
+            raise ParameterError(f"no static equilibrium of the beam at theta = {theta!r}: {msg}")
+        return float(sol[0] * 1e4), sol[1:].copy()
+
+    def static_hold(self, x0: float, external: float = 0.0) -> tuple[np.ndarray, float]:
+        """The beam at rest in static equilibrium under gravity and the external
+        moment, statically deflected, with the piston exactly at x0.
+
+        Returns (y, F_hold): the state (theta, q, omega = 0, dq/dt = 0) and the
+        cylinder force that holds it.  The deflection w_a moves the rod eye
+        (x = l(theta) - l_min + cos(gamma) w_a, eq. 7.18), so the angle is not
+        the rigid one: Newton on theta for x(theta, q(theta)) = x0, with
+        :meth:`static_force` at each angle and the rigid-q derivative
+        dx/dtheta as the slope (converges linearly at the rate
+        |dx/dq dq/dtheta| / |dx/dtheta|, small for a stiff boom), from the
+        rigid-beam angle ``linkage.theta_of_x(x0)``.
+        """
+        x0 = require_finite("x0", x0)
+        n = self.n
+        y = np.zeros(2 * n + 2)
+        y[0] = self.linkage.theta_of_x(x0)
+        tol = 1e-12 * max(1.0, abs(x0), getattr(self.linkage, "stroke", 1.0))
+        for _ in range(30):
+            F, q = self.static_force(y[0], external)
+            y[1:n + 1] = q
+            x_now = self.outputs(y)[0]
+            if abs(x_now - x0) < tol:
+                return y, F
+            w_a = float(self._phi_a @ q) if n else 0.0
+            _, dx_dth, _ = self.linkage.jacobian(y[0], w_a)
+            y[0] += (x0 - x_now) / dx_dth
+        raise ParameterError(f"no static hold position of the beam at x0 = {x0!r} m")
+
+    def reset_hold(self, x0: float, external: float = 0.0) -> float:
+        """Start in the :meth:`static_hold` state (time kept); returns F_hold [N]."""
+        y, F = self.static_hold(x0, external)
+        self._y = y
+        return F
 
     def outputs(self, y: np.ndarray) -> tuple[float, float]:
         """Piston (x, v) for state y (eq. 7.18)."""
