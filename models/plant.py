@@ -54,12 +54,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
 
 from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
 from models.energy import energy_balance as _hyd_energy_balance
-from models.hydraulics import chamber as ch
-from models.hydraulics.actuator import CTX_XV, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES, FourValveActuator
+from models.hydraulics.actuator import (CTX_XV, IDX, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES,
+                                       FourValveActuator)
 from models.hydraulics.integrator import IntegrationError, TRBDF2
 from models.machines import Machine, ParameterError, require_finite
 
@@ -164,62 +163,26 @@ class ActuatorLoadPlant:
         self.act.reset(x0=x0)
         self.act.set_inputs(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0, p_s_cmd=m.pump.p_min, p_r_cmd=0.0)
         self.ext = ext0
-        yL = np.zeros(self.nL)
         if self.kind == "rigid":
-            yL[0] = x0
-            F = ext0
+            # F_hold = F_const + ext0 (the default rigid load has F_const = 0)
+            yL, F = self.load.static_hold(x0, ext0)
+        elif hold:
+            # static deflection, the angle at which the deflected beam puts the piston at x0
+            yL, F = self.load.static_hold(x0, ext0)
         else:
-            n = self.n_modes
+            yL = np.zeros(self.nL)
             yL[0] = self.load.linkage.theta_of_x(x0)
             F = 0.0
-            if hold:
-                # the angle at which the statically deflected beam puts the piston at x0
-                for _ in range(30):
-                    F, q = self._static_beam(yL[0], ext0)
-                    yL[1:n + 1] = q
-                    x_now = self.load.outputs(yL)[0]
-                    if abs(x_now - x0) < 1e-12 * max(1.0, m.cylinder.stroke):
-                        break
-                    _, dx_dth, _ = self.load.linkage.jacobian(yL[0], float(self.load.modal.shape_at(
-                        self.load.linkage.L_a) @ q) if n else 0.0)
-                    yL[0] += (x0 - x_now) / dx_dth
-                else:
-                    raise ParameterError(f"no static hold position of the beam at x0 = {x0!r} m")
         w_a = w_b = 0.0
         if hold:
-            # F_cyl = P(w_a) A_a - P(w_b) A_b exactly (friction is 0 at rest; P(0) is the
-            # small positive offset of the smooth cavitation floor, models.hydraulics.chamber)
-            cyl, fl = m.cylinder, m.fluid
-            p0 = ch.pressure_from_state(fl, 0.0)[0]
-            if F >= 0.0:
-                w_a = _state_for_pressure(fl, (F + p0 * cyl.A_b) / cyl.A_a)
-            else:
-                w_b = _state_for_pressure(fl, (p0 * cyl.A_a - F) / cyl.A_b)
+            # closed valves, F_cyl = F exactly at rest (FourValveActuator.reset_hold)
+            self.act.reset_hold(x0, F)
+            w_a, w_b = float(self.act.y[IDX["p_a"]]), float(self.act.y[IDX["p_b"]])
         y = np.zeros(self.n_phys)
         y[:self.nL] = yL
         y[self.nL:self.nL + 4] = (w_a, w_b, m.pump.p_min, 0.0)
         self.y = y
         self._stepper.reset_memory()
-
-    def _static_beam(self, theta: float, ext: float) -> tuple[float, np.ndarray]:
-        """Cylinder force and modal coordinates holding the beam at rest at angle theta."""
-        n = self.n_modes
-        ld = self.load
-
-        def res(u):
-            y = np.zeros(self.nL)
-            y[0] = theta
-            y[1:n + 1] = u[1:]
-            d = ld.derivatives(0.0, y, u[0] * 1e4, ext)
-            return d[n + 1:] * np.concatenate(([ld.modal.J / 1e4], np.ones(n)))
-
-        arm = ld.linkage.moment_arm(theta)
-        F0 = (ld.params.gravity * ld.modal.S1 * math.cos(theta) + ext) / arm
-        sol, info, ier, msg = fsolve(res, np.concatenate(([F0 / 1e4], np.zeros(n))), full_output=True,
-                                     xtol=1e-13)
-        if ier != 1 and np.abs(res(sol)).max() > 1e-9:  # (fsolve may stall at machine precision)
-            raise ParameterError(f"no static equilibrium of the beam at theta = {theta!r}: {msg}")
-        return float(sol[0] * 1e4), sol[1:].copy()
 
     @property
     def t(self) -> float:
@@ -417,16 +380,6 @@ class ActuatorLoadPlant:
         out["residual"] = out["E_pump"] - rhs
         out["rel_residual"] = out["residual"] / out["E_pump"] if out["E_pump"] != 0.0 else math.inf
         return out
-
-
-def _state_for_pressure(fluid, p: float) -> float:
-    """Inverse of chamber.pressure_from_state: the state w with P(w) = p (p > p_vapour)."""
-    z = (p - fluid.p_vapour) / ch.CAV_BAND
-    if z <= 0.0:
-        raise ParameterError(f"hold pressure {p!r} Pa is not above the vapour pressure {fluid.p_vapour!r} Pa")
-    if z > 35.0:
-        return p
-    return fluid.p_vapour + ch.CAV_BAND * math.log(math.expm1(z))
 
 
 def _inputs_array(plant: ActuatorLoadPlant, inputs: Mapping[str, float]) -> np.ndarray:

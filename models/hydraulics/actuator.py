@@ -95,6 +95,7 @@ from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
 
 __all__ = [
     "FourValveActuator",
+    "state_for_pressure",
     "STATE_NAMES",
     "FULL_STATE_NAMES",
     "INPUT_NAMES",
@@ -127,6 +128,28 @@ N_INPUT = len(INPUT_NAMES)
 FULL_STATE_NAMES = (STATE_NAMES + tuple(f"u_{n}" for n in INPUT_NAMES) + ("h_next", "jac_valid")
                     + tuple(f"zJ_{n}" for n in STATE_NAMES[:N_DYN]) + tuple(f"uJ_{n}" for n in INPUT_NAMES))
 N_STATE = len(FULL_STATE_NAMES)  #: length of get_state()
+
+
+def state_for_pressure(fluid, p: float, name: str = "p") -> float:
+    """Inverse of :func:`models.hydraulics.chamber.pressure_from_state`: the node state w with P(w) = p.
+
+    Above the cavitation band P(w) = w; inside it P(w) = p_v + b ln(1 + e^((w - p_v)/b))
+    (b = CAV_BAND), so w = p_v + b ln(e^((p - p_v)/b) - 1) for p > p_v.  A few
+    Newton steps on P(w) = p (with the derivative P returns) make the inverse
+    exact to rounding whatever the branch.
+    """
+    p = require_finite(name, p)
+    z = (p - fluid.p_vapour) / ch.CAV_BAND
+    if z <= 0.0:
+        raise ParameterError(f"{name}: hold pressure {p!r} Pa is not above the vapour pressure "
+                             f"{fluid.p_vapour!r} Pa")
+    w = p if z > 35.0 else fluid.p_vapour + ch.CAV_BAND * math.log(math.expm1(z))
+    for _ in range(3):
+        P, dP = ch.pressure_from_state(fluid, w)
+        if P == p or dP <= 0.0:
+            break
+        w += (p - P) / dP
+    return w
 
 
 class FourValveActuator:
@@ -186,6 +209,42 @@ class FourValveActuator:
         self.u[_IU["x_in"]], self.u[_IU["v_in"]] = y[0], y[1]
         self._stepper.reset_memory()
         self._ctx = None
+
+    def hold_pressure_states(self, x0: float, F_hold: float) -> tuple[float, float]:
+        """Chamber pressure states (w_a, w_b) that give F_cyl = F_hold exactly at rest at x0.
+
+        At rest (v = 0) the friction of eq. 5.20 vanishes (tanh(0) = 0, C v = 0),
+        so F_cyl = P(w_a) A_a - P(w_b) A_b + F_stop(x0).  The loaded chamber
+        carries the force, the other one stays at state 0 (gauge pressure
+        P(0), the small positive offset of the smooth cavitation floor,
+        :func:`models.hydraulics.chamber.pressure_from_state`):
+
+            F_hyd = F_hold - F_stop(x0) >= 0:  P(w_a) = (F_hyd + P(0) A_b) / A_a,  w_b = 0
+            F_hyd < 0:                         P(w_b) = (P(0) A_a - F_hyd) / A_b,  w_a = 0
+
+        and w = P^-1(p) (:func:`state_for_pressure`).
+        """
+        x0 = require_finite("x0", x0)
+        F_hold = require_finite("F_hold", F_hold)
+        m = self.m
+        cyl, fl = m.cylinder, m.fluid
+        F_hyd = F_hold - ch.end_stop_force(m.end_stop, cyl.stroke, x0, 0.0)
+        p0 = ch.pressure_from_state(fl, 0.0)[0]
+        if F_hyd >= 0.0:
+            return state_for_pressure(fl, (F_hyd + p0 * cyl.A_b) / cyl.A_a, "F_hold"), 0.0
+        return 0.0, state_for_pressure(fl, (p0 * cyl.A_a - F_hyd) / cyl.A_b, "F_hold")
+
+    def reset_hold(self, x0: float, F_hold: float, p_s: float | None = None, p_r: float = 0.0) -> None:
+        """:meth:`reset` at rest at x0 with closed valves and the chamber pressures
+        that hold the load: F_cyl = F_hold exactly (:meth:`hold_pressure_states`).
+
+        The initial state of a load started with ``static_hold`` (models.beam.loads):
+        nothing moves until a valve opens.  Raises ParameterError if F_hold
+        would need a pressure at or below the vapour pressure (cannot happen
+        for a finite force: the loaded chamber's pressure is above P(0)).
+        """
+        w_a, w_b = self.hold_pressure_states(x0, F_hold)
+        self.reset(x0=x0, v0=0.0, p_a=w_a, p_b=w_b, p_s=p_s, p_r=p_r)
 
     def get_state(self) -> np.ndarray:
         """Copy of the full flat state: physics, held inputs, stepper memory (module docstring)."""
