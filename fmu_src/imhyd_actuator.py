@@ -1,8 +1,11 @@
 """Actuator FMU: pump, four EHPVs and the cylinder chambers; x, v in, F_cyl out.
 
 No equations here: the plant is models.hydraulics.FourValveActuator with
-mechanics=False (the load FMU integrates the motion).
+mechanics=False (the load FMU integrates the motion); the hold start is
+FourValveActuator.reset_hold.
 """
+import math
+
 from fmu_src.fmubase import ModelFmu, Var
 from models.hydraulics.actuator import FourValveActuator
 from fmu_src.resources import machine_for
@@ -53,6 +56,11 @@ class Actuator(ModelFmu):
     ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in _OUT) + (
         Var("cavitation", "output", "discrete", None, None, "1 while a chamber is at the vapour floor",
             type="Integer"),
+        # appended: value references of the older variables unchanged
+        Var("F_hold", "parameter", "fixed", math.nan, "N",
+            "hold start: NaN (default) = no hold, chambers at p_a0/p_b0; finite = start at rest with "
+            "closed valves and the chamber pressures that give F_cyl = F_hold exactly (bind the load's "
+            "F_hold output to it; p_a0/p_b0 must then stay 0)"),
     )
 
     def build(self):
@@ -60,7 +68,13 @@ class Actuator(ModelFmu):
         if not 0.0 <= self.x0 <= m.cylinder.stroke:
             raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
         self.model = FourValveActuator(m, mechanics=False, x0=self.x0)
-        self.model.reset(x0=self.x0, p_a=self.p_a0, p_b=self.p_b0)
+        if math.isnan(self.F_hold):
+            self.model.reset(x0=self.x0, p_a=self.p_a0, p_b=self.p_b0)
+        else:
+            if self.p_a0 != 0.0 or self.p_b0 != 0.0:
+                raise ParameterError(f"F_hold = {self.F_hold!r} sets the chamber pressures; p_a0 = "
+                                     f"{self.p_a0!r} and p_b0 = {self.p_b0!r} must be 0 with it")
+            self.model.reset_hold(self.x0, self.F_hold)
         self.x = self.x0
         self._publish(self.model.outputs())
 

@@ -1,8 +1,10 @@
 """FlexibleBeam FMU: hinged-free flexible beam (boom, arm) driven through the cylinder linkage.
 
 No equations here: models.beam.FlexibleBeamLoad built from the machine file's
-[beam] and [linkage] sections.
+[beam] and [linkage] sections; the hold start is FlexibleBeamLoad.reset_hold.
 """
+import math
+
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import FlexibleBeamLoad
 from fmu_src.resources import machine_for
@@ -29,7 +31,15 @@ class FlexibleBeam(ModelFmu):
         Var("w_tip", "output", "continuous", None, "m", "tip deflection relative to the rigid line"),
     ) + tuple(Var(f"w_tip_{i + 1}", "output", "continuous", None, "m",
                   f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
-              for i in range(N_Q))
+              for i in range(N_Q)) + (  # appended: value references of the older variables unchanged
+        Var("hold", "parameter", "fixed", False, None,
+            "start in static equilibrium: beam statically deflected under gravity and the initial "
+            "M_ext, piston exactly at x0, at rest (pair with the Actuator's F_hold = this F_hold); "
+            "false: undeformed at the rigid angle of x0"),
+        Var("F_hold", "output", "discrete", None, "N",
+            "cylinder force holding the beam at rest in static equilibrium with the piston at x0 under "
+            "gravity and the initial M_ext (constant; computed also when hold is false)"),
+    )
 
     def build(self):
         m = machine_for(self)
@@ -38,6 +48,12 @@ class FlexibleBeam(ModelFmu):
         if not 0.0 <= self.x0 <= m.cylinder.stroke:
             raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
         self.model = FlexibleBeamLoad.from_machine(m, x0=self.x0, n_modes=int(self.n_modes))
+        if self.hold:
+            self.F_hold = float(self.model.reset_hold(self.x0, self.M_ext))
+        elif math.isfinite(self.M_ext):
+            self.F_hold = float(self.model.static_hold(self.x0, self.M_ext)[1])
+        else:  # no hold asked for: a bad initial input is reported by the first do_step
+            self.F_hold = math.nan
         self._publish()
 
     def _publish(self):

@@ -1,7 +1,9 @@
 """RigidMass FMU: translational rigid load on the piston; F_cyl in, x, v out.
 
-No equations here: models.beam.RigidMass.
+No equations here: models.beam.RigidMass (holding force: RigidMass.static_hold).
 """
+import math
+
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import RigidMass as _RigidMass
 from models.beam import RigidMassParameters
@@ -23,6 +25,12 @@ class RigidMass(ModelFmu):
         Var("x", "output", "continuous", None, "m", "piston position"),
         Var("v", "output", "continuous", None, "m/s", "piston velocity"),
         Var("a", "output", "continuous", None, "m/s2", "piston acceleration"),
+        # appended: value references of the older variables unchanged
+        Var("hold", "parameter", "fixed", False, None,
+            "start at rest at x0 held by F_hold (for symmetry with FlexibleBeam: a rigid mass at rest "
+            "has no deflection, so the state is the same either way)"),
+        Var("F_hold", "output", "discrete", None, "N",
+            "cylinder force holding the mass at rest: F_const + the initial F_ext (constant)"),
     )
 
     def build(self):
@@ -31,6 +39,10 @@ class RigidMass(ModelFmu):
         if not 0.0 <= self.x0 <= m.cylinder.stroke:
             raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
         self.model = _RigidMass(RigidMassParameters(mass, require_finite("F_const", self.F_const)), x0=self.x0)
+        if self.hold or math.isfinite(self.F_ext):
+            self.F_hold = float(self.model.reset_hold(self.x0, self.F_ext))
+        else:  # no hold asked for: a bad initial input is reported by the first do_step
+            self.F_hold = math.nan
         self.x, self.v, self.a = self.model.x, self.model.v, 0.0
 
     def step(self, t, dt):
