@@ -203,7 +203,10 @@ def slave_stub(entry) -> str:
 
 
 def _fmt_real(value) -> str:
-    return repr(float(value))
+    v = float(value)
+    if v != v or v in (float("inf"), float("-inf")):  # xs:double spells them NaN, INF, -INF
+        return "NaN" if v != v else ("INF" if v > 0 else "-INF")
+    return repr(v)
 
 
 def postprocess_model_description(xml: bytes, entry) -> tuple[ET.Element, list[str]]:
