@@ -8,6 +8,14 @@ Speed: the loop calls the FMI functions through fmpy's ctypes handles with
 preallocated value-reference and value arrays (no per-step Python list
 conversions), which is about half the cost of ``FMU2Slave.setReal/getReal``.
 
+Initialization: parameters are set after fmi2SetupExperiment, every instance
+enters initialization mode, initial values move along the connections, then
+the instances leave initialization mode in :func:`initialization_order`
+(component order unless ``system.init_bindings`` require otherwise).  Before an
+instance leaves it, each init binding into it reads the (now computed) source
+value and sets the destination parameter, and its connected inputs are
+refreshed from the instances that have already left initialization mode.
+
 Errors: a status of fmi2Discard, fmi2Error or fmi2Fatal from any FMU stops the
 run with a :class:`CoSimError` naming the instance, the FMI function, the
 simulation time and the last log messages of that instance; the recorded data
@@ -38,7 +46,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.fmi1 import calloc, free
 
-from cosim.system import System
+from cosim.system import Connection, System
 
 # Import the project's own packages before any FMU is loaded: an FMU puts its
 # resources folder (with its copy of ``models``) on sys.path, and a package
@@ -130,6 +138,20 @@ class _Instance:
         """Call an FMI function through the raw ctypes handle; raise CoSimError on a bad status."""
         self.check(self.fns[fn](self._c, *args), fn, t)
 
+    def get_value(self, name: str, t: float = 0.0):
+        """One value by name (Real -> float, Integer/Enumeration -> int, Boolean -> bool)."""
+        v = self.var(name)
+        vr = (ctypes.c_uint * 1)(v.vr)
+        if v.type == "Real":
+            buf = (ctypes.c_double * 1)()
+            self.call("fmi2GetReal", vr, 1, buf, t=t)
+            return float(buf[0])
+        if v.type in ("Integer", "Enumeration", "Boolean"):
+            buf = (ctypes.c_int * 1)()
+            self.call("fmi2GetInteger" if v.type != "Boolean" else "fmi2GetBoolean", vr, 1, buf, t=t)
+            return bool(buf[0]) if v.type == "Boolean" else int(buf[0])
+        raise CoSimError(f"{self.name}.{name}: type {v.type} cannot be bound")
+
     def set_start(self, name: str, value) -> None:
         v = self.var(name)
         vr = (ctypes.c_uint * 1)(v.vr)
@@ -209,6 +231,37 @@ class _Route:
             self.dst.check(s, "fmi2SetInteger", t)
 
 
+def initialization_order(system: System) -> list[str]:
+    """Component names in the order they leave initialization mode.
+
+    Every init binding's source comes before its destination; otherwise the
+    order of ``system.components`` is kept (a stable topological sort, so a
+    system without bindings initializes in component order).  A cycle of
+    bindings (including a component bound to itself) raises CoSimError naming it.
+    """
+    names = [c.name for c in system.components]
+    preds: dict[str, set[str]] = {n: set() for n in names}
+    for b in system.init_bindings:
+        if b.src_component == b.dst_component:
+            raise CoSimError(f"init binding {b.src} -> {b.dst}: a component cannot bind its own parameter "
+                             f"(the value exists only after it has left initialization mode)")
+        preds[b.dst_component].add(b.src_component)
+    order: list[str] = []
+    done: set[str] = set()
+    while len(order) < len(names):
+        for n in names:
+            if n not in done and preds[n] <= done:
+                order.append(n)
+                done.add(n)
+                break
+        else:
+            rest = [n for n in names if n not in done]
+            cyc = [f"{b.src} -> {b.dst}" for b in system.init_bindings
+                   if b.src_component in rest and b.dst_component in rest]
+            raise CoSimError(f"init bindings form a cycle among {rest}: {', '.join(cyc)}")
+    return order
+
+
 def _progress(frac: float, t0: float, width: int = 30) -> None:
     done = int(frac * width)
     el = _time.perf_counter() - t0
@@ -244,6 +297,7 @@ def simulate(
     if record_every < 1:
         raise CoSimError(f"record_every must be >= 1, got {record_every!r}")
     n_steps = int(round(t_end / dt))
+    init_order = initialization_order(system)  # a cycle of init bindings fails before any FMU loads
     if progress is None:
         progress = sys.stderr.isatty()
 
@@ -291,6 +345,21 @@ def simulate(
         for (dst, src, typ), pairs in groups.items():
             routes_by_dst[dst].append(_Route(insts[src], insts[dst], pairs, typ))
 
+        # init bindings: source value -> destination parameter (checked before initialization)
+        bindings_by_dst: dict[str, list[Connection]] = {c.name: [] for c in system.components}
+        for b in system.init_bindings:
+            sv = insts[b.src_component].var(b.src_variable)
+            dv = insts[b.dst_component].var(b.dst_variable)
+            if sv.causality not in ("output", "calculatedParameter"):
+                raise CoSimError(f"init binding {b.src} -> {b.dst}: the source is a {sv.causality}, "
+                                 f"not an output or calculatedParameter")
+            if dv.causality != "parameter" or dv.variability not in ("fixed", "tunable"):
+                raise CoSimError(f"init binding {b.src} -> {b.dst}: the destination is a {dv.variability} "
+                                 f"{dv.causality}, not a fixed or tunable parameter")
+            if (sv.type == "Real") != (dv.type == "Real") or (sv.type == "Boolean") != (dv.type == "Boolean"):
+                raise CoSimError(f"init binding {b.src} -> {b.dst}: type {sv.type} to {dv.type}")
+            bindings_by_dst[b.dst_component].append(b)
+
         for comp in system.components:
             inst = insts[comp.name]
             inst.call("fmi2EnterInitializationMode")
@@ -299,9 +368,18 @@ def simulate(
             for comp in system.components:
                 for r in routes_by_dst[comp.name]:
                     r.move(0.0)
-        for comp in system.components:
-            inst = insts[comp.name]
+        exited: set[str] = set()
+        for name in init_order:
+            inst = insts[name]
+            for b in bindings_by_dst[name]:
+                # the source has left initialization mode: its value is computed; the destination's
+                # fixed parameter may still be set (FMI 2.0: initialization mode, initial = exact)
+                inst.set_start(b.dst_variable, insts[b.src_component].get_value(b.src_variable))
+            for r in routes_by_dst[name]:  # inputs from instances whose initial outputs are final
+                if r.src.name in exited:
+                    r.move(0.0)
             inst.call("fmi2ExitInitializationMode")
+            exited.add(name)
 
         # recording
         if record is None:

@@ -4,6 +4,14 @@ Only the subset the project needs is written and read: components with an FMU
 source and inline parameter values (``ssd:ParameterBindings`` with an inline
 ``ssv:ParameterSet``), connectors, connections and the default experiment.
 That subset is what native SSP engines such as ``ecos`` import.
+
+Initial value bindings (``System.init_bindings``, output -> parameter) are
+written as ordinary ``ssd:Connection`` elements into a connector of kind
+``parameter``, each with an ``ssc:Annotation`` of type
+:data:`INIT_BINDING_ANNOTATION`.  A connection into a parameter connector is
+SSP's own way of giving a parameter its value during initialization, so a tool
+that ignores the annotation still reads the intent; on reading, a connection
+with the annotation or into a ``parameter`` connector becomes an init binding.
 """
 from __future__ import annotations
 
@@ -20,6 +28,9 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
 }
+#: annotation type marking a connection as an initial value binding (System.init_bindings)
+INIT_BINDING_ANNOTATION = "org.imhydraulics.initialization"
+
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
@@ -48,6 +59,9 @@ def to_xml(system: System, fmu_sources: dict[str, str] | None = None) -> bytes:
     for c in system.connections:
         by_comp_conn.setdefault(c.src_component, {})[c.src_variable] = "output"
         by_comp_conn.setdefault(c.dst_component, {})[c.dst_variable] = "input"
+    for b in system.init_bindings:
+        by_comp_conn.setdefault(b.src_component, {}).setdefault(b.src_variable, "output")
+        by_comp_conn.setdefault(b.dst_component, {})[b.dst_variable] = "parameter"
     for comp in system.components:
         src = (fmu_sources or {}).get(comp.name, comp.fmu.as_posix())
         el = ET.SubElement(elements, _q("ssd", "Component"), name=comp.name, source=src,
@@ -69,6 +83,12 @@ def to_xml(system: System, fmu_sources: dict[str, str] | None = None) -> bytes:
         ET.SubElement(conns_el, _q("ssd", "Connection"), startElement=c.src_component,
                       startConnector=c.src_variable, endElement=c.dst_component,
                       endConnector=c.dst_variable)
+    for b in system.init_bindings:
+        el = ET.SubElement(conns_el, _q("ssd", "Connection"), startElement=b.src_component,
+                           startConnector=b.src_variable, endElement=b.dst_component,
+                           endConnector=b.dst_variable)
+        ET.SubElement(ET.SubElement(el, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                      type=INIT_BINDING_ANNOTATION)
     ann = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(system.stop_time))
     ET.SubElement(ET.SubElement(ann, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
                   type="org.imhydraulics.master").set("stepSize", repr(system.step_size))
@@ -93,7 +113,10 @@ def from_xml(data: bytes, base: Path | None = None) -> System:
     if sys_el is None:
         raise SystemError_("SSD has no ssd:System")
     comps = []
+    kinds: dict[tuple[str, str], str] = {}
     for el in sys_el.iterfind("ssd:Elements/ssd:Component", NS):
+        for cn in el.iterfind("ssd:Connectors/ssd:Connector", NS):
+            kinds[(el.get("name"), cn.get("name"))] = cn.get("kind", "")
         params = {}
         for p in el.iterfind(".//ssv:Parameter", NS):
             params[p.get("name")] = _parse_value(p)
@@ -101,11 +124,15 @@ def from_xml(data: bytes, base: Path | None = None) -> System:
         if base is not None and not src.is_absolute():
             src = base / src
         comps.append(Component(el.get("name"), src, params))
-    conns = tuple(
-        Connection(f"{c.get('startElement')}.{c.get('startConnector')}",
-                   f"{c.get('endElement')}.{c.get('endConnector')}")
-        for c in sys_el.iterfind("ssd:Connections/ssd:Connection", NS)
-    )
+    conns, bindings = [], []
+    for c in sys_el.iterfind("ssd:Connections/ssd:Connection", NS):
+        con = Connection(f"{c.get('startElement')}.{c.get('startConnector')}",
+                         f"{c.get('endElement')}.{c.get('endConnector')}")
+        marked = any(a.get("type") == INIT_BINDING_ANNOTATION for a in c.iterfind(".//ssc:Annotation", NS))
+        if marked or kinds.get((c.get("endElement"), c.get("endConnector"))) == "parameter":
+            bindings.append(con)
+        else:
+            conns.append(con)
     stop, step = 1.0, 1e-3
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
@@ -113,7 +140,7 @@ def from_xml(data: bytes, base: Path | None = None) -> System:
         for a in de.iterfind(".//ssc:Annotation", NS):
             if a.get("stepSize"):
                 step = float(a.get("stepSize"))
-    return System(root.get("name", "system"), tuple(comps), conns, step, stop)
+    return System(root.get("name", "system"), tuple(comps), tuple(conns), step, stop, tuple(bindings))
 
 
 def write_ssd(system: System, path: Path | str) -> Path:

@@ -9,6 +9,19 @@ files by :mod:`cosim.ssp`, so that another SSP-capable tool (e.g. the native
 The order of ``components`` is the order in which the fixed-step master steps
 them (Gauss-Seidel): a component sees the outputs of the components before it
 at the end of the current step and those after it at the start of the step.
+
+``init_bindings`` are initial value bindings: a :class:`Connection` from a
+value of one component (typically an output that its initialization computes,
+e.g. the FlexibleBeam's holding force ``F_hold``) to a *parameter* of another
+(the Actuator's ``F_hold``), applied once during initialization.  The master
+(:func:`cosim.master.simulate`) leaves initialization mode component by
+component in an order in which every binding's source has left it (so its
+value is computed) before the value is set on the destination's parameter -
+which is still in initialization mode, where FMI 2.0 allows setting fixed
+parameters - and the destination leaves it.  A cycle of bindings has no such
+order (:func:`cosim.master.initialization_order` raises).  In the SSD they are
+connections with an ``org.imhydraulics.initialization`` annotation
+(:mod:`cosim.ssp`).
 """
 from __future__ import annotations
 
@@ -69,6 +82,7 @@ class System:
     connections: tuple[Connection, ...]
     step_size: float = 1.0e-3
     stop_time: float = 1.0
+    init_bindings: tuple[Connection, ...] = ()  #: output -> parameter, applied at initialization
 
     def __post_init__(self) -> None:
         names = [c.name for c in self.components]
@@ -86,6 +100,22 @@ class System:
             if c.dst in dsts:
                 raise SystemError_(f"input {c.dst} is connected twice")
             dsts.add(c.dst)
+        object.__setattr__(self, "init_bindings", tuple(self.init_bindings))
+        bound = set()
+        for b in self.init_bindings:
+            if not isinstance(b, Connection):
+                raise SystemError_(f"init_bindings entries must be Connection, got {b!r}")
+            for comp in (b.src_component, b.dst_component):
+                if comp not in names:
+                    raise SystemError_(f"init binding {b.src} -> {b.dst}: unknown component {comp!r}")
+            if b.dst in bound:
+                raise SystemError_(f"parameter {b.dst} is bound twice")
+            if b.dst in dsts:
+                raise SystemError_(f"{b.dst} is both a connection input and an init-binding parameter")
+            if b.dst_variable in next(c for c in self.components if c.name == b.dst_component).parameters:
+                raise SystemError_(f"parameter {b.dst} has a value in the component's parameters and an "
+                                   f"init binding; give it one or the other")
+            bound.add(b.dst)
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -106,4 +136,5 @@ class System:
             comps.append(c)
         if not found:
             raise SystemError_(f"no component {name!r} in system {self.name!r}")
-        return System(self.name, tuple(comps), self.connections, self.step_size, self.stop_time)
+        return System(self.name, tuple(comps), self.connections, self.step_size, self.stop_time,
+                      self.init_bindings)

@@ -83,3 +83,75 @@ def test_failed_write_leaves_nothing(tmp_path):
         write_run(tmp_path / "run2", res, {}, plots=bad_plots)
     assert not (tmp_path / "run2").exists()
     assert [p for p in os.listdir(tmp_path) if p.startswith(".run2")] == []
+
+
+def _bound_system(tmp_path, bindings):
+    return System(
+        "hold",
+        (Component("duty", tmp_path / "DutyCycle.fmu", {"table": "0 0 0 0"}),
+         Component("actuator", tmp_path / "Actuator.fmu", {"machine": "telehandler_boom", "x0": 0.1}),
+         Component("load", tmp_path / "FlexibleBeam.fmu", {"machine": "telehandler_boom", "x0": 0.1, "hold": True})),
+        (Connection("load.x", "actuator.x"), Connection("actuator.F_cyl", "load.F_cyl"),
+         Connection("duty.M_ext", "load.M_ext")),
+        init_bindings=tuple(bindings),
+    )
+
+
+def test_ssd_round_trip_of_init_bindings(tmp_path):
+    s = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold")])
+    xml = ssp.to_xml(s)
+    back = ssp.from_xml(xml)
+    assert back.init_bindings == s.init_bindings
+    assert back.connections == s.connections  # the binding is not an ordinary connection
+    assert back.component("load").parameters == {"machine": "telehandler_boom", "x0": 0.1, "hold": True}
+    # written as an SSP connection into a parameter connector, marked by the annotation
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(xml)
+    conns = root.findall(".//ssd:Connection", ssp.NS)
+    marked = [c for c in conns if c.find(".//ssc:Annotation", ssp.NS) is not None]
+    assert len(conns) == 4 and len(marked) == 1
+    assert marked[0].find(".//ssc:Annotation", ssp.NS).get("type") == ssp.INIT_BINDING_ANNOTATION
+    kinds = {(e.get("name"), c.get("name")): c.get("kind") for e in root.iterfind(".//ssd:Component", ssp.NS)
+             for c in e.iterfind(".//ssd:Connector", ssp.NS)}
+    assert kinds[("actuator", "F_hold")] == "parameter" and kinds[("load", "F_hold")] == "output"
+    # an SSD from another tool: a plain connection into a parameter connector is a binding too
+    plain = xml.replace(f'<ssc:Annotation type="{ssp.INIT_BINDING_ANNOTATION}" />'.encode(), b"")
+    assert plain != xml and ssp.from_xml(plain).init_bindings == s.init_bindings
+    # and through a file, and with_component keeps the bindings
+    assert ssp.read_ssd(ssp.write_ssd(s, tmp_path / "s.ssd")).init_bindings == s.init_bindings
+    assert s.with_component("actuator", x0=0.2).init_bindings == s.init_bindings
+
+
+def test_init_binding_validation_and_cycles(tmp_path):
+    from cosim.master import CoSimError, initialization_order
+
+    ok = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold")])
+    # the source leaves initialization first; otherwise the component order is kept
+    assert initialization_order(ok) == ["duty", "load", "actuator"]
+    assert initialization_order(_bound_system(tmp_path, [])) == ["duty", "actuator", "load"]
+    cyc = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
+                                   Connection("actuator.p_a", "duty.p0"),
+                                   Connection("duty.v_cmd", "load.x0_shift")])
+    with pytest.raises(CoSimError, match="cycle") as exc:
+        initialization_order(cyc)
+    assert "load.F_hold -> actuator.F_hold" in str(exc.value)
+    with pytest.raises(CoSimError, match="own parameter"):
+        initialization_order(_bound_system(tmp_path, [Connection("load.F_hold", "load.F_hold0")]))
+    with pytest.raises(SystemError_, match="bound twice"):
+        _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
+                                 Connection("duty.v_cmd", "actuator.F_hold")])
+    with pytest.raises(SystemError_, match="unknown component"):
+        _bound_system(tmp_path, [Connection("beam.F_hold", "actuator.F_hold")])
+    with pytest.raises(SystemError_, match="connection input"):
+        _bound_system(tmp_path, [Connection("duty.M_ext", "load.M_ext")])
+    with pytest.raises(SystemError_, match="one or the other"):
+        _bound_system(tmp_path, [Connection("actuator.F_cyl", "load.x0")])
+
+
+def test_master_rejects_a_binding_cycle_before_loading_fmus(tmp_path):
+    from cosim.master import CoSimError, simulate
+
+    cyc = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
+                                   Connection("actuator.p_a", "load.x0_shift")])
+    with pytest.raises(CoSimError, match="cycle"):  # the FMU files do not even exist
+        simulate(cyc, ["load.x"])
