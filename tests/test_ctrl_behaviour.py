@@ -169,7 +169,8 @@ def test_realtime_schedule_hysteresis_no_chattering(h, bound):
 
 
 def test_realtime_schedule_starts_in_pe_and_upshifts_when_fast_enough():
-    ctrl = make_controller("discrete_rt", M)
+    # the schedule's rule on the load estimate itself (load_tau = 0: no filter)
+    ctrl = make_controller("discrete_rt", M, load_tau=0.0)
     assert ctrl.step(0.0, meas_for(10e3, v_cmd=0.4, v=0.0)).mode == 1  # from rest: PE
     # r_switch = 0.4/0.3 = 1.33 < r_mode(10 kN) = 7.8 * 0.9: HSRE
     assert ctrl.step(0.01, meas_for(10e3, v_cmd=0.4, v=0.3)).mode == 3
@@ -178,7 +179,8 @@ def test_realtime_schedule_starts_in_pe_and_upshifts_when_fast_enough():
 
 
 def test_load_switch_chapter9_abrupt_at_13_5_kN_with_band():
-    ctrl = make_controller("ch9_2", M)
+    # the switching rule on the load estimate itself (load_tau = 0: no filter)
+    ctrl = make_controller("ch9_2", M, load_tau=0.0)
     modes = [ctrl.step(k * 0.01, meas_for(F)).mode
              for k, F in enumerate([-5e3, 10e3, 13.4e3, 13.5e3, 13.0e3, 12.6e3, 12.4e3, 14e3])]
     assert modes == [4, 4, 4, 1, 1, 1, 4, 1]
@@ -192,10 +194,10 @@ def test_position_switch_table_6_1():
     assert modes == [1, 1, 1, 3, 3, 3]  # latched for the stroke
 
 
-def sweep(kind, F_values, v_cmd=0.139, follow_p_r=False):
+def sweep(kind, F_values, v_cmd=0.139, follow_p_r=False, **params):
     """Slow load sweep; ``follow_p_r``: the measured return pressure is the last
     request p_r_cmd (contract v2), else the check's cracking pressure."""
-    ctrl = make_controller(kind, M)
+    ctrl = make_controller(kind, M, **params)
     out, p_r = [], P_R
     for k, F in enumerate(F_values):
         o = ctrl.step(k * 0.01, meas_for(F, v_cmd=v_cmd, v=v_cmd, p_s=12e6, p_r=p_r))
@@ -225,7 +227,7 @@ def test_discrete_switch_interrupts_where_cvm_does_not():
     (the interruption CVMs avoid, 8.1).  The return line follows the request
     p_r_cmd (eq. 2.44-2.46), so LSRE drives up to the switch load."""
     F = np.linspace(-5e3, 20e3, 200)
-    K = sweep("ch9_2", F, follow_p_r=True)
+    K = sweep("ch9_2", F, follow_p_r=True, load_tau=0.0)  # the rule itself, no filter lag
     k = int(np.argmax(F >= 13.5e3))
     assert K[k - 1, 2] > 0.0 and K[k - 1, 0] == 0.0  # LSRE: K_at open, K_sa closed
     assert K[k, 2] == 0.0 and K[k, 0] > 0.0  # PE: K_at closed, K_sa open

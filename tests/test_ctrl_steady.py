@@ -304,42 +304,34 @@ def test_anti_cavitation_ratio_with_overrunning_load():
 
 
 # ------------------------------------------------------ closed loop, dynamic
-_RETURN_LOOP = pytest.mark.xfail(strict=True, reason=(
-    "controller defect (models/control, not the plant): the eq. 2.45 return request uses the "
-    "load estimate p_a A_a - p_b A_b of the same sample, and a change of p_r moves that estimate "
-    "by (A_a - A_b) dp_r before the load moves, i.e. the request by exactly dp_r: a unity-gain "
-    "loop that, with the valve, pump and 10 ms sampling lags, gives a growing LSRE/PLSRE "
-    "pressure-speed oscillation (about 1.5 s period) on the dynamic plant"))
-
-
-@pytest.mark.parametrize("kind,v_cmd,F_ext", [("pe", 0.1, 5e3),
-                                              pytest.param("ch9_4", 0.139, 8e3, marks=_RETURN_LOOP),
+@pytest.mark.parametrize("kind,v_cmd,F_ext", [("pe", 0.1, 5e3), ("ch9_4", 0.139, 8e3),
                                               ("pcls", 0.1, 20e3), ("discrete_rt", 0.3, 5e3),
-                                              pytest.param("ch9_2", 0.139, 10e3, marks=_RETURN_LOOP)])
+                                              ("ch9_2", 0.139, 10e3)])
 def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
-    """FourValveActuator (rigid load, dt = 1 ms) driven by the sampled controller,
-    with the return pressure request p_r_cmd connected to the plant (contract v2).
+    """FourValveActuator (rigid 2000 kg load, dt = 1 ms) driven by the sampled
+    controller, with the return pressure request p_r_cmd connected to the plant
+    (contract v2), default command ramp 2 m/s^2.
 
-    ch9_2 (LSRE up to 13.5 kN, then PE) at 10 kN: the plant starts from LSRE's
-    hold (return line and rod chamber at the eq. 2.45 request at rest,
-    (R - 1) p_r = (R + 1) P_min + F/A_b, head pressure carrying the load) and the
-    operator ramps at 0.5 m/s^2: the load estimate p_a A_a - p_b A_b includes the
-    inertia M a of the 2000 kg load, and at the default 2 m/s^2 that 4 kN on top
-    of 10 kN crosses the 13.5 kN switch load, so the controller (correctly, by its
-    rule) goes to PE.  It must reach the command in LSRE without a mode change."""
+    ch9_2 (LSRE up to 13.5 kN, then PE) and ch9_4 (PLSRE) start from LSRE's hold
+    (return line and rod chamber at the eq. 2.45 request at rest, (R - 1) p_r =
+    (R + 1) P_min + F/A_b, head pressure carrying the load).  They must reach the
+    command within 1 % in LSRE (ch9_2 without a mode change, although the 2000 kg
+    inertia at the 2 m/s^2 ramp adds 4 kN to the raw estimate p_a A_a - p_b A_b),
+    and hold it: velocity standard deviation over the last second < 2 % of the
+    command (the unfiltered eq. 2.45 request oscillated with a growing amplitude,
+    13 % after 3 s; tests/test_ctrl_closedloop.py shows that defect)."""
     from models.hydraulics.actuator import FourValveActuator
 
     act = FourValveActuator(M, mechanics=True, x0=0.05)
-    params = {}
-    if kind in ("ch9_2", "ch9_4"):
+    lsre = kind in ("ch9_2", "ch9_4")
+    if lsre:
         P_min = M.control.P_min
         p_r0 = ((R + 1) * P_min + F_ext / A_b) / (R - 1)
         act.reset(x0=0.05, p_a=(F_ext + p_r0 * A_b) / A_a, p_b=p_r0, p_r=p_r0, p_s=p_r0 + P_min)
-        params["accel_limit"] = 0.5
-    ctrl = make_controller(kind, M, **params)
+    ctrl = make_controller(kind, M)
     out = act.outputs()
     vs, modes = [], []
-    for k in range(1500):
+    for k in range(2500):
         meas = {n: out[n] for n in ("p_a", "p_b", "p_s", "p_r", "x", "v")}
         meas["v_cmd"] = v_cmd
         o = ctrl.step(k * 1e-3, meas)
@@ -350,10 +342,12 @@ def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
     v_end = np.mean(vs[-200:])
     assert abs(v_end - v_cmd) <= 0.01 * v_cmd, (kind, v_end)
     assert not ctrl.fault
-    if kind == "ch9_2":
-        assert set(modes) == {4}  # LSRE throughout
+    if lsre:
+        assert np.std(vs[-1000:]) < 0.02 * v_cmd, (kind, np.std(vs[-1000:]))
+        assert set(modes) == ({4} if kind == "ch9_2" else {8})  # LSRE / PLSRE throughout
         # the return line is held near the request by the back-pressure valve / reducer
         assert abs(out["p_r"] - o.p_r_cmd) < 0.05e6 and out["Q_reducer"] > 0.0
+        assert o.p_r_cmd > 2.0 * P_R  # the raised return line carries the 8-10 kN load
 
 
 @pytest.mark.parametrize("F", [3e3, 10e3, 13.4e3])

@@ -261,6 +261,7 @@ class Controller:
     def reset(self) -> None:
         """Back to power-on: no sample yet, v_ref 0, initial mode, no fault."""
         self._k_last = -1  # integer index of the last sample, -1 = none yet
+        self._dt = self.params.sample_time
         self._v_ref = 0.0
         self._fault_code = _F_NONE
         self._fault_var = -1
@@ -398,6 +399,7 @@ class Controller:
         # rate limiter on the command, then the controller's own saturation
         dv_max = p.accel_limit * dt
         v_target = self._v_ref + min(max(meas.v_cmd - self._v_ref, -dv_max), dv_max)
+        self._dt = dt  # time since the last sample, for the subclasses' filters
         self._select(meas, v_target)
         v_lo, v_hi = self._capability(meas)
         v_ref = min(max(v_target, v_lo), v_hi)

@@ -75,7 +75,7 @@ class InterpolatingController(DiscreteController):
         return min(max((F - p.F_1) / (p.F_2 - p.F_1), 0.0), 1.0)
 
     def _select(self, meas: Measurement, v_target: float) -> None:
-        self._F = self.load_estimate(meas)
+        self._update_load(meas)
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
             w = self.weight(self._F)
             self._mode = MODE_LSRE if w <= 0.0 else (MODE_PE if w >= 1.0 else MODE_PLSRE)
@@ -99,24 +99,24 @@ class InterpolatingController(DiscreteController):
         mode = self._mode
         if mode not in (MODE_LSRE, MODE_PE, MODE_PLSRE):
             return super()._compute(meas, v_ref, dt)
-        F = self._F
+        F, Fo = self._F, self._F_open  # set points / valve openings (models.control.discrete)
         w = self.weight(F)
         if w <= 0.0 or w >= 1.0:
-            K4, _ = self.openings(mode, v_ref, F, meas)
+            K4, _ = self.openings(mode, v_ref, Fo, meas)
             ps, pr = self.setpoint(mode, v_ref, F, meas)
-            return K4, ps, mode, pr
-        KL, _ = self.openings(MODE_LSRE, v_ref, F, meas)
-        KP, _ = self.openings(MODE_PE, v_ref, F, meas)
+            return K4, ps, mode, self._limit_return(pr, dt)
+        KL, _ = self.openings(MODE_LSRE, v_ref, Fo, meas)
+        KP, _ = self.openings(MODE_PE, v_ref, Fo, meas)
         K4 = [(1.0 - w) * a + w * b for a, b in zip(KL, KP)]
         ps_pe, _ = self.setpoint(MODE_PE, v_ref, F, meas)
         ps_ls, pr = self.setpoint(MODE_LSRE, v_ref, F, meas)
         # blended set point, but never below PE's: K_sa is open and must not back-flow
         ps = max((1.0 - w) * ps_ls + w * ps_pe, ps_pe)
         if self.params.normalise and v_ref > 0.0 and K4[0] + K4[2] > 0.0 and K4[1] + K4[3] > 0.0:
-            st = steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=max(meas.p_s, meas.p_r),
+            st = steady_state(*K4, F=Fo, A_a=self.A_a, A_b=self.A_b, p_s=max(meas.p_s, meas.p_r),
                               p_r=meas.p_r)
             if st.v > 0.0:
                 s = v_ref / st.v
                 s = min(s, min(km / k for km, k in zip(self.K_max, K4) if k > 0.0))
                 K4 = [s * k for k in K4]
-        return K4, ps, MODE_PLSRE, pr
+        return K4, ps, MODE_PLSRE, self._limit_return(pr, dt)

@@ -66,8 +66,8 @@ import math
 from dataclasses import dataclass
 
 from models import modes
-from models.control.base import (MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, ControllerParams,
-                                 Measurement)
+from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, Measurement
+from models.control.estimation import LoadEstimate, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 from models.modes.steady import sg, steady_state
 
@@ -75,7 +75,7 @@ __all__ = ["CVMParams", "PLSREController", "PHSREController", "PLSRRController"]
 
 
 @dataclass(frozen=True)
-class CVMParams(ControllerParams):
+class CVMParams(LoadFilterParams):
     """CVM controller parameters.
 
     margin: 0.9, *assumed*: openings and the set point keep 10 % of full
@@ -132,28 +132,50 @@ def _bisect_max(feasible, hi: float, n: int = 40) -> float:
 
 class _CVMBase(Controller):
     params_class = CVMParams
-    _n_extra = 2
+    _n_extra = 1 + LoadEstimate.n_state
     cvm_mode = MODE_PLSRE
     direction = 1
 
     def _reset_extra(self) -> None:
-        self._F = 0.0
+        if not hasattr(self, "_est"):
+            self._est = LoadEstimate(self.params, self.p_crack, self.p_r_max)
+        self._est.reset()
         self.w = 0.0
         self._v_target = 0.0  # per-sample scratch (set in _select before use)
 
     def _extra_state(self):
-        return (self._F, self.w)
+        return (self.w,) + self._est.get_state()
 
     def _set_extra_state(self, s):
-        self._F, self.w = float(s[0]), float(s[1])
+        self.w = float(s[0])
+        self._est.set_state(s[1:])
+
+    @property
+    def _F(self) -> float:
+        """Filtered load estimate (split schedule, set points, capability)."""
+        return self._est.F
+
+    @property
+    def _F_open(self) -> float:
+        """Ramp-tracking load estimate (valve openings)."""
+        return self._est.F_open
+
+    @property
+    def load(self) -> float:
+        """The filtered load estimate of the last sample [N]."""
+        return self._est.F
 
     def load_estimate(self, m: Measurement) -> float:
         """F = p_a A_a - p_b A_b (eq. 3.2)."""
         return m.p_a * self.A_a - m.p_b * self.A_b
 
     def _select(self, meas: Measurement, v_target: float) -> None:
-        self._F = self.load_estimate(meas)
+        # conditioned estimates, as in the discrete controller (models.control.discrete)
+        self._est.update(self.load_estimate(meas), meas.p_r, self._dt)
         self._v_target = v_target
+
+    def _limit_return(self, p_r: float, dt: float) -> float:
+        return self._est.limit_return(p_r, dt)
 
     def _v_upper(self) -> float:
         return 4.0 * self.q_max / (self.A_a - self.A_b)
@@ -200,7 +222,9 @@ class PLSREController(_CVMBase):
         dp_bt = (A_b * v / self.Kmax_bt) ** 2
         F_c = min(F, self.params.regen_load)
         p_r = (R * self.d_hi + F_c / A_b + dp_bt) / (R - 1.0)
-        p_r = min(max(p_r, self.p_crack), self.p_r_max)
+        # floor: p_crack + makeup_margin, so that the reducing valve feeds the makeup
+        # while K_at regenerates (discrete.DiscreteController.p_r_floor)
+        p_r = min(max(p_r, self.p_crack + self.params.makeup_margin), self.p_r_max)
         _, _, p_a = self._outlet(v, F, p_r)
         return p_r, self._split_of_margin(p_r - p_a)
 
@@ -269,11 +293,12 @@ class PLSREController(_CVMBase):
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         if v_ref <= 0.0:
             self.w = 0.0
-            return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self.p_crack
+            return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self._limit_return(self.p_crack, dt)
         F = self._F
         p_r_plan, w_s = self.return_plan(v_ref, F)
-        p_r_cmd = p_r_plan if w_s < 1.0 else self.p_crack
-        pl = self.plan(v_ref, F, meas.p_s, meas.p_r, w_min=w_s)
+        p_r_cmd = self._limit_return(p_r_plan if w_s < 1.0 else self.p_crack, dt)
+        # openings with the ramp-tracking estimate, the return plan with the filtered one
+        pl = self.plan(v_ref, self._F_open, meas.p_s, meas.p_r, w_min=w_s)
         if pl is None:
             # supply not (yet) high enough for this command: hold the load (valves
             # closed) and ask for the pressure the plan needs at p_max
@@ -378,7 +403,7 @@ class _ScaledCVM(_CVMBase):
         self.w = w
         K4u = self.unit_openings(w)
         ps_cmd = self.setpoint(K4u, speed, F, meas.p_r)
-        st = self._steady(K4u, F, max(meas.p_s, meas.p_r), meas.p_r)
+        st = self._steady(K4u, self._F_open, max(meas.p_s, meas.p_r), meas.p_r)  # openings' scale
         v_unit = self.direction * st.v if st is not None else 0.0
         # return request: the check's cracking pressure.  PHSRE regenerates on the high
         # side; PLSRR regenerates into the rod chamber, which needs p_r > p_b, and a

@@ -5,7 +5,10 @@ faults):
 
 1. load estimate from the measured pressures, ``F = p_a A_a - p_b A_b``
    (eq. 3.2: the hydraulic force that balances load plus friction in steady
-   state; positive resists extension);
+   state; positive resists extension), conditioned (see "Load estimate" below):
+   a first-order low-pass ``F`` (``load_tau``) for the set points, the mode
+   decisions and the capability, a ramp-tracking estimate ``F_open``
+   (``open_omega``) for the valve openings;
 2. the mode policy picks one of PE, PR, HSRE, LSRE, LSRR (fixed; real-time
    PE/HSRE schedule of 6.5.1; position switch of Table 6.1; load switch of
    chapter 9) - see :mod:`models.control.policies`;
@@ -24,7 +27,7 @@ faults):
 6. LSRE/LSRR (contract v2): "no supply pressure from the pump is needed but
    rather a minimum return pressure is needed to allow for flow recirculation"
    (2.5): LSRE requests the return pressure set point of eq. 2.44-2.46
-   (:func:`models.modes.return_setpoint`, floored at p_crack):
+   (:func:`models.modes.return_setpoint`, floored at p_crack + makeup_margin):
 
        (R - 1) p_r = max((A_b v / K_eq)^2, P_eq,min) + F/A_b,  P_eq,min = (R + 1) P_min
 
@@ -32,13 +35,63 @@ faults):
    to the larger of the speed and the P_min requirement, as eq. 2.36-2.39 for
    PE), and the pump request is p_r_cmd + P_min (at least standby): the makeup
    flow (A_a - A_b) v comes from the pump through the reducing valve (2.3.4:
-   "the check valve builds the pressure necessary").  LSRR requests the
-   minimum, p_crack (2.5: a higher p_r only lowers LSRR's P_eq).
+   "the check valve builds the pressure necessary"); the floor keeps that
+   reducer energised (a request at p_crack is the plain check, contract v2).
+   The request is slew-limited (``p_r_rate``).  LSRR requests the minimum,
+   p_crack (2.5: a higher p_r only lowers LSRR's P_eq).
    The LSRE capability is evaluated at the highest return pressure the
    makeup can hold, p_max - P_min, with the makeup flow limit q_max / (A_a - A_b),
    just as the powered modes' capability is evaluated at p_max: the openings
    use the *measured* return pressure, so while the return line is still
    rising (P_eq <= 0 at the measured p_r) the valves stay closed for that sample.
+
+Load estimate (why it is filtered; dynamic plant, issue 4)
+----------------------------------------------------------
+*Return loop of eq. 2.45.*  In LSRE both chambers ride on the return pressure:
+p_a = p_r - dp_at, p_b = p_r + dp_bt (K_at: return -> head, K_bt: rod ->
+return), so the estimate splits into a part set by p_r itself and a part that
+is not:
+
+    F_est = p_a A_a - p_b A_b = (R - 1) A_b p_r - A_b P_eq,meas,
+    P_eq,meas = R dp_at + dp_bt       (the mode's weighted valve drop, eq. 2.22)
+
+and eq. 2.45 evaluated with the estimate of the same sample becomes
+
+    p_r,cmd = p_r + (P_eq,des - P_eq,meas) / (R - 1),   P_eq,des = max((A_b v/K_eq)^2, P_eq,min).
+
+That is not a set point but a dead-beat integrator on the valve drops: a
+change of p_r moves the estimate by (A_a - A_b) dp_r before the load moves and
+the request by exactly dp_r (loop gain 1), closed around the return-line and
+makeup (pump tau = 50 ms) lags and the 10 ms sampling - a growing pressure-
+speed oscillation on the dynamic plant (13 % velocity standard deviation after
+3 s at 10 kN, tests/test_ctrl_closedloop.py).  The p_r-independent information
+is P_eq,meas (or, in steady state, the true load); filtering F with the time
+constant ``load_tau`` turns the same law into an integrator with integral time
+load_tau on the drop error, p_r,cmd' ~ (P_eq,des - P_eq,meas) / ((R - 1) load_tau),
+whose crossover 1/load_tau = 4 rad/s is well below the 20 rad/s pump lag and
+the 10 ms sample: stable, and the steady state (P_eq,meas = P_eq,des, i.e. eq.
+2.45 with the true load) is unchanged.  The same loop exists for the PE supply
+request of eq. 2.38 (p_s moves p_a), and the same filter serves it.
+
+*Inertia and switching.*  The estimate also carries M a: the 2000 kg crowd at
+the 2 m/s^2 command ramp adds 4 kN for 0.07 s, enough to cross chapter 9's
+13.5 kN switching load from 10 kN; through the 0.25 s filter it is < 1 kN.
+The load switch keeps its hysteresis band (``load_band``) on the filtered
+estimate, and the return request is slew-limited (``p_r_rate``): the step of
+the request at a mode change (LSRE -> PE: to p_crack) becomes a ramp.
+
+Valve openings
+--------------
+The openings invert the quasi-static flow equations for the load.  With the
+instantaneous estimate the inverse cancels the orifices' own pressure-flow
+damping (dq/dp_load < 0) at every frequency: a load mode that swings the
+chamber pressure (the telehandler boom on its oil column, ~1 Hz, 2 % structural
+damping) is then driven by a near-ideal flow source and the supply request
+chases it with the pump lag - the boom stalls (p_s ~ p_a), sinks and surges.
+A low-pass estimate would keep the damping but lag a rising load (chapter 9
+digging: 0.25 s x 4 kN/s = 1 kN, 7 % speed error), so the openings use the
+type-2 tracking estimate (:func:`models.control.estimation.track`, bandwidth
+``open_omega``): ramps without lag, the 1 Hz bounce and faster attenuated.
 """
 from __future__ import annotations
 
@@ -47,7 +100,8 @@ from dataclasses import dataclass
 
 from models import modes
 from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller,
-                                 ControllerParams, Measurement)
+                                 Measurement)
+from models.control.estimation import LoadEstimate, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 
 __all__ = ["DiscreteParams", "DiscreteController", "mode_speed_limit", "keq_line_max",
@@ -60,7 +114,7 @@ POLICIES = ("fixed", "realtime", "position", "load")
 
 
 @dataclass(frozen=True)
-class DiscreteParams(ControllerParams):
+class DiscreteParams(LoadFilterParams):
     """Discrete-mode controller parameters (plus the common ones of ControllerParams).
 
     policy: "fixed" | "realtime" (PE/HSRE, 6.5.1) | "position" (Table 6.1) |
@@ -168,7 +222,7 @@ class DiscreteController(Controller):
 
         p = params if params is not None else DiscreteParams()
         self._policy = policy if policy is not None else _pol.make_policy(p, machine)
-        self._n_extra = 2 + self._policy.n_state
+        self._n_extra = 1 + LoadEstimate.n_state + self._policy.n_state
         self._keq_sp = {m: keq_line_max(machine, m) * p.keq_margin
                         for m in EXTEND_MODES + RETRACT_MODES}
         super().__init__(machine, p, log)
@@ -181,30 +235,61 @@ class DiscreteController(Controller):
 
     def _reset_extra(self) -> None:
         self._mode = 0
-        self._F = 0.0
+        if not hasattr(self, "_est"):
+            self._est = LoadEstimate(self.params, self.p_crack, self.p_r_max)
+        self._est.reset()
         self._policy.reset()
 
     def _extra_state(self):
-        return (float(self._mode), self._F) + tuple(self._policy.get_state())
+        return (float(self._mode),) + self._est.get_state() + tuple(self._policy.get_state())
 
     def _set_extra_state(self, s):
         self._mode = int(s[0])
-        self._F = float(s[1])
-        self._policy.set_state(s[2:])
+        n = LoadEstimate.n_state
+        self._est.set_state(s[1:1 + n])
+        self._policy.set_state(s[1 + n:])
 
-    # --------------------------------------------------------------- hooks
+    @property
+    def _F(self) -> float:
+        """Filtered load estimate (set points, mode decisions, capability)."""
+        return self._est.F
+
+    @property
+    def _F_open(self) -> float:
+        """Ramp-tracking load estimate (valve openings)."""
+        return self._est.F_open
+
+    @property
+    def load(self) -> float:
+        """The filtered load estimate of the last sample [N]."""
+        return self._est.F
+
     def load_estimate(self, m: Measurement) -> float:
         """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
         return m.p_a * self.A_a - m.p_b * self.A_b
 
+    def _update_load(self, meas: Measurement) -> float:
+        """Raw, filtered and ramp-tracking load estimates of this sample (module docstring)."""
+        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt)
+
+    def _limit_return(self, p_r: float, dt: float) -> float:
+        """Slew-limited return request (p_r_rate), remembered for the next sample."""
+        return self._est.limit_return(p_r, dt)
+
     def _select(self, meas: Measurement, v_target: float) -> None:
-        F = self.load_estimate(meas)
-        self._F = F
+        F = self._update_load(meas)
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
             self._mode = int(self._policy.select(self, meas, F, v_target))
         else:
             self._policy.reset()
             self._mode = self.params.mode_retract
+
+    def p_r_floor(self, mode: int) -> float:
+        """Lowest return request of a mode: LSRE needs the makeup (A_a - A_b) v from the
+        pump, so its request stays ``makeup_margin`` above p_crack (a request at p_crack
+        is the plain check, contract v2, and the makeup would have to come from the
+        tank through the anti-cavitation check, below tank pressure); else p_crack."""
+        return self.p_crack + self.params.makeup_margin if mode == MODE_LSRE else self.p_crack
 
     def _p_r_capability(self, mode: int, meas: Measurement) -> float:
         """Return pressure at which a mode's capability is evaluated."""
@@ -242,7 +327,7 @@ class DiscreteController(Controller):
         keq = self._keq_sp[mode]
         if mode in (MODE_LSRE, MODE_LSRR):
             p_r = modes.return_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, K_eq=keq,
-                                        P_min=self.P_min, p_r_min=self.p_crack)
+                                        P_min=self.P_min, p_r_min=self.p_r_floor(mode))
             p_r = min(p_r, self.p_r_max)
             self.p_r_setpoint = p_r
             p_s = self.p_standby if mode == MODE_LSRR else max(self.p_standby, p_r + self.P_min)
@@ -254,6 +339,6 @@ class DiscreteController(Controller):
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         mode = self._mode
         F = self._F
-        K4, _ = self.openings(mode, v_ref, F, meas)
+        K4, _ = self.openings(mode, v_ref, self._F_open, meas)
         p_s, p_r = self.setpoint(mode, v_ref, F, meas)
-        return K4, p_s, mode, p_r
+        return K4, p_s, mode, self._limit_return(p_r, dt)

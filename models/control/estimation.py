@@ -1,0 +1,147 @@
+"""Signal conditioning of the controllers: load-estimate filter and rate limiter.
+
+Small pure functions (SI units) used by the controllers that estimate the load
+from the chamber pressures (discrete modes, chapter 9, CVMs); the reasoning is
+in :class:`LoadFilterParams` and in :mod:`models.control.discrete`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from models.control.base import ControllerParams
+from models.machines import require_nonnegative, require_positive
+
+__all__ = ["LoadFilterParams", "LoadEstimate", "lowpass", "rate_limit", "track"]
+
+
+def lowpass(y: float, u: float, dt: float, tau: float) -> float:
+    """One step of a first-order low-pass y' = (u - y)/tau, exact for u held over dt
+    (zero-order hold: y_k+1 = y_k + (1 - exp(-dt/tau)) (u - y_k)); tau = 0 passes u."""
+    if tau <= 0.0:
+        return u
+    return y - math.expm1(-dt / tau) * (u - y)
+
+
+def track(level: float, trend: float, u: float, dt: float, omega: float) -> tuple[float, float]:
+    """One step of the critically damped type-2 tracking filter (bandwidth ``omega``):
+
+        e = u - level,  trend' = omega^2 e,  level' = trend + 2 omega e,
+        level/u = (2 omega s + omega^2) / (s + omega)^2
+
+    It follows a ramp of u without steady lag (type 2: the trend state integrates
+    the slope), unlike a first-order low-pass, which lags a ramp of slope r by
+    tau r; above omega it attenuates like 2 omega / Omega.  Semi-implicit Euler
+    (trend first), accurate for omega dt << 1; when omega dt > 0.25 (a long gap
+    between samples) it restarts at u with no trend.  omega = inf passes u.
+    Returns (level, trend)."""
+    if not math.isfinite(omega) or omega * dt > 0.25:
+        return u, 0.0
+    e = u - level
+    trend = trend + omega * omega * e * dt
+    return level + (trend + 2.0 * omega * e) * dt, trend
+
+
+def rate_limit(prev: float, target: float, dt: float, rate: float) -> float:
+    """``target`` limited to move at most ``rate * dt`` from ``prev``."""
+    d = rate * dt
+    return prev + min(max(target - prev, -d), d)
+
+
+@dataclass(frozen=True)
+class LoadFilterParams(ControllerParams):
+    """Load-estimate conditioning (controllers that estimate the load, eq. 3.2).
+
+    load_tau: 0.25 s, *designed* (models.control.discrete, "Load estimate"): time
+        constant of the first-order filter on F = p_a A_a - p_b A_b used for the
+        set points and the mode decisions.  In LSRE/PLSRE it is the integral time
+        of the return-pressure loop (eq. 2.45 with the measured estimate is an
+        integrator on the valve drops); it must be well above the return line's
+        and pump's lags (tau_pump = 0.05 s, 10 ms sampling) and it averages the
+        inertia spike M a of a command ramp (2000 kg x 2 m/s^2 = 4 kN for 0.07 s
+        becomes < 1 kN) and the beam's vibration.  0 = unfiltered (old behaviour).
+    p_r_rate: 5 MPa/s, *designed*: slew limit of the return pressure request
+        p_r_cmd (both directions).  Chapter 9's crowd stroke raises the load by
+        about 26 kN in 6 s, i.e. the eq. 2.45 request by 1.4 MPa/s
+        (1/((R - 1) A_b) = 0.32 MPa/kN): 5 MPa/s follows it with reserve; it
+        keeps the request slower than the pump (tau 0.05 s) can feed the makeup
+        above it (p_s >= p_r_cmd + P_min).
+    open_omega: 2 rad/s, *designed* (models.control.discrete, "Valve openings"):
+        bandwidth of the ramp-tracking load estimate (:func:`track`) with which
+        the valve openings are computed.  Below it the openings follow the load
+        (a slowly rising chapter-9 load is tracked without lag, so the speed
+        stays on the command); above it (the telehandler boom's 1 Hz bounce on
+        the oil column, 6.3 rad/s: gain 0.6, and faster) the orifices keep their
+        natural pressure-flow damping instead of being cancelled by a quasi-static
+        inverse of the instantaneous load.
+    makeup_margin: 0.1 MPa, *assumed*: LSRE/PLSRE (while regenerating) never ask for
+        less than p_crack + makeup_margin.  Contract v2: a request at p_crack means
+        "plain check", the makeup reducing valve is gated off (its fade-in band is
+        0.05 MPa above p_crack, models.hydraulics.return_line, assumed there), and the
+        makeup (A_a - A_b) v would come through the tank's anti-cavitation check with
+        the return line below tank pressure: with an overrunning load the head chamber
+        then cavitates.  Twice the fade-in band puts the reducer fully in.
+    """
+
+    load_tau: float = 0.25
+    p_r_rate: float = 5.0e6
+    open_omega: float = 2.0
+    makeup_margin: float = 0.1e6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_nonnegative("load_tau", self.load_tau)
+        require_positive("p_r_rate", self.p_r_rate)
+        require_positive("open_omega", self.open_omega)
+        require_nonnegative("makeup_margin", self.makeup_margin)
+
+
+class LoadEstimate:
+    """Conditioned load estimate and return-request memory of one controller.
+
+    Holds the raw estimate of the last sample ``F_raw``, its first-order
+    low-pass ``F`` (time constant ``load_tau``: set points, mode decisions,
+    capability), its ramp-tracking estimate ``F_open`` (bandwidth
+    ``open_omega``: valve openings) and the last slew-limited return request.
+    The filters start at the raw value at the first sample of a motion (after
+    power-on, a stop command or a fault), so a controller started on a held load
+    sees no filter transient.  State: 6 floats (:meth:`get_state`).
+    """
+
+    n_state = 6
+
+    def __init__(self, params: LoadFilterParams, p_r_lo: float, p_r_hi: float) -> None:
+        self.params = params
+        self.p_r_lo, self.p_r_hi = float(p_r_lo), float(p_r_hi)
+        self.reset()
+
+    def reset(self) -> None:
+        self.F = self.F_raw = self.F_open = self.trend = 0.0
+        self.p_r_last = self.p_r_lo
+        self.started = False
+
+    def update(self, F_raw: float, p_r_meas: float, dt: float) -> float:
+        """New sample: returns the filtered estimate F."""
+        self.F_raw = F_raw
+        if not self.started:
+            self.started = True
+            self.F = self.F_open = F_raw
+            self.trend = 0.0
+            # bumpless: the return request starts from the measured return pressure
+            self.p_r_last = min(max(p_r_meas, self.p_r_lo), self.p_r_hi)
+        else:
+            self.F = lowpass(self.F, F_raw, dt, self.params.load_tau)
+            self.F_open, self.trend = track(self.F_open, self.trend, F_raw, dt, self.params.open_omega)
+        return self.F
+
+    def limit_return(self, p_r: float, dt: float) -> float:
+        """Slew-limited return request (``p_r_rate``), remembered for the next sample."""
+        self.p_r_last = rate_limit(self.p_r_last, p_r, dt, self.params.p_r_rate)
+        return self.p_r_last
+
+    def get_state(self) -> tuple[float, ...]:
+        return (self.F, self.F_raw, self.F_open, self.trend, self.p_r_last, float(self.started))
+
+    def set_state(self, s) -> None:
+        self.F, self.F_raw, self.F_open, self.trend, self.p_r_last = (float(v) for v in s[:5])
+        self.started = bool(s[5])
