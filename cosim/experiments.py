@@ -256,73 +256,138 @@ def calibrate_extender(machine=EXTENDER, rows: tuple[Table61Row, ...] = TABLE_6_
 
 
 # ---------------------------------------------------------------- boom (7.7.2)
+def _band_rms(t, y, t0: float, t1: float, f_lo: float) -> float:
+    """RMS of the content of y above ``f_lo`` [Hz] over [t0, t1] (signal statistic).
+
+    Hann-windowed FFT of the linearly detrended window, Parseval with the
+    window's mean square 3/8; the Hann window keeps the leakage of a slow
+    component below f_lo small.
+    """
+    m = (t >= t0) & (t <= t1)
+    tw, yw = t[m], y[m]
+    if tw.size < 16:
+        return math.nan
+    yw = yw - np.polyval(np.polyfit(tw - tw[0], yw, 1), tw - tw[0])
+    hw = np.hanning(yw.size)
+    X = np.fft.rfft(yw * hw)
+    f = np.fft.rfftfreq(yw.size, float(np.mean(np.diff(tw))))
+    k = f > f_lo
+    mean_square = 2.0 * np.sum(np.abs(X[k]) ** 2) / yw.size**2 / 0.375
+    return float(math.sqrt(mean_square))
+
+
+def _p2p_settling(t, y, t_event: float, period: float, ref: float, factor: float = 1.5) -> float:
+    """Time after t_event until the peak-to-peak of y over a sliding window of
+    ``period`` stays at or below ``factor`` x ``ref`` (inf: not within the record)."""
+    dt = float(np.mean(np.diff(t)))
+    n = max(2, int(round(period / dt)))
+    i0 = int(np.searchsorted(t, t_event))
+    starts = np.arange(i0, len(t) - n, max(1, n // 100))
+    if starts.size == 0:
+        return math.inf
+    p2p = np.array([np.ptp(y[i:i + n]) for i in starts])
+    above = np.nonzero(p2p > factor * ref)[0]
+    if above.size == 0:
+        return 0.0
+    if above[-1] == starts.size - 1:
+        return math.inf
+    return float(t[starts[above[-1] + 1]] - t_event)
+
+
 def boom_systems(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, switch_x: float = 0.4,
-                 t_settle: float = 6.0, t_move: float = 4.0, v_cmd: float = 0.3) -> dict[str, System]:
+                 x0: float = 0.1, t_rest: float = 0.5, t_move: float = 4.5, v_cmd: float = 0.3) -> dict[str, System]:
     """The boom_switch scenario with the abrupt position switch and with PHSRE.
 
-    The boom starts fully lowered, resting on the cylinder's end stop (x0 = 0,
-    gauge pressures 0: the end cap carries the boom, no trapped pressure to
-    guess); the valves stay closed for ``t_settle`` while the beam sags onto
-    the stop, then the duty cycle ramps to ``v_cmd`` in 0.1 s.
+    The boom starts at rest in static hold at ``x0`` (scenario boom_switch:
+    FlexibleBeam ``hold`` = true, its ``F_hold`` bound to the Actuator's
+    ``F_hold``: beam statically deflected, chamber pressure carrying it,
+    valves closed), stays there for ``t_rest`` (a check that nothing rings
+    before the command), then the duty cycle ramps to ``v_cmd`` in 0.1 s.
     Abrupt: PE, HSRE once x >= ``switch_x`` (kind position_switch with
-    switch_fraction = switch_x / stroke; the scenario's ``switch_position`` is
-    not a parameter of that FMU).  PHSRE: the CVM controller (kind phsre).
+    switch_fraction = switch_x / stroke).  PHSRE: the CVM controller (kind phsre).
     """
     m = _machine(machine)
     base = SCENARIOS["boom_switch"]
     table = "; ".join(f"{t:.6g} {v:.6g} 0 0" for t, v in
-                      ((0.0, 0.0), (t_settle, 0.0), (t_settle + 0.1, v_cmd), (t_settle + 1000.0, v_cmd)))
-    sc = dataclasses.replace(base, machine=machine, table=table, stop_time=t_settle + t_move,
-                             controller_params={})
+                      ((0.0, 0.0), (t_rest, 0.0), (t_rest + 0.1, v_cmd), (t_rest + 1000.0, v_cmd)))
+    sc = dataclasses.replace(base, machine=machine, table=table, stop_time=t_rest + t_move,
+                             controller_params={}, actuator_params={**base.actuator_params, "x0": float(x0)},
+                             load_params={**base.load_params, "x0": float(x0), "hold": True})
     frac = switch_x / m.cylinder.stroke
     return {"abrupt": build_system(sc, "position_switch", Path(fmu_dir), {"switch_fraction": frac}),
             "phsre": build_system(sc, "phsre", Path(fmu_dir), {})}
 
 
 def boom_switch(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, switch_x: float = 0.4,
-                t_settle: float = 6.0, t_move: float = 4.0, window: float = 1.0,
-                keep_runs: bool = False) -> list[dict]:
+                x0: float = 0.1, t_rest: float = 0.5, t_move: float = 4.5, window: float = 1.0,
+                flex_band: float = 3.5, keep_runs: bool = False) -> list[dict]:
     """Run the boom with both controllers; metrics after the piston passes ``switch_x``.
 
     Event time t_sw: the first time x >= switch_x (the abrupt run's switch;
-    for PHSRE the same position).  Metrics over [t_sw, t_sw + window] (signal
-    statistics of models.beam.metrics): velocity dip of the piston velocity
-    and of the boom's angular velocity (pre-event mean over 0.2 s), peak and
-    RMS of the tip deflection about its mean over the 0.2 s before the event
-    (the oscillation the switch excites), peak tip deflection over the whole
-    motion, and the number of mode changes.
+    for PHSRE the same position).  Metrics (signal statistics of
+    models.beam.metrics):
+
+    * ``v_dip`` / ``omega_dip``: velocity dip of the piston velocity and of the
+      boom's angular velocity over [t_sw, t_sw + window] against the mean over
+      the 0.2 s before the event;
+    * tip oscillation over [t_sw, t_sw + window]: ``w_tip_osc_p2p`` (peak to
+      peak), ``w_tip_osc_peak`` (largest deviation from the mean over the 0.2 s
+      before the event), ``w_tip_osc_rms`` (RMS about that mean); the same
+      over the ``window`` before the event (``..._before``, from the start of
+      the command at the earliest) and ``w_tip_osc_growth`` = peak after / before;
+    * ``w_tip_flex_rms`` (and ``_before``): RMS of the tip deflection's content
+      above ``flex_band`` Hz (the flexural band, 3.5 Hz: with a 1 s Hann window the
+      1 Hz component leaks up to 2 Hz only; the first flexural mode of the
+      telehandler boom is at 4.5 Hz, the boom bouncing on the oil column at
+      about 1 Hz), Hann-windowed FFT over the same windows;
+    * ``w_tip_settling``: time after the event until the peak-to-peak of the tip
+      deflection over a sliding ``window`` (about one period of the 1 Hz
+      mode) stays within 1.5 x its value before the event (inf: not within the run);
+    * ``w_tip_rest_change``: largest tip deflection change while at rest
+      before the command (the hold start: ~0);
+    * ``w_tip_peak_motion``: largest |tip deflection| from the command on.
     """
     from models.beam import metrics as bm
 
-    systems = boom_systems(fmu_dir, machine=machine, switch_x=switch_x, t_settle=t_settle, t_move=t_move)
+    systems = boom_systems(fmu_dir, machine=machine, switch_x=switch_x, x0=x0, t_rest=t_rest, t_move=t_move)
     out = []
     for name, system in systems.items():
         miss = _missing(system)
         if miss:
             raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
-        rec = default_record(SCENARIOS["boom_switch"])
+        rec = default_record(SCENARIOS["boom_switch"]) + ["load.F_hold"]
         res = simulate(system, rec, progress=False)
         t, x, v = res.time, res["load.x"], res["load.v"]
         w, om = res["load.w_tip"], res["load.omega"]
         t_sw = first_crossing(t, x, switch_x)
+        rest = t <= t_rest
         d = {"controller": name, "t_switch": t_sw, "wall_time": res.wall_time,
              "mode_changes": int(np.count_nonzero(res["controller.mode"][1:] != res["controller.mode"][:-1])),
              "modes": sorted({int(k) for k in res["controller.mode"]}),
              "fault_samples": int(np.count_nonzero(res["controller.fault"])),
-             "w_tip_peak_motion": bm.peak(t, w, t_settle)}
+             "F_hold": float(res["load.F_hold"][0]), "w_tip_0": float(w[0]),
+             "w_tip_rest_change": float(np.abs(w[rest] - w[0]).max()),
+             "x_rest_drift": float(np.abs(x[rest] - x[0]).max()),
+             "w_tip_peak_motion": bm.peak(t, w, t_rest)}
         if math.isfinite(t_sw):
             t1 = min(t_sw + window, float(t[-1]))
             vd = bm.velocity_dip(t, v, t_sw, t1, pre_window=0.2)
             od = bm.velocity_dip(t, om, t_sw, t1, pre_window=0.2)
             pre = (t >= t_sw - 0.2) & (t <= t_sw)
             w0 = float(np.mean(w[pre]))
+            after = (t >= t_sw) & (t <= t1)
+            before = (t >= max(t_sw - window, t_rest)) & (t <= t_sw)
+            p2p_before = float(np.ptp(w[before]))
             d.update({"v_pre": vd["v_pre"], "v_dip": vd["dip"], "v_dip_rel": vd["relative"],
                       "omega_pre": od["v_pre"], "omega_dip": od["dip"], "omega_dip_rel": od["relative"],
                       "w_tip_osc_peak": bm.peak(t, w, t_sw, t1, baseline=w0),
+                      "w_tip_osc_p2p": float(np.ptp(w[after])),
+                      "w_tip_osc_p2p_before": p2p_before,
                       "w_tip_osc_rms": bm.rms(t, w, t_sw, t1, baseline=w0),
-                      # the same statistic over the window before the event: the FlexibleBeam FMU
-                      # starts undeformed, so the sag transient (zeta = 0.02) is still ringing
-                      "w_tip_osc_peak_before": bm.peak(t, w, max(t_sw - window, t_settle), t_sw, baseline=w0)})
+                      "w_tip_osc_peak_before": bm.peak(t, w, max(t_sw - window, t_rest), t_sw, baseline=w0),
+                      "w_tip_flex_rms": _band_rms(t, w, t_sw, t1, flex_band),
+                      "w_tip_flex_rms_before": _band_rms(t, w, max(t_sw - window, t_rest), t_sw, flex_band),
+                      "w_tip_settling": _p2p_settling(t, w, t_sw, window, p2p_before)})
             d["w_tip_osc_growth"] = d["w_tip_osc_peak"] / max(d["w_tip_osc_peak_before"], 1e-12)
         if keep_runs:
             d["run"] = res
@@ -378,15 +443,21 @@ def _write_table61(out: Path, rows: list[dict]) -> None:
 
 
 def boom_markdown(rows: list[dict]) -> str:
-    lines = ["| controller | modes | v before [mm/s] | v dip [mm/s] | dip rel. | omega dip [rad/s] | "
-             "tip osc. peak after [mm] | before [mm] | growth | tip osc. RMS after [mm] | peak tip deflection [mm] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    cols = (("modes", None, None), ("F_hold [kN]", "F_hold", 1e-3), ("tip at rest change [mm]", "w_tip_rest_change", 1e3),
+            ("t switch [s]", "t_switch", 1.0), ("v before [mm/s]", "v_pre", 1e3), ("v dip [mm/s]", "v_dip", 1e3),
+            ("dip rel.", "v_dip_rel", 1.0), ("omega dip [rad/s]", "omega_dip", 1.0),
+            ("tip p-p after [mm]", "w_tip_osc_p2p", 1e3), ("tip p-p before [mm]", "w_tip_osc_p2p_before", 1e3),
+            ("tip peak after [mm]", "w_tip_osc_peak", 1e3), ("growth", "w_tip_osc_growth", 1.0),
+            ("tip RMS after [mm]", "w_tip_osc_rms", 1e3), ("flex. RMS after [mm]", "w_tip_flex_rms", 1e3),
+            ("flex. RMS before [mm]", "w_tip_flex_rms_before", 1e3), ("settling [s]", "w_tip_settling", 1.0))
+    lines = ["| controller | " + " | ".join(c[0] for c in cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for r in rows:
-        lines.append(f"| {r['controller']} | {','.join(map(str, r['modes']))} | {_fmt(1e3 * r.get('v_pre', math.nan), '.1f')} | "
-                     f"{_fmt(1e3 * r.get('v_dip', math.nan), '.1f')} | {_fmt(r.get('v_dip_rel', math.nan), '.2f')} | "
-                     f"{_fmt(r.get('omega_dip', math.nan), '.4f')} | {_fmt(1e3 * r.get('w_tip_osc_peak', math.nan), '.2f')} | "
-                     f"{_fmt(1e3 * r.get('w_tip_osc_peak_before', math.nan), '.2f')} | {_fmt(r.get('w_tip_osc_growth', math.nan), '.2f')} | "
-                     f"{_fmt(1e3 * r.get('w_tip_osc_rms', math.nan), '.2f')} | {_fmt(1e3 * r['w_tip_peak_motion'], '.2f')} |")
+        cells = [",".join(map(str, r["modes"]))]
+        for _, key, scale in cols[1:]:
+            v = r.get(key, math.nan)
+            cells.append(_fmt(scale * v if isinstance(v, float) else v, ".3f" if key == "w_tip_flex_rms"
+                              or key == "w_tip_flex_rms_before" or key == "omega_dip" else ".2f"))
+        lines.append(f"| {r['controller']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

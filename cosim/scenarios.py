@@ -72,11 +72,15 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "boom_switch",
-            "Telehandler boom raised on the flexible beam, PE switched to HSRE at 400 mm (thesis 7.7.2)",
+            "Telehandler boom raised on the flexible beam, PE switched to HSRE at 400 mm (thesis 7.7.2); "
+            "starts at rest in static hold at x0 = 0.1 m (beam deflected under gravity, chamber "
+            "pressure carrying it: FlexibleBeam hold, F_hold bound to the Actuator)",
             "telehandler_boom", "beam",
             "0 0 0 0; 0.1 0.3 0 0; 10 0.3 0 0",
             4.0, controller="position_switch",
             controller_params={"switch_fraction": 0.400 / 0.845},  # 400 mm of the 845 mm stroke
+            actuator_params={"x0": 0.1},
+            load_params={"x0": 0.1, "hold": True},
         ),
     )
 }
@@ -127,7 +131,15 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
     conns += [Connection(f"controller.{o}", f"actuator.{o}") for o in CONTROLLER_OUTPUTS]
     conns += [Connection("load.x", "actuator.x"), Connection("load.v", "actuator.v")]
     conns += [Connection("actuator.F_cyl", "load.F_cyl"), Connection(f"duty.{ext}", f"load.{ext}")]
-    return System(sc.name, comps, tuple(conns), sc.step_size, sc.stop_time)
+    # a load started in static hold needs the actuator's chambers to carry it: bind its holding force
+    binds = ()
+    if sc.load_params.get("hold"):
+        xa, xl = sc.actuator_params.get("x0", 0.0), sc.load_params.get("x0", 0.0)
+        if xa != xl:
+            raise SystemError_(f"scenario {sc.name!r}: hold start needs the same x0 for the actuator ({xa!r}) "
+                               f"and the load ({xl!r})")
+        binds = (Connection("load.F_hold", "actuator.F_hold"),)
+    return System(sc.name, comps, tuple(conns), sc.step_size, sc.stop_time, binds)
 
 
 def default_record(sc: Scenario) -> list[str]:

@@ -79,15 +79,24 @@ def test_table61_switching_earlier_is_faster_and_costs_more(fmu_dir):
 
 
 @pytest.mark.slow
-def test_boom_phsre_has_no_velocity_dip(fmu_dir):
-    res = {r["controller"]: r for r in ex.boom_switch(fmu_dir, t_settle=1.0, t_move=3.5)}
+def test_boom_phsre_has_no_velocity_dip_and_less_tip_oscillation(fmu_dir):
+    res = {r["controller"]: r for r in ex.boom_switch(fmu_dir)}
     ab, ph = res["abrupt"], res["phsre"]
     assert 3 in ab["modes"] and 1 in ab["modes"] and 6 not in ab["modes"]
     assert set(ph["modes"]) <= {0, 6}
     for r in (ab, ph):
         assert math.isfinite(r["t_switch"]) and r["fault_samples"] == 0
+        # hold start (FlexibleBeam hold, F_hold bound to the Actuator): still until the command
+        assert r["F_hold"] > 5e4 and r["w_tip_0"] < -0.01
+        assert r["w_tip_rest_change"] < 1e-4 and r["x_rest_drift"] < 1e-4
     # fig 7.3: the abrupt PE -> HSRE change makes the motion dip; the CVM (fig 8.18) does not
     assert ab["v_dip_rel"] > 0.5
     assert ph["v_dip_rel"] < 0.5 * ab["v_dip_rel"]
-    # (no assertion on the tip oscillation: the FlexibleBeam FMU starts undeformed, and the sag
-    # transient, zeta = 0.02, still rings at the switch and dominates it; see docs/experiments.md)
+    # ... and the tip oscillates after the abrupt switch: peak to peak and the flexural band
+    # (> 3.5 Hz, first flexural mode 4.5 Hz) over 1 s after passing 400 mm; PHSRE smaller
+    assert ph["w_tip_osc_p2p"] < ab["w_tip_osc_p2p"]
+    assert ph["w_tip_flex_rms"] < 0.2 * ab["w_tip_flex_rms"]
+    # the switch is what excites it: the abrupt run's oscillation grows several-fold at the event,
+    # PHSRE's (left over from its own start of motion) does not
+    assert ab["w_tip_osc_growth"] > 3.0 and ab["w_tip_flex_rms"] > 5 * ab["w_tip_flex_rms_before"]
+    assert ph["w_tip_osc_growth"] < 1.2
