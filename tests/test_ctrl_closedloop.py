@@ -170,3 +170,36 @@ def test_boom_pe_unfiltered_stalls():
     t = np.arange(len(v)) * 1e-3
     assert np.min(v[t > 0.5]) < 0.1 * 0.06  # stalls (and sinks)
     assert np.ptp(ps_cmd[t > 0.5]) > 4e6  # the pump request chases the bounce
+
+
+# ------------------------------------------------------------ the filters
+def test_filters_against_the_continuous_equations():
+    """lowpass: exact zero-order-hold step of y' = (u - y)/tau (closed form);
+    track: the type-2 filter follows a ramp without steady lag and matches the
+    continuous ODE (scipy solve_ivp) within its Euler error."""
+    from scipy.integrate import solve_ivp
+
+    from models.control.estimation import lowpass, rate_limit, track
+
+    y = 0.0
+    for _ in range(37):
+        y = lowpass(y, 1.0, 0.01, 0.25)
+    assert y == pytest.approx(1.0 - math.exp(-0.37 / 0.25), rel=1e-12)
+    w, dt, r = 2.0, 0.01, 3e3  # 3 kN/s ramp, the chapter 9 load rate
+    lvl, tr, hist = 0.0, 0.0, []
+    for k in range(1, 801):
+        lvl, tr = track(lvl, tr, r * k * dt, dt, w)
+        hist.append(lvl)
+    sol = solve_ivp(lambda t, z: [z[1] + 2 * w * (r * t - z[0]), w * w * (r * t - z[0])],
+                    (0.0, 8.0), [0.0, 0.0], t_eval=np.arange(1, 801) * dt, rtol=1e-10, atol=1e-6)
+    assert np.max(np.abs(np.array(hist) - sol.y[0])) < 0.02 * r  # Euler error, < 60 N
+    # no lag on the ramp after 16/omega, to within the one-sample Euler offset r dt (30 N);
+    # a 0.25 s low-pass lags by tau r = 750 N
+    assert abs(hist[-1] - r * 8.0) <= 1.01 * r * dt
+    y = 0.0
+    for k in range(1, 801):
+        y = lowpass(y, r * k * dt, dt, 0.25)
+    assert r * 8.0 - y == pytest.approx(0.25 * r, rel=0.03)
+    assert rate_limit(1.0e6, 5.0e6, 0.01, 5.0e6) == pytest.approx(1.05e6)
+    assert rate_limit(1.0e6, 0.9e6, 0.01, 5.0e6) == pytest.approx(0.95e6)
+    assert rate_limit(1.0e6, 0.98e6, 0.01, 5.0e6) == 0.98e6

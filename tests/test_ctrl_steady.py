@@ -319,7 +319,7 @@ def test_closed_loop_dynamic_reaches_command(kind, v_cmd, F_ext):
     inertia at the 2 m/s^2 ramp adds 4 kN to the raw estimate p_a A_a - p_b A_b),
     and hold it: velocity standard deviation over the last second < 2 % of the
     command (the unfiltered eq. 2.45 request oscillated with a growing amplitude,
-    13 % after 3 s; tests/test_ctrl_closedloop.py shows that defect)."""
+    PLSRE: 13 % in the third second; tests/test_ctrl_closedloop.py shows that defect)."""
     from models.hydraulics.actuator import FourValveActuator
 
     act = FourValveActuator(M, mechanics=True, x0=0.05)

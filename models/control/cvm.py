@@ -44,6 +44,15 @@ PLSRE - the valve control of section 8.6 (:func:`models.modes.plsre_valve_contro
   only waste A_b v p_r.  Below the cracking pressure (overrunning loads) the
   request is p_crack, the minimum.
 
+Load estimates (all three): the split schedule, the return plan and the
+capability use the filtered estimate (``load_tau``), the openings the
+ramp-tracking one (``open_omega``), and the return request is slew-limited
+(``p_r_rate``): the return plan above with the raw estimate of the same sample
+is the unity-gain loop explained in :mod:`models.control.discrete` ("Load
+estimate"), which made PLSRE oscillate with a growing amplitude on the dynamic
+plant.  While regenerating the request stays ``makeup_margin`` above p_crack
+(the makeup reducing valve is off at p_crack, contract v2).
+
 PHSRE and PLSRR (no valve control printed in the thesis)
 --------------------------------------------------------
 By analogy with cvm_openings (eq. 8.20): the two parallel valves split by w

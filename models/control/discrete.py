@@ -63,8 +63,9 @@ That is not a set point but a dead-beat integrator on the valve drops: a
 change of p_r moves the estimate by (A_a - A_b) dp_r before the load moves and
 the request by exactly dp_r (loop gain 1), closed around the return-line and
 makeup (pump tau = 50 ms) lags and the 10 ms sampling - a growing pressure-
-speed oscillation on the dynamic plant (13 % velocity standard deviation after
-3 s at 10 kN, tests/test_ctrl_closedloop.py).  The p_r-independent information
+speed oscillation on the dynamic plant (PLSRE at 8 kN: velocity standard
+deviation 8 % of the command in the second second, 13 % in the third,
+tests/test_ctrl_closedloop.py).  The p_r-independent information
 is P_eq,meas (or, in steady state, the true load); filtering F with the time
 constant ``load_tau`` turns the same law into an integrator with integral time
 load_tau on the drop error, p_r,cmd' ~ (P_eq,des - P_eq,meas) / ((R - 1) load_tau),

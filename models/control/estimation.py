@@ -59,10 +59,10 @@ class LoadFilterParams(ControllerParams):
         integrator on the valve drops); it must be well above the return line's
         and pump's lags (tau_pump = 0.05 s, 10 ms sampling) and it averages the
         inertia spike M a of a command ramp (2000 kg x 2 m/s^2 = 4 kN for 0.07 s
-        becomes < 1 kN) and the beam's vibration.  0 = unfiltered (old behaviour).
+        becomes about 1 kN) and the beam's vibration.  0 = unfiltered (old behaviour).
     p_r_rate: 5 MPa/s, *designed*: slew limit of the return pressure request
         p_r_cmd (both directions).  Chapter 9's crowd stroke raises the load by
-        about 26 kN in 6 s, i.e. the eq. 2.45 request by 1.4 MPa/s
+        about 26 kN in 6.3 s, i.e. the eq. 2.45 request by 1.3 MPa/s
         (1/((R - 1) A_b) = 0.32 MPa/kN): 5 MPa/s follows it with reserve; it
         keeps the request slower than the pump (tau 0.05 s) can feed the makeup
         above it (p_s >= p_r_cmd + P_min).
