@@ -180,7 +180,7 @@ class _CVMBase(Controller):
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         # conditioned estimates, as in the discrete controller (models.control.discrete)
-        self._est.update(self.load_estimate(meas), meas.p_r, self._dt)
+        self._est.update(self.load_estimate(meas), meas.p_r, self._dt, abs(meas.v) >= self.params.v_stop)
         self._v_target = v_target
 
     def _limit_return(self, p_r: float, dt: float) -> float:

@@ -271,7 +271,8 @@ class DiscreteController(Controller):
 
     def _update_load(self, meas: Measurement) -> float:
         """Raw, filtered and ramp-tracking load estimates of this sample (module docstring)."""
-        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt)
+        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt,
+                                abs(meas.v) >= self.params.v_stop)
 
     def _limit_return(self, p_r: float, dt: float) -> float:
         """Slew-limited return request (p_r_rate), remembered for the next sample."""

@@ -120,9 +120,17 @@ class LoadEstimate:
         self.p_r_last = self.p_r_lo
         self.started = False
 
-    def update(self, F_raw: float, p_r_meas: float, dt: float) -> float:
-        """New sample: returns the filtered estimate F."""
+    def update(self, F_raw: float, p_r_meas: float, dt: float, moving: bool = True) -> float:
+        """New sample: returns the filtered estimate F.  While the piston stands still
+        (``moving`` False: |v| below the stop threshold) the filters follow the raw
+        estimate: no flow, no inertia, and a load that the end stop or friction still
+        carries is only learnt as the pressure builds up, which the filter would slow
+        down (the telehandler extender starting from its end stop: 1 s later)."""
         self.F_raw = F_raw
+        if self.started and not moving:
+            self.F = self.F_open = F_raw
+            self.trend = 0.0
+            return self.F
         if not self.started:
             self.started = True
             self.F = self.F_open = F_raw
