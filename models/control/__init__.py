@@ -13,6 +13,8 @@ Use :func:`make_controller`::
 """
 from __future__ import annotations
 
+import dataclasses
+
 from typing import Any
 
 from models.control.base import (MODE_NAMES, Controller, ControllerOutput, ControllerParams,  # noqa: F401
@@ -84,5 +86,8 @@ def make_controller(kind: str, machine: Machine | str, log=None, **params: Any) 
     for k in fixed:
         if k in params and params[k] != fixed[k] and kind != "pcls_im":
             raise ParameterError(f"kind {kind!r} fixes {k}={fixed[k]!r}, got {k}={params[k]!r}")
+    if "open_omega" in {f.name for f in dataclasses.fields(pcls)}:
+        # the openings' load-estimate bandwidth is a per-machine ECU calibration
+        kw.setdefault("open_omega", machine.control.load_bandwidth)
     kw.update(params)
     return cls(machine, params_from_kwargs(pcls, **kw), log=log)
