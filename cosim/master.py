@@ -281,8 +281,14 @@ def simulate(
     record_every: int = 1,
     progress: bool | None = None,
     on_step: Callable[[float], None] | None = None,
+    scheme: str = "gauss-seidel",
 ) -> RunResult:
     """Run ``system`` with a fixed communication step and return the recorded signals.
+
+    ``scheme``: "gauss-seidel" (default: each component, in the order of
+    ``system.components``, sees the outputs its predecessors produced in this
+    step) or "jacobi" (every component sees the outputs of the previous
+    communication point; what most native engines, e.g. ecos, do).
 
     ``record``: "instance.variable" names (Real or Integer); default: every
     output of every instance.  ``progress``: a progress bar on stderr (default:
@@ -296,6 +302,9 @@ def simulate(
         raise CoSimError(f"stop_time must be > 0, got {t_end!r}")
     if record_every < 1:
         raise CoSimError(f"record_every must be >= 1, got {record_every!r}")
+    if scheme not in ("gauss-seidel", "jacobi"):
+        raise CoSimError(f"scheme must be 'gauss-seidel' or 'jacobi', got {scheme!r}")
+    jacobi = scheme == "jacobi"
     n_steps = int(round(t_end / dt))
     init_order = initialization_order(system)  # a cycle of init bindings fails before any FMU loads
     if progress is None:
@@ -431,9 +440,14 @@ def simulate(
             for k in range(n_steps):
                 t = k * dt
                 tc = ctime(t)
+                if jacobi:  # all inputs from the outputs at t, then all steps
+                    for inst, routes in order:
+                        for r in routes:
+                            r.move(t)
                 for inst, routes in order:
-                    for r in routes:
-                        r.move(t)
+                    if not jacobi:
+                        for r in routes:
+                            r.move(t)
                     s = inst._doStep(inst._c, tc, h, 1)
                     if s > 1:
                         inst.check(s, "fmi2DoStep", t)

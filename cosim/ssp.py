@@ -35,6 +35,11 @@ for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
 
+#: every component's inline parameter values belong to one named set, so that a
+#: native engine applies them all at once (ecos: ``--parameterSet initialValues``)
+PARAMETER_SET = "initialValues"
+
+
 def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
 
@@ -74,7 +79,7 @@ def to_xml(system: System, fmu_sources: dict[str, str] | None = None) -> bytes:
         if comp.parameters:
             pb = ET.SubElement(ET.SubElement(el, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
             pv = ET.SubElement(pb, _q("ssd", "ParameterValues"))
-            ps = ET.SubElement(pv, _q("ssv", "ParameterSet"), version="1.0", name=f"{comp.name}_parameters")
+            ps = ET.SubElement(pv, _q("ssv", "ParameterSet"), version="1.0", name=PARAMETER_SET)
             params = ET.SubElement(ps, _q("ssv", "Parameters"))
             for k, v in comp.parameters.items():
                 _typed(ET.SubElement(params, _q("ssv", "Parameter"), name=k), v)

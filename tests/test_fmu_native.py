@@ -201,3 +201,36 @@ def test_native_host_without_shim_fails_as_reported(ecos, fmus, tmp_path):
                           "--stepSize", "0.01", "--noParallel"], cwd=tmp_path, capture_output=True,
                          text=True, timeout=120, env=_env())
     assert res.returncode != 0
+
+
+def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_master(ecos, fmus, tmp_path):
+    """The whole crowd system (duty cycle, PE controller, actuator, rigid load) exported by
+    cosim.ssp and run natively by ecos equals cosim.master on fmpy with the same (Jacobi)
+    coupling to the 6 decimals ecos writes (1e-6 relative).  Measured: worst 5.0e-7
+    (load.x), i.e. CSV rounding."""
+    from cosim import ssp
+    from cosim.master import simulate
+    from cosim.scenarios import build_system, scenario
+
+    fmu_dir = Path(fmus["Actuator"]).parent
+    system = build_system(scenario("crowd_air"), "pe", fmu_dir)
+    archive = ssp.write_ssp(system, tmp_path / "crowd.ssp")
+    out = tmp_path / "out"
+    out.mkdir()
+    res = subprocess.run([str(ecos), "simulate", "--path", str(archive), "--stopTime", "1.0",
+                          "--stepSize", str(system.step_size), "--noParallel", "-l", "warn",
+                          "--parameterSet", ssp.PARAMETER_SET],
+                         cwd=out, capture_output=True, text=True, timeout=300, env=_env())
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    got = _read_csv(next(out.glob("*.csv")))
+    keys = ["load.x", "load.v", "actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.F_cyl",
+            "actuator.E_pump", "controller.i_sa", "controller.i_bt", "controller.p_s_cmd"]
+    ref = simulate(system, keys, stop_time=1.0, progress=False, scheme="jacobi")
+    assert np.max(ref["load.v"]) > 0.1  # the loop really moves the load
+    n = len(got[("", "time")])
+    assert n >= round(1.0 / system.step_size)
+    for k in keys:
+        inst, var = k.split(".")
+        col = got[(inst, var)]
+        ok = _close(col, ref[k][:n])
+        assert ok.all(), f"{k}: first mismatch at step {np.argmin(ok)}: ecos {col[~ok][0]} fmpy {ref[k][:n][~ok][0]}"
