@@ -58,13 +58,13 @@ def _missing(system) -> list[str]:
 
 
 def run_one(name: str, controller: str | None, fmu_dir: Path, *, stop_time=None, params=None,
-            progress=None):
+            progress=None, scheme="gauss-seidel"):
     sc = scenario(name)
     system = build_system(sc, controller, fmu_dir, params)
     miss = _missing(system)
     if miss:
         raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
-    res = simulate(system, default_record(sc), stop_time=stop_time, progress=progress)
+    res = simulate(system, default_record(sc), stop_time=stop_time, progress=progress, scheme=scheme)
     from models.machines import load_machine
 
     stroke = load_machine(sc.machine).cylinder.stroke
@@ -96,7 +96,8 @@ def cmd_run(args) -> int:
     from cosim.plots import plot_run
 
     sc, res, m = run_one(args.scenario, args.controller, Path(args.fmu_dir), stop_time=args.stop_time,
-                         params=_parse_params(args.param), progress=not args.quiet and None)
+                         params=_parse_params(args.param), progress=not args.quiet and None,
+                         scheme=args.scheme)
     out = Path(args.out or f"results/{sc.name}")
     write_run(out, res, m, plots=None if args.no_plots else (lambda f, r: plot_run(f, r, sc.description)),
               overwrite=True)
@@ -189,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--stop-time", type=float)
     r.add_argument("--out")
     r.add_argument("--no-plots", action="store_true")
+    r.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="coupling scheme of the fixed-step master (jacobi: as native engines such as ecos)")
     r.set_defaults(fn=cmd_run)
     c = sub.add_parser("compare", help="compare controller FMUs on one scenario (CI gate)")
     c.add_argument("scenario")
