@@ -43,6 +43,10 @@ class Scenario:
     controller_params: dict = field(default_factory=dict)
     actuator_params: dict = field(default_factory=dict)
     load_params: dict = field(default_factory=dict)
+    #: supply pressure held by another function [Pa] (chapter 9 digging: the bucket cylinder is
+    #: dead-headed, "the pump pressure is held almost constant at 25 MPa"); the controller's
+    #: p_s_cmd then does not reach the pump.  None: the controller commands the pump.
+    pump_hold: float | None = None
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -58,10 +62,12 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "crowd_dig",
-            "Backhoe crowd extension while digging: high opposing load (thesis 9.3.2)",
+            "Backhoe crowd extension while digging: high opposing load, pump held near 25 MPa by the "
+            "dead-headed bucket (thesis 9.2, 9.3.2)",
             "backhoe_crowd", "rigid",
-            "0 0 20000; 0.2 0.1389 20000; 3.0 0.1389 60000; 7.0 0.1389 90000",
-            8.0, controller="ch9_1",
+            # assumed profile (the thesis gives none): gravity assists at first, then the soil resists
+            "0 0 -8000; 0.2 0.1389 -8000; 2.0 0.1389 13500; 7.0 0.1389 90000",
+            8.0, controller="ch9_1", pump_hold=24.5e6,
         ),
         Scenario(
             "extender_full",
@@ -122,13 +128,16 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
         Component("controller", ctrl_path, cparams),
-        Component("actuator", fmu_dir / "Actuator.fmu", {"machine": sc.machine, **sc.actuator_params}),
+        Component("actuator", fmu_dir / "Actuator.fmu",
+                  {"machine": sc.machine, **sc.actuator_params,
+                   **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)})}),
         Component("load", fmu_dir / f"{load_fmu}.fmu", {"machine": sc.machine, **sc.load_params}),
     )
     conns = [Connection("duty.v_cmd", "controller.v_cmd")]
     conns += [Connection(f"actuator.{p}", f"controller.{p}") for p in CONTROLLER_INPUTS]
     conns += [Connection("load.x", "controller.x"), Connection("load.v", "controller.v")]
-    conns += [Connection(f"controller.{o}", f"actuator.{o}") for o in CONTROLLER_OUTPUTS]
+    outs = [o for o in CONTROLLER_OUTPUTS if not (o == "p_s_cmd" and sc.pump_hold is not None)]
+    conns += [Connection(f"controller.{o}", f"actuator.{o}") for o in outs]
     conns += [Connection("load.x", "actuator.x"), Connection("load.v", "actuator.v")]
     conns += [Connection("actuator.F_cyl", "load.F_cyl"), Connection(f"duty.{ext}", f"load.{ext}")]
     # a load started in static hold needs the actuator's chambers to carry it: bind its holding force
