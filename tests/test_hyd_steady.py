@@ -34,6 +34,30 @@ def closed_form_v(mode, o, R, A_b):
     raise ValueError(mode)
 
 
+def friction_by_hand(fr, o):
+    """Eq. 5.20 as this project applies it (seal terms against the motion, smooth sign):
+    F_f = tanh(v/v_s) (a1 |p_a - p_b| + a2 |p_b|) + C v."""
+    v = o["v"]
+    return math.tanh(v / fr.v_smooth) * (fr.a1 * abs(o["p_a"] - o["p_b"]) + fr.a2 * abs(o["p_b"])) + fr.C * v
+
+
+def closed_form_v_from_load(mode, o, R, A_b, F_total):
+    """The same closed forms with P_eq from the LOAD (force balance R p_a - p_b = F/A_b at rest
+    of acceleration), not from the simulated chamber pressures: F_ext and friction enter."""
+    ps, pr, f = o["p_s"], o["p_r"], F_total / A_b
+    if mode == "PE":
+        return keq(o["K_sa"], o["K_bt"], R) * math.sqrt(R * ps - pr - f) / A_b
+    if mode == "PR":
+        return -keq(o["K_at"], o["K_sb"], R) * math.sqrt(ps - R * pr + f) / A_b
+    if mode == "HSRE":
+        return keq(o["K_sa"], o["K_sb"], R) * math.sqrt((R - 1) * ps - f) / A_b
+    if mode == "LSRE":
+        return keq(o["K_at"], o["K_bt"], R) * math.sqrt((R - 1) * pr - f) / A_b
+    if mode == "LSRR":
+        return -keq(o["K_at"], o["K_bt"], R) * math.sqrt(-(R - 1) * pr + f) / A_b
+    raise ValueError(mode)
+
+
 # mode: (open valves with (fraction of K_max, forward?)), p_s_cmd, F_ext, x0 fraction
 CASES = {
     "PE": ({"sa": (0.3, True), "bt": (0.3, True)}, 15e6, 20e3, 0.2),
@@ -78,5 +102,11 @@ def test_steady_state_matches_closed_form(mode):
     v_cf = closed_form_v(mode, o, m.cylinder.R, m.cylinder.A_b)
     assert abs(o["v"]) > 0.01
     assert o["v"] == pytest.approx(v_cf, rel=1e-3)
+    # the load side: force balance and the closed form driven by F_ext + friction
+    cyl, fr = m.cylinder, m.friction
+    F_f = friction_by_hand(fr, o)
+    assert o["p_a"] * cyl.A_a - o["p_b"] * cyl.A_b - F_f == pytest.approx(F, rel=1e-3, abs=5.0)
+    v_load = closed_form_v_from_load(mode, o, cyl.R, cyl.A_b, F + F_f)
+    assert o["v"] == pytest.approx(v_load, rel=1e-3)
     # sign of motion is the mode's direction
     assert (o["v"] > 0) == (mode in ("PE", "HSRE", "LSRE"))
