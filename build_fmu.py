@@ -183,7 +183,8 @@ def slave_stub(entry) -> str:
     with its methods, stays alive: ~14 kB per instantiation for a real FMU module)
     and it drops one reference to the module dict that it never owned (a borrowed
     reference from PyModule_GetDict): after enough instantiations the dict is freed
-    while still in use -- the heap corruption seen at exit after 1000 cycles.
+    while still in use (a heap corruption; the abort seen at exit after 1000 cycles may also
+    have been pythonfmu's exit-time double release, fixed in the shim: docs/fmu.md).
     This stub makes the re-execution cheap and balanced: the first execution (the
     import) imports the real slave class from <module>_impl.py; every later one only
     re-binds that same class (nothing new is created) and stores one extra reference

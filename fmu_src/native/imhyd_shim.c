@@ -30,6 +30,13 @@
  *     passes the message text as a printf format.  The shim always enables
  *     pythonfmu's logging, forwards warnings and worse always, the rest only when
  *     the host asked for logging, and passes the text through "%s".
+ *  4. pythonfmu's library corrupts the heap at process exit (docs/fmu.md, "Process
+ *     exit"): its ELF destructor releases a static std::shared_ptr that the C++
+ *     static destructors (run earlier by exit()) have already destroyed.  The shim
+ *     releases that pointer itself, in an exit handler that runs first
+ *     (release_pystate).  It also keeps pythonfmu from touching freed objects after
+ *     a fmi2Fatal (broken instances are never freed) and from logging through its
+ *     already-deleted logger in fmi2FreeInstance (pending messages are flushed first).
  *
  * Configuration: resources/imhyd_native.cfg (written at build time) holds
  *   python_executable=<the building Python: venv or not>
@@ -100,6 +107,32 @@ static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
 static int inner_loaded = 0;
 static char load_error[2 * PATH_MAX + 256];
 
+/* pythonfmu's exported finalizePythonInterpreter(): `pyState = nullptr` on its static
+ * std::shared_ptr<PyState> (PySlaveInstance.cpp).  pythonfmu calls it only from its
+ * __attribute__((destructor)).  At exit() that destructor runs in _dl_fini, i.e. AFTER
+ * the C++ static destructors registered with __cxa_atexit -- among them the one of that
+ * same shared_ptr, which deletes the PyState control block (128 bytes) but leaves the
+ * pointer in place.  The ELF destructor then decrements the use count inside the freed
+ * block (its malloc bk pointer once the chunk sits in an unsorted/small bin) and, when the
+ * count reads 1, destroys and deletes the block a second time: "corrupted double-linked
+ * list" at the next free that unlinks a neighbouring chunk (measured: 2 of 17 boom runs).
+ * release_pystate() is registered with atexit() right after pythonfmu's library is loaded,
+ * so it runs before that library's static destructors (exit handlers run in reverse order
+ * of registration): the shared_ptr is released once, while it is intact; both later
+ * releases then see an empty pointer.  When fmpy dlclose()s this shim, the handler runs
+ * at that moment instead (__cxa_finalize): equally safe, pythonfmu re-creates its PyState
+ * at the next fmi2Instantiate.  The PyState destructor only joins pythonfmu's helper thread,
+ * which has already exited (the interpreter always exists before pythonfmu's first
+ * instantiation: a Python host's, or the one ensure_python started) -- it never calls
+ * Py_Finalize here. */
+typedef void (*void_fn)(void);
+static void_fn inner_release = NULL;
+
+static void release_pystate(void)
+{
+    if (inner_release) inner_release();
+}
+
 /* A project FMU instance: pythonfmu's component plus what the shim needs. */
 typedef struct {
     fmi2Component inner;
@@ -107,6 +140,7 @@ typedef struct {
     fmi2CallbackFunctions mine;  /* handed to pythonfmu (must outlive the instance) */
     int logging_on;
     int worst;                   /* worst status logged during the current call */
+    int broken;                  /* pythonfmu returned fmi2Fatal: its Python objects are released */
     char *name;
 } Shim;
 
@@ -283,6 +317,9 @@ static int load_inner(const char *resdir)
                        pthread_mutex_unlock(&load_lock); return -1; }
     INNER_FUNCS(X)
 #undef X
+    /* optional (pythonfmu 0.7 exports it); see release_pystate */
+    inner_release = (void_fn)dlsym(h, "finalizePythonInterpreter");
+    if (inner_release && atexit(release_pystate) != 0) inner_release = NULL;
     inner_loaded = 1;
     pthread_mutex_unlock(&load_lock);
     return 0;
@@ -290,13 +327,43 @@ static int load_inner(const char *resdir)
 
 static fmi2Status combine(Shim *s, fmi2Status r)
 {
+    /* pythonfmu returns fmi2Fatal only after a Python exception reached its C++
+     * (handle_py_exception): it has then released pClass_/pInstance_/pMessages_ without
+     * clearing the pointers, so any further call -- fmi2FreeInstance included, which
+     * releases them again -- touches freed objects. */
+    if (r == fmi2Fatal) s->broken = 1;
     if (s->worst >= fmi2Discard && s->worst > (int)r) return (fmi2Status)s->worst;
     return r;
 }
 
-#define SHIM(c) Shim *s = (Shim *)(c); if (!s) return fmi2Error; s->worst = fmi2OK
+static fmi2Status refuse_broken(Shim *s)
+{
+    host_log(&s->host, s->name, fmi2Fatal, "logStatusFatal",
+             "instance unusable after an earlier fmi2Fatal (pythonfmu released its Python objects)");
+    return fmi2Fatal;
+}
+
+#define SHIM(c) Shim *s = (Shim *)(c); if (!s) return fmi2Error; if (s->broken) return refuse_broken(s); \
+    s->worst = fmi2OK
 #define CALL(type, name, ...) combine(s, ((type)inner.name)(s->inner, __VA_ARGS__))
 #define CALL0(type, name) combine(s, ((type)inner.name)(s->inner))
+
+/* Free pythonfmu's component of s (never after fmi2Fatal). */
+static void free_inner(Shim *s)
+{
+    if (!s->inner || s->broken) return; /* broken: leak it -- freeing would release its Python objects twice */
+    /* pythonfmu's Fmi2Component deletes its logger before its PySlaveInstance, whose
+     * destructor forwards any message still queued on the Python side through that
+     * deleted logger.  A zero-length fmi2GetReal drains the queue first (messages
+     * logged in __init__ at instantiation or after fmi2Reset, or outside any FMI call). */
+    typedef fmi2Status (*get_t)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *);
+    fmi2ValueReference vr0 = 0;
+    fmi2Real v0 = 0.0;
+    if (((get_t)inner.fmi2GetReal)(s->inner, &vr0, 0, &v0) == fmi2Fatal) return;
+    typedef void (*free_t)(fmi2Component);
+    ((free_t)inner.fmi2FreeInstance)(s->inner);
+    s->inner = NULL;
+}
 
 /* ------------------------------------------------------------------ FMI 2.0 API */
 
@@ -338,10 +405,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
                                     fmi2Boolean, fmi2Boolean);
     s->inner = ((inst_t)inner.fmi2Instantiate)(s->name, fmuType, fmuGUID, uri, &s->mine, visible, 1);
     if (!s->inner || s->worst >= fmi2Error) {
-        if (s->inner) {
-            typedef void (*free_t)(fmi2Component);
-            ((free_t)inner.fmi2FreeInstance)(s->inner);
-        }
+        free_inner(s);
         host_log(&s->host, s->name, fmi2Error, "logStatusError", "fmi2Instantiate failed (see the messages above)");
         free(s->name);
         free(s);
@@ -354,8 +418,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
 {
     Shim *s = (Shim *)c;
     if (!s) return;
-    typedef void (*free_t)(fmi2Component);
-    ((free_t)inner.fmi2FreeInstance)(s->inner);
+    free_inner(s);
     free(s->name);
     free(s);
 }
@@ -404,7 +467,17 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *st)
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate st)
 { SHIM(c); typedef fmi2Status (*t)(fmi2Component, fmi2FMUstate); return CALL(t, fmi2SetFMUstate, st); }
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *st)
-{ SHIM(c); typedef fmi2Status (*t)(fmi2Component, fmi2FMUstate *); return CALL(t, fmi2FreeFMUstate, st); }
+{
+    /* pythonfmu Py_DECREFs the state object but leaves the host's pointer set: null it, so a
+     * second fmi2FreeFMUstate with the same variable is ignored (FMI 2.0: NULL -> no-op)
+     * instead of releasing the object twice. */
+    SHIM(c);
+    if (!st || !*st) return fmi2OK;
+    typedef fmi2Status (*t)(fmi2Component, fmi2FMUstate *);
+    fmi2Status r = CALL(t, fmi2FreeFMUstate, st);
+    *st = NULL;
+    return r;
+}
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate st, size_t *size)
 { SHIM(c); typedef fmi2Status (*t)(fmi2Component, fmi2FMUstate, size_t *); return CALL(t, fmi2SerializedFMUstateSize, st, size); }
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte bytes[], size_t size)
