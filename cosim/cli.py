@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from cosim import ssp
-from cosim.master import CoSimError, simulate
+from cosim.master import simulate
 from cosim.metrics import actuator_metrics
 from cosim.results import write_run
 from cosim.scenarios import (
@@ -34,7 +34,7 @@ from cosim.scenarios import (
 )
 from cosim.system import SystemError_
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
+from cosim.exitcodes import EXIT_FAIL, EXIT_OK, guarded, parse_args
 
 
 def _parse_params(items: list[str]) -> dict:
@@ -209,22 +209,10 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("out")
     e.add_argument("--controller")
     e.set_defaults(fn=cmd_export)
-    try:
-        args = p.parse_args(argv)
-    except SystemExit as exc:
-        return EXIT_USAGE if exc.code else EXIT_OK
-    try:
-        return args.fn(args)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_MISSING
-    except SystemError_ as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except CoSimError as exc:
-        print(f"co-simulation failed: {exc}", file=sys.stderr)
-        return EXIT_FAIL
-
+    args, rc = parse_args(p, argv)
+    if args is None:
+        return rc
+    return guarded(lambda: args.fn(args))
 
 if __name__ == "__main__":
     raise SystemExit(main())

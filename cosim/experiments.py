@@ -53,7 +53,7 @@ from cosim.system import System, SystemError_
 __all__ = ["TABLE_6_1", "Table61Row", "STROKE_END", "table_6_1", "extender_system", "stroke_stats",
            "plain_stroke", "calibrate_extender", "boom_switch", "boom_systems", "main"]
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
+from cosim.exitcodes import EXIT_FAIL, EXIT_MISSING, EXIT_OK, EXIT_USAGE, guarded, parse_args  # noqa: E402,F401
 
 #: fraction of the stroke at which a stroke counts as done
 STROKE_END = 0.99
@@ -508,12 +508,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="also fit C and F_ext with the plain models and print the fit (machine file unchanged)")
     b = sub.add_parser("boom", help="boom PE -> HSRE at 400 mm: abrupt switch vs PHSRE")
     b.add_argument("--out", required=True)
-    try:
-        args = p.parse_args(argv)
-    except SystemExit as exc:
-        return EXIT_USAGE if exc.code else EXIT_OK
+    args, rc = parse_args(p, argv)
+    if args is None:
+        return rc
     fmu_dir = Path(args.fmu_dir)
-    try:
+
+    def run_cmd() -> None:
         if args.cmd == "table61":
             warn = _stale_machine(fmu_dir, EXTENDER)
             if warn:
@@ -537,16 +537,8 @@ def main(argv: list[str] | None = None) -> int:
             _write_boom(Path(args.out), rows)
             print(boom_markdown(rows))
             print(f"written {args.out}/boom.csv, boom.md, boom.png")
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_MISSING
-    except SystemError_ as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except CoSimError as exc:
-        print(f"co-simulation failed: {exc}", file=sys.stderr)
-        return EXIT_FAIL
-    return EXIT_OK
+
+    return guarded(run_cmd)
 
 
 if __name__ == "__main__":

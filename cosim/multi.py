@@ -64,7 +64,7 @@ DEFAULT_TABLES = {
 DEFAULT_STOP_TIME = 3.0
 PUMP_MACHINE = "telehandler_extender"  #: pump data (same pump in both telehandler files)
 
-EXIT_OK, EXIT_FAIL, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
+from cosim.exitcodes import EXIT_FAIL, EXIT_MISSING, EXIT_OK, EXIT_USAGE, guarded, parse_args  # noqa: E402,F401
 
 
 def two_actuator_system(
@@ -269,7 +269,6 @@ def run(system: System, *, stop_time: float | None = None, progress: bool | None
 
 
 def main(argv: list[str] | None = None) -> int:
-    from cosim.master import CoSimError
     from cosim.results import write_run
     from cosim.scenarios import DEFAULT_FMU_DIR
 
@@ -281,24 +280,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stop-time", type=float, default=DEFAULT_STOP_TIME)
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    try:
-        args = p.parse_args(argv)
-    except SystemExit as exc:
-        return EXIT_USAGE if exc.code else EXIT_OK
-    try:
+    args, rc = parse_args(p, argv)
+    if args is None:
+        return rc
+    out = {}
+
+    def run_cmd() -> None:
         system = two_actuator_system(args.fmu_dir, controller=args.controller, boom_load=args.boom_load,
                                      stop_time=args.stop_time)
-        res, m = run(system, progress=False if args.quiet else None)
-        write_run(Path(args.out), res, m, plots=None if args.no_plots else plot, overwrite=True)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_MISSING
-    except SystemError_ as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except CoSimError as exc:
-        print(f"co-simulation failed: {exc}", file=sys.stderr)
-        return EXIT_FAIL
+        out["res"], out["m"] = run(system, progress=False if args.quiet else None)
+        write_run(Path(args.out), out["res"], out["m"], plots=None if args.no_plots else plot, overwrite=True)
+
+    rc = guarded(run_cmd)
+    if rc != EXIT_OK:
+        return rc
+    res, m = out["res"], out["m"]
     for f, _, _ in FUNCTIONS:
         print(f"{f}: x_end={m[f + '.x_end']:.4f} m, v_peak={m[f + '.v_peak']:.4f} m/s, "
               f"E_pump(own supply)={m.get(f + '.E_pump', math.nan) / 1e3:.3f} kJ, "
