@@ -45,10 +45,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.master import CoSimError, RunResult, simulate
+from cosim.master import RunResult, simulate
 from cosim.metrics import first_crossing
 from cosim.scenarios import DEFAULT_FMU_DIR, SCENARIOS, build_system, default_record
-from cosim.system import System, SystemError_
+from cosim.system import System
 
 __all__ = ["TABLE_6_1", "Table61Row", "STROKE_END", "table_6_1", "extender_system", "stroke_stats",
            "plain_stroke", "calibrate_extender", "boom_switch", "boom_systems", "main"]
