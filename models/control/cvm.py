@@ -76,7 +76,7 @@ from dataclasses import dataclass
 
 from models import modes
 from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, Measurement
-from models.control.estimation import LoadEstimate, LoadFilterParams
+from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 from models.modes.steady import sg, steady_state
 
@@ -139,7 +139,7 @@ def _bisect_max(feasible, hi: float, n: int = 40) -> float:
     return lo
 
 
-class _CVMBase(Controller):
+class _CVMBase(LoadEstimating, Controller):
     params_class = CVMParams
     _n_extra = 1 + LoadEstimate.n_state
     cvm_mode = MODE_PLSRE
@@ -158,25 +158,6 @@ class _CVMBase(Controller):
     def _set_extra_state(self, s):
         self.w = float(s[0])
         self._est.set_state(s[1:])
-
-    @property
-    def _F(self) -> float:
-        """Filtered load estimate (split schedule, set points, capability)."""
-        return self._est.F
-
-    @property
-    def _F_open(self) -> float:
-        """Ramp-tracking load estimate (valve openings)."""
-        return self._est.F_open
-
-    @property
-    def load(self) -> float:
-        """The filtered load estimate of the last sample [N]."""
-        return self._est.F
-
-    def load_estimate(self, m: Measurement) -> float:
-        """F = p_a A_a - p_b A_b (eq. 3.2)."""
-        return m.p_a * self.A_a - m.p_b * self.A_b
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         # conditioned estimates, as in the discrete controller (models.control.discrete)

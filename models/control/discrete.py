@@ -102,7 +102,7 @@ from dataclasses import dataclass
 from models import modes
 from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller,
                                  Measurement)
-from models.control.estimation import LoadEstimate, LoadFilterParams
+from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 
 __all__ = ["DiscreteParams", "DiscreteController", "mode_speed_limit", "keq_line_max",
@@ -212,7 +212,7 @@ def mode_speed_limit(machine: Machine, mode: int, F: float, p_r: float, keq: flo
     return min(v_pump, keq * math.sqrt(peq) / cyl.A_b)
 
 
-class DiscreteController(Controller):
+class DiscreteController(LoadEstimating, Controller):
     """Discrete-mode controller with a pluggable mode policy (see module docstring)."""
 
     params_class = DiscreteParams
@@ -249,25 +249,6 @@ class DiscreteController(Controller):
         n = LoadEstimate.n_state
         self._est.set_state(s[1:1 + n])
         self._policy.set_state(s[1 + n:])
-
-    @property
-    def _F(self) -> float:
-        """Filtered load estimate (set points, mode decisions, capability)."""
-        return self._est.F
-
-    @property
-    def _F_open(self) -> float:
-        """Ramp-tracking load estimate (valve openings)."""
-        return self._est.F_open
-
-    @property
-    def load(self) -> float:
-        """The filtered load estimate of the last sample [N]."""
-        return self._est.F
-
-    def load_estimate(self, m: Measurement) -> float:
-        """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
-        return m.p_a * self.A_a - m.p_b * self.A_b
 
     def _update_load(self, meas: Measurement) -> float:
         """Raw, filtered and ramp-tracking load estimates of this sample (module docstring)."""

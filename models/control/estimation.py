@@ -153,3 +153,29 @@ class LoadEstimate:
     def set_state(self, s) -> None:
         self.F, self.F_raw, self.F_open, self.trend, self.p_r_last = (float(v) for v in s[:5])
         self.started = bool(s[5])
+
+
+class LoadEstimating:
+    """Mixin of the controllers that estimate the load from the chamber pressures.
+
+    Needs ``self._est`` (a :class:`LoadEstimate`) and ``self.A_a``, ``self.A_b``.
+    """
+
+    @property
+    def _F(self) -> float:
+        """Filtered load estimate (set points, mode decisions, capability)."""
+        return self._est.F
+
+    @property
+    def _F_open(self) -> float:
+        """Ramp-tracking load estimate (valve openings)."""
+        return self._est.F_open
+
+    @property
+    def load(self) -> float:
+        """The filtered load estimate of the last sample [N]."""
+        return self._est.F
+
+    def load_estimate(self, m) -> float:
+        """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
+        return m.p_a * self.A_a - m.p_b * self.A_b
