@@ -161,11 +161,8 @@ class _CVMBase(LoadEstimating, Controller):
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         # conditioned estimates, as in the discrete controller (models.control.discrete)
-        self._est.update(self.load_estimate(meas), meas.p_r, self._dt, abs(meas.v) >= self.params.v_stop)
+        self._update_load(meas)
         self._v_target = v_target
-
-    def _limit_return(self, p_r: float, dt: float) -> float:
-        return self._est.limit_return(p_r, dt)
 
     def _v_upper(self) -> float:
         return 4.0 * self.q_max / (self.A_a - self.A_b)

@@ -250,15 +250,6 @@ class DiscreteController(LoadEstimating, Controller):
         self._est.set_state(s[1:1 + n])
         self._policy.set_state(s[1 + n:])
 
-    def _update_load(self, meas: Measurement) -> float:
-        """Raw, filtered and ramp-tracking load estimates of this sample (module docstring)."""
-        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt,
-                                abs(meas.v) >= self.params.v_stop)
-
-    def _limit_return(self, p_r: float, dt: float) -> float:
-        """Slew-limited return request (p_r_rate), remembered for the next sample."""
-        return self._est.limit_return(p_r, dt)
-
     def _select(self, meas: Measurement, v_target: float) -> None:
         F = self._update_load(meas)
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):

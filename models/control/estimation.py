@@ -179,3 +179,12 @@ class LoadEstimating:
     def load_estimate(self, m) -> float:
         """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
         return m.p_a * self.A_a - m.p_b * self.A_b
+
+    def _update_load(self, meas) -> float:
+        """Raw, filtered and ramp-tracking load estimates of this sample (models.control.discrete)."""
+        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt,
+                                abs(meas.v) >= self.params.v_stop)
+
+    def _limit_return(self, p_r: float, dt: float) -> float:
+        """Slew-limited return request (p_r_rate), remembered for the next sample."""
+        return self._est.limit_return(p_r, dt)
