@@ -8,28 +8,9 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.hydraulics.actuator import FourValveActuator
-from fmu_src.resources import machine_for
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT
+from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
-
-_OUT = (
-    ("p_a", "Pa", "head chamber pressure (gauge)"),
-    ("p_b", "Pa", "rod chamber pressure (gauge)"),
-    ("p_s", "Pa", "supply pressure at the valve block (gauge)"),
-    ("p_r", "Pa", "return line pressure upstream of the check valve (gauge)"),
-    ("F_cyl", "N", "force on the load: p_a A_a - p_b A_b - friction + end stop, + extends"),
-    ("K_sa", "m3/(s.Pa0.5)", "actual conductance of valve K_sa"),
-    ("K_sb", "m3/(s.Pa0.5)", "actual conductance of valve K_sb"),
-    ("K_at", "m3/(s.Pa0.5)", "actual conductance of valve K_at"),
-    ("K_bt", "m3/(s.Pa0.5)", "actual conductance of valve K_bt"),
-    ("Q_s", "m3/s", "supply flow into the valve block (Q_sa + Q_sb)"),
-    ("Q_pump", "m3/s", "pump delivery"),
-    ("Q_r", "m3/s", "flow to tank through the back-pressure check"),
-    ("P_pump", "W", "pump hydraulic power p_s Q_pump"),
-    ("E_pump", "J", "cumulative pump energy"),
-    ("E_throttle", "J", "cumulative throttling loss of the four valves"),
-    ("t_cav", "s", "cumulative time a chamber spent at the vapour-pressure floor"),
-)
-
 
 class Actuator(ModelFmu):
     description = ("Four-valve independent-metering actuator (thesis eq 5.12-5.22): "
@@ -65,8 +46,7 @@ class Actuator(ModelFmu):
 
     def build(self):
         m = machine_for(self)
-        if not 0.0 <= self.x0 <= m.cylinder.stroke:
-            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        check_x0(m, self.x0)
         self.model = FourValveActuator(m, mechanics=False, x0=self.x0)
         if math.isnan(self.F_hold):
             self.model.reset(x0=self.x0, p_a=self.p_a0, p_b=self.p_b0)

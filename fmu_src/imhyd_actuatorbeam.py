@@ -7,8 +7,8 @@ consistent inside every internal step - what the split co-simulation exchanges
 only once per communication step.
 """
 from fmu_src.fmubase import ModelFmu, Var
-from fmu_src.imhyd_actuator import _OUT as _ACT_OUT
-from fmu_src.resources import machine_for
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _ACT_OUT
+from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 from models.plant import ActuatorLoadPlant
 
@@ -53,8 +53,7 @@ class ActuatorBeam(ModelFmu):
         m = machine_for(self)
         if self.n_modes < 0 or self.n_modes > 8:
             raise ParameterError(f"n_modes must be in 0..8, got {self.n_modes!r}")
-        if not 0.0 <= self.x0 <= m.cylinder.stroke:
-            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        check_x0(m, self.x0)
         self.model = ActuatorLoadPlant(m, load="beam", n_modes=int(self.n_modes), x0=self.x0,
                                        hold=bool(self.hold), ext0=0.0)
         self._publish(self.model.outputs())

@@ -7,7 +7,7 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import FlexibleBeamLoad
-from fmu_src.resources import machine_for
+from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
 N_Q = 3  #: modal tip deflections exposed (extra retained modes stay internal)
@@ -45,8 +45,7 @@ class FlexibleBeam(ModelFmu):
         m = machine_for(self)
         if self.n_modes < 0 or self.n_modes > 8:
             raise ParameterError(f"n_modes must be in 0..8, got {self.n_modes!r}")
-        if not 0.0 <= self.x0 <= m.cylinder.stroke:
-            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        check_x0(m, self.x0)
         self.model = FlexibleBeamLoad.from_machine(m, x0=self.x0, n_modes=int(self.n_modes))
         if self.hold:
             self.F_hold = float(self.model.reset_hold(self.x0, self.M_ext))

@@ -7,8 +7,8 @@ import math
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import RigidMass as _RigidMass
 from models.beam import RigidMassParameters
-from fmu_src.resources import machine_for
-from models.machines import ParameterError, require_finite, require_nonnegative
+from fmu_src.resources import check_x0, machine_for
+from models.machines import require_finite, require_nonnegative
 
 
 class RigidMass(ModelFmu):
@@ -36,8 +36,7 @@ class RigidMass(ModelFmu):
     def build(self):
         m = machine_for(self)
         mass = require_nonnegative("mass", self.mass) or m.load.mass
-        if not 0.0 <= self.x0 <= m.cylinder.stroke:
-            raise ParameterError(f"x0 must be within [0, stroke = {m.cylinder.stroke}], got {self.x0!r}")
+        check_x0(m, self.x0)
         self.model = _RigidMass(RigidMassParameters(mass, require_finite("F_const", self.F_const)), x0=self.x0)
         if self.hold or math.isfinite(self.F_ext):
             self.F_hold = float(self.model.reset_hold(self.x0, self.F_ext))

@@ -56,10 +56,22 @@ def entry_from_file(path) -> FmuEntry:
     return FmuEntry(cls.__name__, path.stem, path, cls)
 
 
+def _check_self_contained(path: Path) -> None:
+    """An FMU module must not import another FMU's module: only fmu_src's helpers (modules
+    without the prefix) travel inside each FMU's resources."""
+    import re
+
+    text = path.read_text()
+    if re.search(rf"^\s*(from|import)\s+fmu_src\.{MODULE_PREFIX}", text, re.M):
+        raise RuntimeError(f"{path.name} imports another FMU's module (fmu_src.{MODULE_PREFIX}...): "
+                           f"move the shared part into a fmu_src helper module without the prefix")
+
+
 def discover() -> list[FmuEntry]:
     """All FMUs declared in fmu_src/, sorted by name."""
     entries = []
     for path in sorted(FMU_SRC.glob(f"{MODULE_PREFIX}*.py")):
+        _check_self_contained(path)
         mod = importlib.import_module(f"fmu_src.{path.stem}")
         cls = _only_class(mod, path)
         entries.append(FmuEntry(cls.__name__, path.stem, path, cls))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from models.machines import Machine, load_machine
+from models.machines import Machine, ParameterError, load_machine
 
 
 def machine_for(fmu) -> Machine:
@@ -20,3 +20,10 @@ def machine_for(fmu) -> Machine:
     if res:
         search.append(Path(res) / "models" / "machines")
     return load_machine(fmu.machine, search=search)
+
+
+def check_x0(machine: Machine, x0: float) -> float:
+    """The FMUs' initial piston position parameter, within the machine's stroke."""
+    if not 0.0 <= x0 <= machine.cylinder.stroke:
+        raise ParameterError(f"x0 must be within [0, stroke = {machine.cylinder.stroke}], got {x0!r}")
+    return float(x0)

@@ -13,7 +13,8 @@ from pathlib import Path
 
 
 def test_sequential_simulate_fmu_without_project_on_path(built_fmus, tmp_path):
-    order = ["DutyCycle", "RigidMass", "ControllerPE", "FlexibleBeam", "Actuator", "ControllerPLSRE"]
+    # every FMU of the build, one after another (alphabetical, so ActuatorBeam comes first)
+    order = sorted(built_fmus)
     paths = {n: str(built_fmus[n]) for n in order}
     import fmpy
     site = str(Path(fmpy.__file__).resolve().parent.parent)  # numpy, scipy, fmpy, pythonfmu

@@ -41,33 +41,33 @@ class ParameterError(ValueError):
     """
 
 
-def require_positive(name: str, value: float) -> float:
-    """Return ``value`` as float if finite and > 0, else raise ParameterError."""
+def _as_float(name: str, value) -> float:
+    if value.__class__ is float:  # the common case, kept fast (controllers call this every sample)
+        return value
     try:
-        v = float(value)
+        return float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
+
+
+def require_positive(name: str, value: float) -> float:
+    """Return ``value`` as float if finite and > 0, else raise ParameterError."""
+    v = _as_float(name, value)
+    if not (0.0 < v < math.inf):
         raise ParameterError(f"{name} must be finite and > 0, got {value!r}")
     return v
 
 
 def require_nonnegative(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0:
+    v = _as_float(name, value)
+    if not (0.0 <= v < math.inf):
         raise ParameterError(f"{name} must be finite and >= 0, got {value!r}")
     return v
 
 
 def require_finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
+    v = _as_float(name, value)
+    if not (-math.inf < v < math.inf):
         raise ParameterError(f"{name} must be finite, got {value!r}")
     return v
 

@@ -40,7 +40,7 @@ import math
 from enum import IntEnum
 from typing import NamedTuple
 
-from models.machines import ParameterError
+from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
 
 __all__ = [
     "Mode", "DISCRETE_MODES", "CVM_MODES", "EXTENSION_MODES", "RETRACTION_MODES",
@@ -142,38 +142,10 @@ def open_valves(mode) -> tuple[str, ...]:
 
 
 # ------------------------------------------------------------------ validation
-def check_positive(name: str, value) -> float:
-    """float(value) if finite and > 0 else ParameterError naming ``name``."""
-    if value.__class__ is not float:
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not (value > 0.0 and value < math.inf):
-        raise ParameterError(f"{name} must be finite and > 0, got {value!r}")
-    return value
-
-
-def check_nonneg(name: str, value) -> float:
-    if value.__class__ is not float:
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not (value >= 0.0 and value < math.inf):
-        raise ParameterError(f"{name} must be finite and >= 0, got {value!r}")
-    return value
-
-
-def check_finite(name: str, value) -> float:
-    if value.__class__ is not float:
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a number, got {value!r}") from None
-    if not (-math.inf < value < math.inf):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
-    return value
+# the project's validators (models.machines), under the names this package uses
+check_positive = require_positive
+check_nonneg = require_nonnegative
+check_finite = require_finite
 
 
 def _check_areas(A_a, A_b) -> tuple[float, float]:

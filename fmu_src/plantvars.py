@@ -1,0 +1,28 @@
+"""Output variables shared by the Actuator and the monolithic ActuatorBeam FMU.
+
+(A module without the ``imhyd_`` prefix: it travels inside every FMU's
+resources, while another FMU's ``imhyd_`` module does not.)
+
+(name, unit, description); published from FourValveActuator.outputs() /
+ActuatorLoadPlant.outputs() under the same names, except the last (t_cav),
+which is the sum of the two chambers' cavitation times.
+"""
+
+ACTUATOR_OUTPUTS = (
+    ("p_a", "Pa", "head chamber pressure (gauge)"),
+    ("p_b", "Pa", "rod chamber pressure (gauge)"),
+    ("p_s", "Pa", "supply pressure at the valve block (gauge)"),
+    ("p_r", "Pa", "return line pressure upstream of the check valve (gauge)"),
+    ("F_cyl", "N", "force on the load: p_a A_a - p_b A_b - friction + end stop, + extends"),
+    ("K_sa", "m3/(s.Pa0.5)", "actual conductance of valve K_sa"),
+    ("K_sb", "m3/(s.Pa0.5)", "actual conductance of valve K_sb"),
+    ("K_at", "m3/(s.Pa0.5)", "actual conductance of valve K_at"),
+    ("K_bt", "m3/(s.Pa0.5)", "actual conductance of valve K_bt"),
+    ("Q_s", "m3/s", "supply flow into the valve block (Q_sa + Q_sb)"),
+    ("Q_pump", "m3/s", "pump delivery"),
+    ("Q_r", "m3/s", "flow to tank through the back-pressure check"),
+    ("P_pump", "W", "pump hydraulic power p_s Q_pump"),
+    ("E_pump", "J", "cumulative pump energy"),
+    ("E_throttle", "J", "cumulative throttling loss of the four valves"),
+    ("t_cav", "s", "cumulative time a chamber spent at the vapour-pressure floor"),
+)
