@@ -203,3 +203,88 @@ def test_filters_against_the_continuous_equations():
     assert rate_limit(1.0e6, 5.0e6, 0.01, 5.0e6) == pytest.approx(1.05e6)
     assert rate_limit(1.0e6, 0.9e6, 0.01, 5.0e6) == pytest.approx(0.95e6)
     assert rate_limit(1.0e6, 0.98e6, 0.01, 5.0e6) == 0.98e6
+
+
+# ------------------------------------------- the boom at the pump's flow limit
+def boom_fast(kind, T, v_cmd=0.3, **params):
+    """The boom_switch scenario in plain Python: static hold at x0 = 0.1 m, command
+    ramped 0 -> v_cmd in 0.1 s (cosim.scenarios boom_switch without its rest);
+    controller every 10 ms, plant at 1 ms.  Arrays t, v, mode."""
+    from models.plant import ActuatorLoadPlant
+
+    plant = ActuatorLoadPlant(BOOM, load="beam", x0=0.1, hold=True)
+    ctrl = make_controller(kind, BOOM, **params)
+    out = plant.outputs()
+    n = int(round(T / 1e-3))
+    t = np.arange(n) * 1e-3
+    v, mode = np.empty(n), np.empty(n, dtype=int)
+    for k in range(n):
+        meas = dict(v_cmd=v_cmd * min(t[k] / 0.1, 1.0), p_a=out["p_a"], p_b=out["p_b"],
+                    p_s=out["p_s"], p_r=out["p_r"], x=out["x"], v=out["v"])
+        o = ctrl.step(t[k], meas)
+        out = plant.step(1e-3, dict(i_sa=o.i_sa, i_sb=o.i_sb, i_at=o.i_at, i_bt=o.i_bt,
+                                    p_s_cmd=o.p_s_cmd, p_r_cmd=o.p_r_cmd))
+        v[k], mode[k] = out["v"], o.mode
+    assert not ctrl.fault
+    return t, v, mode
+
+
+def hf_rms(t, v, t0, t1, f_c=5.0):
+    """RMS of v's content above f_c (4th-order Butterworth high-pass, zero phase)
+    over [t0, t1]: the valves' bang-bang at 10 ms sampling is 10-15 Hz, the boom's
+    oil-column mode ~1 Hz."""
+    from scipy.signal import butter, sosfiltfilt
+
+    hp = sosfiltfilt(butter(4, f_c, "highpass", fs=1.0 / (t[1] - t[0]), output="sos"), v)
+    sel = (t >= t0) & (t <= t1)
+    return float(np.sqrt(np.mean(hp[sel] ** 2)))
+
+
+def test_boom_pe_at_flow_limit_no_valve_chatter():
+    """PE raising the boom at the pump's flow limit (v_ref = q_max / A_a = 0.162 m/s):
+    p_s rides on p_a, which swings with the boom; with the lagging F_open the
+    openings saw P_eq <= 0 at the measured p_s while the measured drop was 1-4 MPa
+    and closed the valves ("no_drive") every 2-4 samples.  Before the fix: > 5 Hz
+    content 16.6 mm/s RMS over 0.6-2.3 s, v down to 68 mm/s after 1 s;
+    now 1.4 mm/s and >= 105 mm/s."""
+    t, v, mode = boom_fast("position_switch", 2.3, switch_fraction=0.400 / 0.845)
+    assert np.all(mode[t > 0.05] == 1)  # still PE (switch at 400 mm ~ 2.6 s)
+    assert hf_rms(t, v, 0.6, 2.3) < 5e-3
+    assert np.min(v[t > 1.0]) > 0.09
+    assert np.max(v) < 1.1 * BOOM.pump.q_max / BOOM.cylinder.A_a
+
+
+def test_boom_phsre_no_valve_chatter():
+    """The same for PHSRE (common scale closed when the steady state with F_open did not
+    move): before the fix > 5 Hz content 13 mm/s RMS over 0.5-1.0 s (valves shut at
+    0.75-0.77, 0.82-0.83, 0.88-0.89 s), now ~4.5 mm/s."""
+    t, v, _ = boom_fast("phsre", 1.5)
+    assert hf_rms(t, v, 0.5, 1.0) < 8e-3
+    assert hf_rms(t, v, 1.0, 1.5) < 4e-3
+
+
+def test_openings_drive_limit_against_measured_pressures():
+    """Controller alone, PE: an estimate F that the measured supply cannot drive
+    (P_eq(F) < 0).  Measured drop positive (the flow goes supply -> head): largest
+    openings (K_sa at K_max or K_bt at K_max), not closed; measured drop negative
+    (the load would push oil back into the supply): closed."""
+    from models import modes
+    from models.control.base import MODE_PE, Measurement
+
+    ctrl = make_controller("pe", BOOM)
+    A_a_, A_b_ = BOOM.cylinder.A_a, BOOM.cylinder.A_b
+    p_s, p_r = 9.0e6, 0.9e6
+    F_est = A_b_ * (BOOM.cylinder.R * p_s - p_r) + 5e3  # P_eq(F_est) = -5 kN / A_b
+    assert modes.p_eq(MODE_PE, F=F_est, A_a=A_a_, A_b=A_b_, p_s=p_s, p_r=p_r) < 0.0
+    for p_a, driven in ((8.5e6, True), (9.2e6, False)):
+        meas = Measurement(v_cmd=0.16, p_a=p_a, p_b=p_r + 0.1e6, p_s=p_s, p_r=p_r, x=0.2, v=0.15)
+        peq_meas = modes.p_eq_measured(MODE_PE, p_a=meas.p_a, p_b=meas.p_b, p_s=p_s, p_r=p_r,
+                                       R=BOOM.cylinder.R)
+        assert (peq_meas > 0.0) == driven
+        K4, _ = ctrl.openings(MODE_PE, 0.16, F_est, meas)
+        if driven:
+            K_sa, K_bt = K4[0], K4[3]
+            assert max(K_sa / BOOM.valves.sa.K_max, K_bt / BOOM.valves.bt.K_max) == pytest.approx(1.0, rel=1e-6)
+            assert K_sa > 0.0 and K_bt > 0.0
+        else:
+            assert K4 == [0.0, 0.0, 0.0, 0.0]

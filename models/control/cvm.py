@@ -381,6 +381,13 @@ class _ScaledCVM(_CVMBase):
                                                    R=self.R, P_min=self.P_min))
         return ps
 
+    def _measured_drive(self, K4u, meas: Measurement) -> bool:
+        """The openings' steady state with the *measured* hydraulic force
+        p_a A_a - p_b A_b (eq. 3.2) moves the piston in the mode's direction."""
+        F_meas = meas.p_a * self.A_a - meas.p_b * self.A_b
+        st = self._steady(K4u, F_meas, max(meas.p_s, meas.p_r), meas.p_r)
+        return st is not None and self.direction * st.v > 0.0
+
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         F = self._F
         speed = abs(v_ref)
@@ -397,7 +404,12 @@ class _ScaledCVM(_CVMBase):
         # higher p_r only raises the load LSRR needs (2.5) and the supply of eq. 8.38
         # ((R - 1) p_r term): the minimum is best
         if not v_unit > 0.0:
-            return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode, self.p_crack
+            if not self._measured_drive(K4u, meas):
+                return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode, self.p_crack
+            # the estimate says no drive, the measured pressures say the flow goes the
+            # mode's way: the continuous limit v_unit -> 0+ (full scale), not closed
+            # valves (see models.control.discrete, "Drive limit")
+            return tuple(self._scale_max(K4u) * k for k in K4u), ps_cmd, self.cvm_mode, self.p_crack
         s = min(speed / v_unit, self._scale_max(K4u))
         return tuple(s * k for k in K4u), ps_cmd, self.cvm_mode, self.p_crack
 

@@ -93,6 +93,24 @@ A low-pass estimate would keep the damping but lag a rising load (chapter 9
 digging: 0.25 s x 4 kN/s = 1 kN, 7 % speed error), so the openings use the
 type-2 tracking estimate (:func:`models.control.estimation.track`, bandwidth
 ``open_omega``): ramps without lag, the 1 Hz bounce and faster attenuated.
+
+Drive limit (boom chatter)
+--------------------------
+The openings combine the smooth ``F_open`` with the *measured* supply pressure.
+When the pump is at its flow limit (PE on the telehandler boom: v_ref =
+q_max / A_a = 0.162 m/s) p_s is not regulated: it rides on p_a, which swings
+with the boom on its oil column (p_a 11.1 -> 7.7 MPa in 0.45 s), while
+F_open lags that swing by up to 17 kN.  P_eq(F_open) at the measured p_s then
+went <= 0 although the measured drop P_eq,meas was 1-4 MPa, and
+:func:`models.modes.valve_openings` returned "no_drive" = closed valves; closed,
+the pump recharged p_s within a sample or two and the valves opened fully
+again - a bang-bang of the openings every 2-4 samples (velocity 90-200 mm/s,
+~10 Hz, boom experiment).  Closed valves are right only when the flow through
+them would reverse (P_eq,meas <= 0, the load would push oil back); while the
+measured pressures still drive the load the openings take the continuous limit
+of the opening-limited branch as P_eq(F_open) -> 0+, the largest openings
+(:meth:`DiscreteController._drive_limited_load`).  The CVM controllers do the
+same (models.control.cvm).
 """
 from __future__ import annotations
 
@@ -111,6 +129,10 @@ __all__ = ["DiscreteParams", "DiscreteController", "mode_speed_limit", "keq_line
 EXTEND_MODES = (MODE_PE, MODE_HSRE, MODE_LSRE)
 RETRACT_MODES = (MODE_PR, MODE_LSRR)
 _VALVE_INDEX = {"sa": 0, "sb": 1, "at": 2, "bt": 3}
+#: P_eq (as a fraction of P_min) at which the drive-limited openings are evaluated:
+#: small enough that every mode is at its opening limit there (K_eq,req = A_b v /
+#: sqrt(P_eq) >> K_max for any v > 1 mm/s on the four machines), *assumed*
+DRIVE_EPS = 1.0e-6
 POLICIES = ("fixed", "realtime", "position", "load")
 
 
@@ -285,10 +307,35 @@ class DiscreteController(LoadEstimating, Controller):
             p_s = max(p_s, meas.p_r)
         vo = modes.valve_openings(mode, v_ref, F=F, p_s=p_s, p_r=meas.p_r, machine=self.machine,
                                   v_max=10.0 * abs(v_ref) + 1.0)
+        if vo.limit == "no_drive":
+            F_drive = self._drive_limited_load(mode, F, p_s, meas)
+            if F_drive is not None:
+                vo = modes.valve_openings(mode, v_ref, F=F_drive, p_s=p_s, p_r=meas.p_r,
+                                          machine=self.machine, v_max=10.0 * abs(v_ref) + 1.0)
         va, vb = modes.open_valves(mode)
         K4[_VALVE_INDEX[va]] = vo.K_a
         K4[_VALVE_INDEX[vb]] = vo.K_b
         return K4, vo
+
+    def _drive_limited_load(self, mode: int, F: float, p_s: float, meas: Measurement) -> float | None:
+        """Load for the openings when the estimate ``F`` says the measured supply cannot
+        drive the load (P_eq(F) <= 0) but the measured chamber pressures say it does
+        (P_eq,meas = D (R p_na - p_nb) - D (R p_a - p_b) > 0, eq. 2.13-2.25: the
+        flow through the open valves is in the mode's direction): the load at which
+        P_eq is ``DRIVE_EPS`` of P_min, i.e. the openings at their largest (the
+        continuous limit of the opening-limited branch as P_eq(F) -> 0+).  None when
+        the measurement agrees that there is no drive (then the valves stay closed:
+        open, they would let the load push oil back).  See "Drive limit" in the
+        module docstring."""
+        cyl = self.machine.cylinder
+        peq_meas = modes.p_eq_measured(mode, p_a=meas.p_a, p_b=meas.p_b, p_s=p_s, p_r=meas.p_r,
+                                       R=cyl.R)
+        if not peq_meas > 0.0:
+            return None
+        D = 1.0 if mode in EXTEND_MODES else -1.0
+        peq_F = modes.p_eq(mode, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_s=p_s, p_r=meas.p_r)
+        # P_eq is affine in F with slope -D / A_b: shift F until P_eq = DRIVE_EPS P_min
+        return F + D * cyl.A_b * (peq_F - DRIVE_EPS * self.P_min)
 
     def setpoint(self, mode: int, v_ref: float, F: float, meas: Measurement) -> tuple[float, float]:
         """(supply request, return request) of a discrete mode.
