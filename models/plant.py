@@ -53,13 +53,13 @@ import math
 from typing import Callable, Mapping
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
 from models.energy import energy_balance as _hyd_energy_balance
 from models.hydraulics.actuator import (CTX_XV, IDX, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES,
                                        FourValveActuator)
 from models.hydraulics.integrator import IntegrationError, TRBDF2
+from models.hydraulics.reference import radau_zero_order_hold
 from models.machines import Machine, ParameterError, require_finite
 
 __all__ = ["ActuatorLoadPlant", "PLANT_INPUT_NAMES", "simulate_plant_reference"]
@@ -410,19 +410,8 @@ def simulate_plant_reference(plant: ActuatorLoadPlant, schedule: Callable[[float
         atol[names.index(nm)] = 1e-10
     for nm in ("t_cav_a", "t_cav_b"):
         atol[names.index(nm)] = 1e-8
-    k = 0
     base = plant._tag()
-    while k < n:
-        u = _inputs_array(plant, schedule(k * dt))
-        k2 = k + 1
-        while k2 < n and np.array_equal(_inputs_array(plant, schedule(k2 * dt)), u):
-            k2 += 1
-        sol = solve_ivp(lambda t, yy: plant.derivatives(t, yy, u), (t_grid[k], t_grid[k2]), y,
-                        method="Radau", rtol=rtol, atol=atol, t_eval=t_grid[k + 1:k2 + 1])
-        if not sol.success:
-            raise RuntimeError(f"Radau plant reference failed: {sol.message}")
-        Y[k + 1:k2 + 1] = sol.y.T
-        y = sol.y[:, -1].copy()
-        k = k2
+    radau_zero_order_hold(plant.derivatives, lambda k: _inputs_array(plant, schedule(k * dt)),
+                          t_grid, Y, rtol, atol, "Radau plant reference")
     assert np.array_equal(plant._tag(), base)
     return t_grid, Y

@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from models.hydraulics.actuator import IDX, INPUT_NAMES, N_DYN, N_ODE, FourValveActuator
 
-__all__ = ["reference_atol", "simulate_reference", "simulate_stepper", "inputs_vector"]
+__all__ = ["reference_atol", "simulate_reference", "simulate_stepper", "inputs_vector", "radau_zero_order_hold"]
 
 
 def inputs_vector(act: FourValveActuator, inputs: dict) -> np.ndarray:
@@ -49,20 +49,34 @@ def simulate_reference(act: FourValveActuator, schedule: Callable[[float], dict]
     Y = np.empty((n + 1, N_ODE))
     Y[0] = y
     atol = reference_atol(act) if atol is None else atol
+    radau_zero_order_hold(act.derivatives, lambda k: inputs_vector(act, schedule(t_grid[k] - act.t)),
+                          t_grid, Y, rtol, atol, "Radau reference")
+    return t_grid, Y
+
+
+def radau_zero_order_hold(derivatives, inputs_at: Callable[[int], np.ndarray], t_grid: np.ndarray,
+                          Y: np.ndarray, rtol: float, atol: np.ndarray, label: str) -> None:
+    """Fill Y[1:] by Radau from Y[0], inputs ``inputs_at(k)`` held over [t_k, t_k+1).
+
+    Integrates in one piece over every run of samples with equal inputs and
+    restarts where the inputs change (a zero-order hold).  Shared by the
+    actuator and the monolithic plant references.
+    """
+    n = len(t_grid) - 1
+    y = Y[0].copy()
     k = 0
     while k < n:
-        u = inputs_vector(act, schedule(t_grid[k] - act.t))
+        u = inputs_at(k)
         k2 = k + 1
-        while k2 < n and np.array_equal(inputs_vector(act, schedule(t_grid[k2] - act.t)), u):
+        while k2 < n and np.array_equal(inputs_at(k2), u):
             k2 += 1
-        sol = solve_ivp(lambda t, yy: act.derivatives(t, yy, u), (t_grid[k], t_grid[k2]), y,
+        sol = solve_ivp(lambda t, yy: derivatives(t, yy, u), (t_grid[k], t_grid[k2]), y,
                         method="Radau", rtol=rtol, atol=atol, t_eval=t_grid[k + 1:k2 + 1])
         if not sol.success:
-            raise RuntimeError(f"Radau reference failed: {sol.message}")
+            raise RuntimeError(f"{label} failed: {sol.message}")
         Y[k + 1:k2 + 1] = sol.y.T
         y = sol.y[:, -1].copy()
         k = k2
-    return t_grid, Y
 
 
 def simulate_stepper(act: FourValveActuator, schedule: Callable[[float], dict], t_end: float,
