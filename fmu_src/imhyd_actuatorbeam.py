@@ -7,12 +7,11 @@ consistent inside every internal step - what the split co-simulation exchanges
 only once per communication step.
 """
 from fmu_src.fmubase import ModelFmu, Var
-from fmu_src.plantvars import ACTUATOR_OUTPUTS as _ACT_OUT
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _ACT_OUT, BEAM_OUTPUTS, N_Q
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 from models.plant import ActuatorLoadPlant
 
-N_Q = 3  #: modal tip deflections exposed, as in the FlexibleBeam FMU
 
 _CURRENT = {"i_sa": "K_sa", "i_sb": "K_sb", "i_at": "K_at", "i_bt": "K_bt"}
 
@@ -40,14 +39,7 @@ class ActuatorBeam(ModelFmu):
     ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in _ACT_OUT) + (
         Var("cavitation", "output", "discrete", None, None, "1 while a chamber is at the vapour floor",
             type="Integer"),
-        Var("x", "output", "continuous", None, "m", "piston position (incl. flexural contribution)"),
-        Var("v", "output", "continuous", None, "m/s", "piston velocity (incl. flexural contribution)"),
-        Var("theta", "output", "continuous", None, "rad", "rigid-body rotation about the hinge"),
-        Var("omega", "output", "continuous", None, "rad/s", "rigid-body angular velocity"),
-        Var("w_tip", "output", "continuous", None, "m", "tip deflection relative to the rigid line"),
-    ) + tuple(Var(f"w_tip_{i + 1}", "output", "continuous", None, "m",
-                  f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
-              for i in range(N_Q))
+    ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in BEAM_OUTPUTS)
 
     def build(self):
         m = machine_for(self)

@@ -7,10 +7,10 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import FlexibleBeamLoad
+from fmu_src.plantvars import BEAM_OUTPUTS, N_Q
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
-N_Q = 3  #: modal tip deflections exposed (extra retained modes stay internal)
 
 
 class FlexibleBeam(ModelFmu):
@@ -24,14 +24,8 @@ class FlexibleBeam(ModelFmu):
         Var("x0", "parameter", "fixed", 0.0, "m", "initial piston position"),
         Var("F_cyl", "input", "continuous", 0.0, "N", "cylinder force, + extends"),
         Var("M_ext", "input", "continuous", 0.0, "N.m", "external moment about the hinge, + opposes raising"),
-        Var("x", "output", "continuous", None, "m", "piston position (incl. flexural contribution)"),
-        Var("v", "output", "continuous", None, "m/s", "piston velocity (incl. flexural contribution)"),
-        Var("theta", "output", "continuous", None, "rad", "rigid-body rotation about the hinge"),
-        Var("omega", "output", "continuous", None, "rad/s", "rigid-body angular velocity"),
-        Var("w_tip", "output", "continuous", None, "m", "tip deflection relative to the rigid line"),
-    ) + tuple(Var(f"w_tip_{i + 1}", "output", "continuous", None, "m",
-                  f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
-              for i in range(N_Q)) + (  # appended: value references of the older variables unchanged
+    ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in BEAM_OUTPUTS) + (
+        # appended: value references of the older variables unchanged
         Var("hold", "parameter", "fixed", False, None,
             "start in static equilibrium: beam statically deflected under gravity and the initial "
             "M_ext, piston exactly at x0, at rest (pair with the Actuator's F_hold = this F_hold); "

@@ -1,4 +1,4 @@
-"""Output variables shared by the Actuator and the monolithic ActuatorBeam FMU.
+"""Output variables shared by the plant FMUs (Actuator, FlexibleBeam and the monolithic ActuatorBeam).
 
 (A module without the ``imhyd_`` prefix: it travels inside every FMU's
 resources, while another FMU's ``imhyd_`` module does not.)
@@ -26,3 +26,17 @@ ACTUATOR_OUTPUTS = (
     ("E_throttle", "J", "cumulative throttling loss of the four valves"),
     ("t_cav", "s", "cumulative time a chamber spent at the vapour-pressure floor"),
 )
+
+#: modal tip deflections exposed by the beam FMUs (extra retained modes stay internal)
+N_Q = 3
+
+#: (name, unit, description) of the beam outputs, FlexibleBeam and ActuatorBeam alike
+BEAM_OUTPUTS = (
+    ("x", "m", "piston position (incl. flexural contribution)"),
+    ("v", "m/s", "piston velocity (incl. flexural contribution)"),
+    ("theta", "rad", "rigid-body rotation about the hinge"),
+    ("omega", "rad/s", "rigid-body angular velocity"),
+    ("w_tip", "m", "tip deflection relative to the rigid line"),
+) + tuple((f"w_tip_{i + 1}", "m",
+           f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
+          for i in range(N_Q))
