@@ -143,6 +143,18 @@ def valve_control_plot(machine, mode, out_path, *, F=None, v=None, p_s=None, p_r
     plt.close(fig)
 
 
+def _finish_capability(plt, fig, ax, title, path, **legend):
+    """Axes labels, title, legend and grid of a force-speed plot; save, close, return the path."""
+    ax.set_xlabel("Velocity [m/s]")
+    ax.set_ylabel("Force [kN]")
+    ax.set_title(title)
+    ax.legend(**legend)
+    ax.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def capability_plots(machine, out_dir, *, n=120):
     """Draw figs. 6.4, 6.6 and 8.9 for ``machine`` into ``out_dir``; returns the paths."""
     from models.modes import Mode
@@ -160,29 +172,15 @@ def capability_plots(machine, out_dir, *, n=120):
         ax.plot(v, f / 1e3, st, label=m.name)
     Fsw, vsw = pe_hsre_switch_point(machine, n=n)
     ax.plot([vsw], [Fsw / 1e3], "ko", label=f"PE/HSRE switch point {Fsw / 1e3:.1f} kN, {vsw:.3f} m/s")
-    ax.set_xlabel("Velocity [m/s]")
-    ax.set_ylabel("Force [kN]")
-    ax.set_title(f"{machine.name}: PE and HSRE capability (fig. 6.4)")
-    ax.legend()
-    ax.grid(True, alpha=0.3)
-    p = out_dir / "capability_pe_hsre.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish_capability(plt, fig, ax, f"{machine.name}: PE and HSRE capability (fig. 6.4)",
+                                    out_dir / "capability_pe_hsre.png"))
     # fig 6.6
     fig, ax = plt.subplots(figsize=(7, 5))
     for m, st in ((Mode.PE, "b-"), (Mode.LSRE, "g-")):
         f, v = capability_curve(m, machine, n, F_min=-0.5 * p_s * A_a)
         ax.plot(v, f / 1e3, st, label=m.name)
-    ax.set_xlabel("Velocity [m/s]")
-    ax.set_ylabel("Force [kN]")
-    ax.set_title(f"{machine.name}: PE and LSRE capability (fig. 6.6)")
-    ax.legend()
-    ax.grid(True, alpha=0.3)
-    p = out_dir / "capability_pe_lsre.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish_capability(plt, fig, ax, f"{machine.name}: PE and LSRE capability (fig. 6.6)",
+                                    out_dir / "capability_pe_lsre.png"))
     # fig 8.9
     fig, ax = plt.subplots(figsize=(7, 5))
     for m, st in ((Mode.PE, "b-"), (Mode.HSRE, "r-")):
@@ -192,15 +190,8 @@ def capability_plots(machine, out_dir, *, n=120):
         f, v = capability_curve(Mode.PHSRE, machine, n, F_min=0.0, ratio=a)
         keep = v > 0
         ax.plot(v[keep], f[keep] / 1e3, "--", lw=1, label=f"PHSRE K_bt/K_max = {a}")
-    ax.set_xlabel("Velocity [m/s]")
-    ax.set_ylabel("Force [kN]")
-    ax.set_title(f"{machine.name}: PE, HSRE and PHSRE capability (fig. 8.9)")
-    ax.legend(fontsize=7)
-    ax.grid(True, alpha=0.3)
-    p = out_dir / "capability_phsre.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(_finish_capability(plt, fig, ax, f"{machine.name}: PE, HSRE and PHSRE capability (fig. 8.9)",
+                                    out_dir / "capability_phsre.png", fontsize=7))
     return paths
 
 
