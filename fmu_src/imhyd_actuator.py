@@ -8,7 +8,7 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.hydraulics.actuator import FourValveActuator
-from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, publish_actuator_outputs
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
@@ -59,10 +59,7 @@ class Actuator(ModelFmu):
         self._publish(self.model.outputs())
 
     def _publish(self, o):
-        for n, _, _ in _OUT[:-1]:
-            setattr(self, n, float(o[n]))
-        self.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
-        self.cavitation = int(bool(o["cavitation"]))
+        publish_actuator_outputs(self, o)
 
     def step(self, t, dt):
         o = self.model.step(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,

@@ -7,7 +7,7 @@ consistent inside every internal step - what the split co-simulation exchanges
 only once per communication step.
 """
 from fmu_src.fmubase import ModelFmu, Var
-from fmu_src.plantvars import ACTUATOR_OUTPUTS as _ACT_OUT, BEAM_OUTPUTS, N_Q
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _ACT_OUT, BEAM_OUTPUTS, N_Q, publish_actuator_outputs
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 from models.plant import ActuatorLoadPlant
@@ -51,10 +51,7 @@ class ActuatorBeam(ModelFmu):
         self._publish(self.model.outputs())
 
     def _publish(self, o):
-        for n, _, _ in _ACT_OUT[:-1]:
-            setattr(self, n, float(o[n]))
-        self.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
-        self.cavitation = int(bool(o["cavitation"]))
+        publish_actuator_outputs(self, o)
         for n in ("x", "v", "theta", "omega", "w_tip"):
             setattr(self, n, float(o[n]))
         for i in range(N_Q):

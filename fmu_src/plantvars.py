@@ -40,3 +40,11 @@ BEAM_OUTPUTS = (
 ) + tuple((f"w_tip_{i + 1}", "m",
            f"tip deflection of flexural mode {i + 1} (phi_{i + 1}(L) q_{i + 1}, mass-normalised mode)")
           for i in range(N_Q))
+
+
+def publish_actuator_outputs(fmu, o) -> None:
+    """Copy the actuator outputs of a models/ outputs dict ``o`` onto the FMU's variables."""
+    for n, _, _ in ACTUATOR_OUTPUTS[:-1]:
+        setattr(fmu, n, float(o[n]))
+    fmu.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
+    fmu.cavitation = int(bool(o["cavitation"]))
