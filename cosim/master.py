@@ -44,7 +44,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
     fmi2StepFinishedTYPE,
 )
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import calloc, free, printLogMessage
 
 from cosim.system import Connection, System
 
@@ -107,7 +107,8 @@ class _Instance:
             raise CoSimError(f"an FMU instance named {name!r} is already running in this process")
         _LOG_STORES[name] = self.log
         try:
-            self.slave.instantiate(callbacks=_callbacks())
+            self._cb = _callbacks()  # alive as long as this instance
+            self.slave.instantiate(callbacks=self._cb)
         except Exception as exc:
             last = "; ".join(self.log[-5:]) or "no log message"
             _LOG_STORES.pop(name, None)
@@ -168,44 +169,48 @@ class _Instance:
 
 
 #: log stores by FMU instance name.  fmpy's native proxy that formats the
-#: variadic log arguments keeps one target per process, so there is one
-#: callback structure for all instances and messages are routed by name.
+#: variadic log arguments keeps ONE target logger per process, the one of the
+#: last ``addLoggerProxy`` call (fmpy.simulate_fmu re-targets it at a logger of
+#: its own that is freed when it returns).  So the master re-targets the proxy
+#: at its own permanent logger at every run and routes messages by instance name.
 _LOG_STORES: dict[str, list[str]] = {}
 
 
 def _logger(env, instance, status, category, message):
     try:
         name = instance.decode("utf-8", "replace") if instance else ""
-        text = message.decode("utf-8", "replace") if message else ""
         store = _LOG_STORES.get(name)
-        if store is not None:
-            store.append(f"[{_STATUS.get(status, status)}] {text}")
-            if len(store) > 200:
-                del store[:100]
+        if store is None:  # an FMU of someone else in this process: print, as fmpy does
+            printLogMessage(env, instance, status, category, message)
+            return
+        text = message.decode("utf-8", "replace") if message else ""
+        store.append(f"[{_STATUS.get(status, status)}] {text}")
+        if len(store) > 200:
+            del store[:100]
     except Exception:  # never raise into the FMU
         pass
 
 
-_CALLBACKS: fmi2CallbackFunctions | None = None
+#: the permanent ctypes function behind every callback structure of the master
+_LOGGER_FN = fmi2CallbackLoggerTYPE(_logger)
 
 
 def _callbacks() -> fmi2CallbackFunctions:
-    global _CALLBACKS
-    if _CALLBACKS is None:
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(_logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        cb.stepFinished = fmi2StepFinishedTYPE()
-        cb.componentEnvironment = None
-        try:  # fmpy's native proxy formats the variadic arguments of the message
-            from fmpy.logging import addLoggerProxy
+    """A callback structure whose logger goes through fmpy's formatting proxy to
+    :func:`_logger`; the caller keeps it alive as long as its FMU instances."""
+    cb = fmi2CallbackFunctions()
+    cb.logger = _LOGGER_FN
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.stepFinished = fmi2StepFinishedTYPE()
+    cb.componentEnvironment = None
+    try:  # fmpy's native proxy formats the variadic arguments of the message
+        from fmpy.logging import addLoggerProxy
 
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - proxy unavailable: raw format strings
-            pass
-        _CALLBACKS = cb
-    return _CALLBACKS
+        addLoggerProxy(ctypes.byref(cb))
+    except Exception:  # pragma: no cover - proxy unavailable: raw format strings
+        pass
+    return cb
 
 
 class _Route:

@@ -77,3 +77,45 @@ def test_nan_input_stops_with_discard(built_fmus):
         simulate(s, ["load.x"])
     assert "load" in str(exc.value) and "Discard" in str(exc.value)
     assert exc.value.partial is not None and len(exc.value.partial.time) >= 1
+
+
+def test_log_messages_after_fmpy_simulate_fmu_do_not_crash(built_fmus, tmp_path):
+    """fmpy's log formatting proxy keeps one target per process: whoever calls addLoggerProxy with
+    a temporary logger (fmpy.simulate_fmu with debug logging, our own FMU tests) re-targets it at
+    a function that is freed afterwards.  A master run after that must still capture its FMUs'
+    messages (it used to segfault in ctypes when the Actuator logged its parameter error).
+    Runs in a subprocess so that a regression cannot take the test session down."""
+    import subprocess
+    import sys
+    import textwrap
+
+    paths = {n: str(p) for n, p in built_fmus.items()}
+    script = textwrap.dedent(f"""
+        from cosim.master import CoSimError, simulate
+        from cosim.system import Component, Connection, System
+        fmus = {paths!r}
+        def system(machine):
+            return System("s", (Component("actuator", fmus["Actuator"], {{"machine": machine}}),
+                                Component("load", fmus["RigidMass"], {{"machine": "backhoe_crowd"}})),
+                          (Connection("load.x", "actuator.x"), Connection("actuator.F_cyl", "load.F_cyl")),
+                          1e-3, 0.01)
+        simulate(system("backhoe_crowd"), ["load.x"], progress=False)   # the master's callbacks exist
+        def retarget():  # as fmpy.simulate_fmu(debug_logging=True) or a test's own callbacks do
+            from ctypes import byref
+            from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+            from fmpy.logging import addLoggerProxy
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(lambda *a: None)
+            addLoggerProxy(byref(cb))
+        retarget()
+        import gc; gc.collect()  # the proxy's target is freed now
+        try:
+            simulate(system("no_such_machine"), ["load.x"], progress=False)
+        except CoSimError as exc:
+            assert "no_such_machine" in str(exc), str(exc)
+            print("captured")
+    """)
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                       cwd=tmp_path)
+    assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
+    assert "captured" in p.stdout
