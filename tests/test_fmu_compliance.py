@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import build_fmu
+from fmu_logging import instantiate_with_logger
 from fmu_src.registry import discover
 
 HERE = Path(__file__).resolve().parent
@@ -281,28 +282,7 @@ def test_reset_restores_everything(fmus, name):
 # ---------------------------------------------------------------- bad input
 def _instantiate_with_logger(path):
     """Instantiate through fmpy's ctypes logger so that the messages can be inspected."""
-    from fmpy import extract
-    from fmpy import calloc, free
-    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
-        fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-    from fmpy.logging import addLoggerProxy
-    from ctypes import byref
-    md = _md(path)
-    messages = []
-
-    def logger(env, name, status, category, message):
-        messages.append((status, message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))  # formats the variadic message (the shim sends "%s", text)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
-    s.instantiate(callbacks=cb)
-    s._keep = cb
-    return md, s, messages
+    return instantiate_with_logger(path, "x")
 
 
 def _vr(md, name):

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import math
 import re
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_logging import instantiate_with_logger
 
 from fmu_src.registry import discover
 from models.control import make_controller
@@ -179,25 +179,7 @@ def test_lsre_return_request_reaches_the_fmu_output(built_fmus):
 
 # ----------------------------------------------------------------- faults and FMU state
 def _slave_with_logger(path, name="c"):
-    from fmpy import calloc, extract, free, read_model_description
-    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
-    md = read_model_description(str(path))
-    messages = []
-
-    def logger(env, inst, status, category, message):
-        messages.append((status, message.decode()))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(logger)
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    s.instantiate(callbacks=cb, loggingOn=True)
-    s._keep = cb
+    md, s, messages = instantiate_with_logger(path, name, logging_on=True)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
