@@ -1,9 +1,7 @@
 """Thesis experiments run through the co-simulation: Table 6.1 and the boom switch (7.7.2).
 
-    python -m cosim.experiments table61 --out results/table61 [--fmu-dir build/fmu] [--calibrate]
-    python -m cosim.experiments boom --out results/boom [--fmu-dir build/fmu]
-
-Exit codes: 0 ok, 1 a co-simulation run failed, 2 bad command line, 3 FMUs missing.
+    python -m cosim table61 --out results/table61 [--fmu-dir build/fmu] [--calibrate]
+    python -m cosim boom --out results/boom [--fmu-dir build/fmu]
 
 No physics here: the experiments set up systems of the project's FMUs (duty
 cycle, controller, Actuator, RigidMass / FlexibleBeam), run them with
@@ -34,11 +32,9 @@ the reported table always comes from the co-simulation.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import math
-import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,17 +42,16 @@ from pathlib import Path
 import numpy as np
 
 from cosim.master import RunResult, simulate
-from cosim.metrics import first_crossing
+from cosim.metrics import STROKE_END as _STROKE_END, first_crossing
 from cosim.scenarios import DEFAULT_FMU_DIR, SCENARIOS, build_system, default_record
 from cosim.system import System
 
 __all__ = ["TABLE_6_1", "Table61Row", "STROKE_END", "table_6_1", "extender_system", "stroke_stats",
-           "plain_stroke", "calibrate_extender", "boom_switch", "boom_systems", "main"]
+           "plain_stroke", "calibrate_extender", "boom_switch", "boom_systems", "write_table61", "write_boom",
+           "table61_markdown", "boom_markdown", "stale_machine"]
 
-from cosim.exitcodes import EXIT_FAIL, EXIT_MISSING, EXIT_OK, EXIT_USAGE, guarded, parse_args  # noqa: E402,F401
-
-#: fraction of the stroke at which a stroke counts as done
-STROKE_END = 0.99
+#: fraction of the stroke at which a stroke counts as done (the one definition, cosim.metrics)
+STROKE_END = _STROKE_END
 EXTENDER = "telehandler_extender"
 BOOM = "telehandler_boom"
 
@@ -119,11 +114,7 @@ def stroke_stats(t, x, E, stroke: float, end: float = STROKE_END) -> dict:
     return {"stroke_time": ts, "energy": Es}
 
 
-def _missing(system: System) -> list[str]:
-    return [str(c.fmu) for c in system.components if not Path(c.fmu).is_file()]
-
-
-def _stale_machine(fmu_dir: Path, machine: str) -> str | None:
+def stale_machine(fmu_dir: Path, machine: str) -> str | None:
     """A warning if the Actuator FMU carries a machine file other than the repository's."""
     repo = Path(__file__).resolve().parent.parent / "models" / "machines" / f"{machine}.toml"
     fmu = Path(fmu_dir) / "Actuator.fmu"
@@ -146,16 +137,13 @@ def table_6_1(fmu_dir: Path | str = DEFAULT_FMU_DIR, rows: tuple[Table61Row, ...
 
     Keys: label, kind, params, t_thesis, E_thesis, stroke_time [s], energy [J],
     dt_rel, dE_rel (relative residuals sim/thesis - 1), mode_changes, wall_time;
-    with ``keep_runs`` also ``run`` (the RunResult).  Raises FileNotFoundError
+    with ``keep_runs`` also ``run`` (the RunResult).  Raises MissingFMUError
     when an FMU is missing and CoSimError when a run fails.
     """
     m = _machine(machine)
     out = []
     for row in rows:
         system = extender_system(row, fmu_dir, machine=machine, stop_time=stop_time)
-        miss = _missing(system)
-        if miss:
-            raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
         rec = ["duty.v_cmd", "controller.mode", "controller.fault", "actuator.p_a", "actuator.p_b",
                "actuator.p_s", "actuator.E_pump", "actuator.Q_s", "load.x", "load.v"]
         res = simulate(system, rec, progress=False)
@@ -352,9 +340,6 @@ def boom_switch(fmu_dir: Path | str = DEFAULT_FMU_DIR, *, machine: str = BOOM, s
     systems = boom_systems(fmu_dir, machine=machine, switch_x=switch_x, x0=x0, t_rest=t_rest, t_move=t_move)
     out = []
     for name, system in systems.items():
-        miss = _missing(system)
-        if miss:
-            raise FileNotFoundError("missing FMU(s): " + ", ".join(miss) + " (run `python build_fmu.py`)")
         rec = default_record(SCENARIOS["boom_switch"]) + ["load.F_hold"]
         res = simulate(system, rec, progress=False)
         t, x, v = res.time, res["load.x"], res["load.v"]
@@ -410,7 +395,7 @@ def table61_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _write_table61(out: Path, rows: list[dict]) -> None:
+def write_table61(out: Path, rows: list[dict]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     keys = ("label", "kind", "params", "t_thesis", "stroke_time", "dt_rel", "E_thesis", "energy", "dE_rel",
             "mode_changes", "fault_samples")
@@ -461,7 +446,7 @@ def boom_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _write_boom(out: Path, rows: list[dict]) -> None:
+def write_boom(out: Path, rows: list[dict]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     keys = [k for k in rows[0] if k != "run"]
     with (out / "boom.csv").open("w", newline="") as fh:
@@ -496,50 +481,3 @@ def _write_boom(out: Path, rows: list[dict]) -> None:
     fig.tight_layout()
     fig.savefig(out / "boom.png", dpi=100)
     plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cosim.experiments", description=__doc__.split("\n\n")[0])
-    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
-    sub = p.add_subparsers(dest="cmd", required=True)
-    t = sub.add_parser("table61", help="Table 6.1: extender stroke time and energy, five switch positions")
-    t.add_argument("--out", required=True)
-    t.add_argument("--calibrate", action="store_true",
-                   help="also fit C and F_ext with the plain models and print the fit (machine file unchanged)")
-    b = sub.add_parser("boom", help="boom PE -> HSRE at 400 mm: abrupt switch vs PHSRE")
-    b.add_argument("--out", required=True)
-    args, rc = parse_args(p, argv)
-    if args is None:
-        return rc
-    fmu_dir = Path(args.fmu_dir)
-
-    def run_cmd() -> None:
-        if args.cmd == "table61":
-            warn = _stale_machine(fmu_dir, EXTENDER)
-            if warn:
-                print(warn, file=sys.stderr)
-            if args.calibrate:
-                cal = calibrate_extender()
-                print(f"calibration (plain models): C = {cal['C']:.0f} N s/m, F_ext = {cal['F_ext']:.0f} N, "
-                      f"mass = {cal['mass']:.0f} kg (fixed)")
-                for r in cal["rows"]:
-                    print(f"  {r['label']:22s} t = {r['stroke_time']:.2f} s ({100 * r['dt_rel']:+.1f} %), "
-                          f"E = {r['energy'] / 1e3:.2f} kJ ({100 * r['dE_rel']:+.1f} %)")
-            rows = table_6_1(fmu_dir)
-            _write_table61(Path(args.out), rows)
-            print(table61_markdown(rows))
-            rms_t = math.sqrt(np.mean([r["dt_rel"] ** 2 for r in rows]))
-            rms_E = math.sqrt(np.mean([r["dE_rel"] ** 2 for r in rows]))
-            print(f"RMS residual: time {100 * rms_t:.1f} %, energy {100 * rms_E:.1f} %")
-            print(f"written {args.out}/table61.csv, table61.md, table61.png")
-        else:
-            rows = boom_switch(fmu_dir, keep_runs=True)
-            _write_boom(Path(args.out), rows)
-            print(boom_markdown(rows))
-            print(f"written {args.out}/boom.csv, boom.md, boom.png")
-
-    return guarded(run_cmd)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -9,7 +9,10 @@ import math
 
 import numpy as np
 
-from cosim.master import RunResult
+#: fraction of the stroke at which a stroke counts as done: the one definition of "stroke time"
+#: (metrics, the compare gate, the experiments).  98 %: the piston is still in the free stroke,
+#: before the end cushion that brakes the last percent (thesis 6.4.2 measures to the end cap).
+STROKE_END = 0.98
 
 
 def first_crossing(t: np.ndarray, y: np.ndarray, level: float, rising: bool = True) -> float:
@@ -43,7 +46,7 @@ def tracking_error(v: np.ndarray, v_cmd: np.ndarray, threshold: float = 1e-4) ->
     return rms(v[m] - v_cmd[m]) if np.any(m) else math.nan
 
 
-def actuator_metrics(res: RunResult, *, actuator: str = "actuator", load: str = "load",
+def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
                      controller: str = "controller", duty: str = "duty",
                      stroke: float | None = None) -> dict[str, float]:
     """Standard metrics of a stroke: time to 98 % of the stroke, energies, tracking, switches."""
@@ -54,7 +57,7 @@ def actuator_metrics(res: RunResult, *, actuator: str = "actuator", load: str = 
     if x is not None:
         m["x_end"] = float(x[-1])
         if stroke is not None:
-            m["stroke_time"] = first_crossing(t, x, 0.98 * stroke)
+            m["stroke_time"] = first_crossing(t, x, STROKE_END * stroke)
     for name in ("E_pump", "E_throttle", "t_cav"):
         key = f"{actuator}.{name}"
         if key in d:

@@ -26,23 +26,19 @@ acts twice on the highest request, see models/hydraulics/multi.py).  The
 pump sees the actuators' flows of the start of the step (it is stepped
 before them), the actuators see the pump's pressures of the end of the step.
 
-Command line (exit codes as ``python -m cosim``)::
+Command line::
 
-    python -m cosim.multi --out results/two_actuators [--controller pe] [--boom-load rigid|beam]
+    python -m cosim multi --out results/two_actuators [--controller pe] [--boom-load rigid|beam]
                           [--stop-time 3] [--fmu-dir build/fmu] [--no-plots] [-q]
-
-    0 success, 1 the co-simulation failed, 2 bad command line or system, 3 an FMU file is missing
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from cosim.system import Component, Connection, System, SystemError_
+from cosim.system import Component, System, SystemDescriptionError
 
 #: the two functions of the telehandler: name, slot on the pump, machine file
 FUNCTIONS = (("ext", 1, "telehandler_extender"), ("boom", 2, "telehandler_boom"))
@@ -64,7 +60,6 @@ DEFAULT_TABLES = {
 DEFAULT_STOP_TIME = 3.0
 PUMP_MACHINE = "telehandler_extender"  #: pump data (same pump in both telehandler files)
 
-from cosim.exitcodes import EXIT_FAIL, EXIT_MISSING, EXIT_OK, EXIT_USAGE, guarded, parse_args  # noqa: E402,F401
 
 
 def two_actuator_system(
@@ -92,17 +87,17 @@ def two_actuator_system(
         stick-slip limit cycle at these speeds, in the single-actuator scenario as well).
     pump_params: extra Pump FMU parameters (e.g. ``{"V_system": 2e-3}``).
     """
-    from cosim.scenarios import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, DEFAULT_FMU_DIR, controller_fmu
+    from cosim.scenarios import DEFAULT_FMU_DIR, actuator_loop, controller_fmu
 
     fmu_dir = Path(DEFAULT_FMU_DIR if fmu_dir is None else fmu_dir)
     if boom_load not in ("beam", "rigid"):
-        raise SystemError_(f"boom_load must be 'beam' or 'rigid', got {boom_load!r}")
+        raise SystemDescriptionError(f"boom_load must be 'beam' or 'rigid', got {boom_load!r}")
     names = [f for f, _, _ in FUNCTIONS]
     for what, d in (("controllers", controllers), ("controller_params", controller_params),
                     ("tables", tables)):
         unknown = set(d or {}) - set(names)
         if unknown:
-            raise SystemError_(f"{what}: unknown function(s) {sorted(unknown)}; known: {names}")
+            raise SystemDescriptionError(f"{what}: unknown function(s) {sorted(unknown)}; known: {names}")
     from models.machines import load_machine
 
     boom_default = DEFAULT_TABLES[f"boom_{boom_load}"].format(F=load_machine("telehandler_boom").load.F_ext)
@@ -120,16 +115,8 @@ def two_actuator_system(
         acts.append(Component(f"act_{f}", fmu_dir / "Actuator.fmu", {"machine": machine}))
         loads.append(Component(f"load_{f}", fmu_dir / ("RigidMass.fmu" if load == "rigid" else "FlexibleBeam.fmu"),
                                {"machine": machine}))
-        d, c, a, l_ = f"duty_{f}", f"ctrl_{f}", f"act_{f}", f"load_{f}"
-        conns.append(Connection(f"{d}.v_cmd", f"{c}.v_cmd"))
-        conns += [Connection(f"{a}.{p}", f"{c}.{p}") for p in CONTROLLER_INPUTS]
-        conns += [Connection(f"{l_}.x", f"{c}.x"), Connection(f"{l_}.v", f"{c}.v")]
-        conns += [Connection(f"{c}.{o}", f"{a}.{o}") for o in CONTROLLER_OUTPUTS if o != "p_s_cmd"]
-        conns += [Connection(f"{c}.p_s_cmd", f"pump.p_s_cmd_{slot}"),
-                  Connection(f"{a}.Q_pump", f"pump.Q_s_{slot}"),
-                  Connection(f"pump.p_s_{slot}", f"{a}.p_s_cmd")]
-        conns += [Connection(f"{l_}.x", f"{a}.x"), Connection(f"{l_}.v", f"{a}.v")]
-        conns += [Connection(f"{a}.F_cyl", f"{l_}.F_cyl"), Connection(f"{d}.{ext_in}", f"{l_}.{ext_in}")]
+        conns += actuator_loop(f"duty_{f}", f"ctrl_{f}", f"act_{f}", f"load_{f}", external=ext_in,
+                               supply=("pump", slot))
     pump = Component("pump", fmu_dir / "Pump.fmu",
                      {"machine": PUMP_MACHINE, "n_actuators": len(FUNCTIONS), **(pump_params or {})})
     comps = tuple(duties + ctrls + [pump] + acts + loads)
@@ -261,50 +248,5 @@ def run(system: System, *, stop_time: float | None = None, progress: bool | None
     """Simulate ``system`` with :func:`default_record`; returns (RunResult, metrics)."""
     from cosim.master import simulate
 
-    missing = sorted({str(c.fmu) for c in system.components if not Path(c.fmu).is_file()})
-    if missing:
-        raise FileNotFoundError("missing FMU(s): " + ", ".join(missing) + " (run `python build_fmu.py`)")
     res = simulate(system, default_record(system), stop_time=stop_time, progress=progress)
     return res, metrics(res)
-
-
-def main(argv: list[str] | None = None) -> int:
-    from cosim.results import write_run
-    from cosim.scenarios import DEFAULT_FMU_DIR
-
-    p = argparse.ArgumentParser(prog="python -m cosim.multi", description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", required=True, help="result folder (overwritten)")
-    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the built FMUs")
-    p.add_argument("--controller", default="pe", help="controller kind or FMU path for both functions")
-    p.add_argument("--boom-load", default="rigid", choices=("rigid", "beam"))
-    p.add_argument("--stop-time", type=float, default=DEFAULT_STOP_TIME)
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    args, rc = parse_args(p, argv)
-    if args is None:
-        return rc
-    out = {}
-
-    def run_cmd() -> None:
-        system = two_actuator_system(args.fmu_dir, controller=args.controller, boom_load=args.boom_load,
-                                     stop_time=args.stop_time)
-        out["res"], out["m"] = run(system, progress=False if args.quiet else None)
-        write_run(Path(args.out), out["res"], out["m"], plots=None if args.no_plots else plot, overwrite=True)
-
-    rc = guarded(run_cmd)
-    if rc != EXIT_OK:
-        return rc
-    res, m = out["res"], out["m"]
-    for f, _, _ in FUNCTIONS:
-        print(f"{f}: x_end={m[f + '.x_end']:.4f} m, v_peak={m[f + '.v_peak']:.4f} m/s, "
-              f"E_pump(own supply)={m.get(f + '.E_pump', math.nan) / 1e3:.3f} kJ, "
-              f"E_prv={m[f + '.E_prv'] / 1e3:.3f} kJ")
-    print(f"pump: E_pump={m['pump.E_pump'] / 1e3:.3f} kJ (int p_sys Q_total dt = "
-          f"{m['pump.E_p_sys_Q_total'] / 1e3:.3f} kJ), E_prv={m['pump.E_prv'] / 1e3:.3f} kJ, "
-          f"p_sys_max={m['pump.p_sys_max'] / 1e6:.2f} MPa")
-    print(f"results in {args.out}  (wall {res.wall_time:.1f} s for {res.time[-1]:.2f} s simulated)")
-    return EXIT_OK
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -8,7 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from cosim.master import RunResult  # noqa: E402
+from cosim.results import RunResult  # noqa: E402
 from models.units import LPH_PER_SQRT_MPA  # noqa: E402
 
 

@@ -19,15 +19,35 @@ import math
 import os
 import shutil
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from cosim import ssp
-from cosim.master import RunResult
+from cosim.system import System, ssp
 
 FORMAT_VERSION = 1
+
+
+@dataclass
+class RunResult:
+    system: System
+    time: np.ndarray
+    data: dict[str, np.ndarray]  #: "instance.variable" -> samples
+    wall_time: float = 0.0
+    log: dict[str, list[str]] = field(default_factory=dict)
+    steps: int = 0  #: accepted communication steps
+    rejected: int = 0  #: rejected (redone) steps of an adaptive algorithm
+    startup_time: float = 0.0  #: load, extract, instantiate, initialize [s]
+    note: str = ""  #: why the run ended before the stop time (an FMU asked to stop), else ""
+    scheme: str = ""
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.data[key]
+
+    def final(self, key: str) -> float:
+        return float(self.data[key][-1])
 
 
 def _jsonable(v):

@@ -10,9 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.system import Component, Connection, System, SystemError_
-
-DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "build" / "fmu"
+from cosim.execution import DEFAULT_FMU_DIR
+from cosim.system import Component, Connection, System, SystemDescriptionError
 
 #: controller kinds shipped as FMUs: kind -> FMU file stem
 CONTROLLER_FMUS = {
@@ -96,7 +95,7 @@ def scenario(name: str) -> Scenario:
     try:
         return SCENARIOS[name]
     except KeyError:
-        raise SystemError_(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}") from None
+        raise SystemDescriptionError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}") from None
 
 
 def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
@@ -105,7 +104,7 @@ def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
         return Path(fmu_dir) / f"{CONTROLLER_FMUS[kind_or_path]}.fmu"
     p = Path(kind_or_path)
     if p.suffix != ".fmu":
-        raise SystemError_(
+        raise SystemDescriptionError(
             f"controller must be a kind {sorted(CONTROLLER_FMUS)} or a path to an .fmu, got {kind_or_path!r}"
         )
     return p
@@ -113,6 +112,35 @@ def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
 
 CONTROLLER_INPUTS = ("p_a", "p_b", "p_s", "p_r")
 CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd")
+
+
+def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, external: str = "F_ext",
+                  supply: str | tuple[str, int] = "controller") -> list[Connection]:
+    """The connections of one hydraulic function: duty -> controller -> actuator <-> load.
+
+    ``external``: the load's external input fed by the duty cycle ("F_ext" for
+    RigidMass, "M_ext" for FlexibleBeam).  ``supply``: who sets the actuator's
+    supply pressure: "controller" (its p_s_cmd), "held" (a fixed actuator
+    parameter, nothing connected) or ``(pump, slot)``: a shared Pump FMU takes the
+    controller's request and the actuator's flow and feeds back the pressure
+    after the function's reducing valve (cosim.multi).
+    """
+    c = [Connection(f"{duty}.v_cmd", f"{controller}.v_cmd")]
+    c += [Connection(f"{actuator}.{p}", f"{controller}.{p}") for p in CONTROLLER_INPUTS]
+    c += [Connection(f"{load}.x", f"{controller}.x"), Connection(f"{load}.v", f"{controller}.v")]
+    c += [Connection(f"{controller}.{o}", f"{actuator}.{o}") for o in CONTROLLER_OUTPUTS if o != "p_s_cmd"]
+    if supply == "controller":
+        c.append(Connection(f"{controller}.p_s_cmd", f"{actuator}.p_s_cmd"))
+    elif isinstance(supply, tuple):
+        pump, slot = supply
+        c += [Connection(f"{controller}.p_s_cmd", f"{pump}.p_s_cmd_{slot}"),
+              Connection(f"{actuator}.Q_pump", f"{pump}.Q_s_{slot}"),
+              Connection(f"{pump}.p_s_{slot}", f"{actuator}.p_s_cmd")]
+    elif supply != "held":
+        raise SystemDescriptionError(f"supply must be 'controller', 'held' or (pump, slot), got {supply!r}")
+    c += [Connection(f"{load}.x", f"{actuator}.x"), Connection(f"{load}.v", f"{actuator}.v")]
+    c += [Connection(f"{actuator}.F_cyl", f"{load}.F_cyl"), Connection(f"{duty}.{external}", f"{load}.{external}")]
+    return c
 
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
@@ -124,7 +152,6 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
         # a vendor's FMU: only the contract parameters are set
         cparams = {"machine": sc.machine, **(controller_params or {})}
     load_fmu = "RigidMass" if sc.load == "rigid" else "FlexibleBeam"
-    ext = "F_ext" if sc.load == "rigid" else "M_ext"
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
         Component("controller", ctrl_path, cparams),
@@ -133,19 +160,15 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
                    **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)})}),
         Component("load", fmu_dir / f"{load_fmu}.fmu", {"machine": sc.machine, **sc.load_params}),
     )
-    conns = [Connection("duty.v_cmd", "controller.v_cmd")]
-    conns += [Connection(f"actuator.{p}", f"controller.{p}") for p in CONTROLLER_INPUTS]
-    conns += [Connection("load.x", "controller.x"), Connection("load.v", "controller.v")]
-    outs = [o for o in CONTROLLER_OUTPUTS if not (o == "p_s_cmd" and sc.pump_hold is not None)]
-    conns += [Connection(f"controller.{o}", f"actuator.{o}") for o in outs]
-    conns += [Connection("load.x", "actuator.x"), Connection("load.v", "actuator.v")]
-    conns += [Connection("actuator.F_cyl", "load.F_cyl"), Connection(f"duty.{ext}", f"load.{ext}")]
+    conns = actuator_loop("duty", "controller", "actuator", "load",
+                          external="F_ext" if sc.load == "rigid" else "M_ext",
+                          supply="controller" if sc.pump_hold is None else "held")
     # a load started in static hold needs the actuator's chambers to carry it: bind its holding force
     binds = ()
     if sc.load_params.get("hold"):
         xa, xl = sc.actuator_params.get("x0", 0.0), sc.load_params.get("x0", 0.0)
         if xa != xl:
-            raise SystemError_(f"scenario {sc.name!r}: hold start needs the same x0 for the actuator ({xa!r}) "
+            raise SystemDescriptionError(f"scenario {sc.name!r}: hold start needs the same x0 for the actuator ({xa!r}) "
                                f"and the load ({xl!r})")
         binds = (Connection("load.F_hold", "actuator.F_hold"),)
     return System(sc.name, comps, tuple(conns), sc.step_size, sc.stop_time, binds)

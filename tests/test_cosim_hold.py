@@ -8,6 +8,7 @@ so the chambers start at the pressure that carries the boom, valves closed.
 import numpy as np
 import pytest
 
+from cosim.errors import InputError
 from cosim.master import CoSimError, simulate
 from cosim.system import Component, Connection, System
 from models.beam import FlexibleBeamLoad
@@ -60,5 +61,5 @@ def test_binding_into_an_input_is_refused(built_fmus):
     s = _system(built_fmus)
     bad = System(s.name, s.components, s.connections[:3], s.step_size, 0.01,
                  (Connection("load.F_hold", "actuator.F_hold"), Connection("duty.v_cmd", "load.M_ext")))
-    with pytest.raises(CoSimError, match="not a fixed or tunable parameter"):
+    with pytest.raises(InputError, match="not a fixed or tunable parameter"):
         simulate(bad, ["load.x"], progress=False)

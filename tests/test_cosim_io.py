@@ -5,10 +5,10 @@ import os
 import numpy as np
 import pytest
 
-from cosim import ssp
+from cosim.system import ssp
 from cosim.master import RunResult
 from cosim.results import read_csv, write_run
-from cosim.system import Component, Connection, System, SystemError_
+from cosim.system import Component, Connection, System, SystemDescriptionError
 
 
 def _system(tmp_path):
@@ -39,12 +39,12 @@ def test_ssd_round_trip(tmp_path):
 
 
 def test_system_validation(tmp_path):
-    with pytest.raises(SystemError_, match="unknown component"):
+    with pytest.raises(SystemDescriptionError, match="unknown component"):
         System("x", (Component("a", tmp_path / "a.fmu"),), (Connection("a.y", "b.u"),))
-    with pytest.raises(SystemError_, match="connected twice"):
+    with pytest.raises(SystemDescriptionError, match="connected twice"):
         System("x", (Component("a", tmp_path / "a.fmu"),),
                (Connection("a.y", "a.u"), Connection("a.z", "a.u")))
-    with pytest.raises(SystemError_, match="step_size"):
+    with pytest.raises(SystemDescriptionError, match="step_size"):
         System("x", (Component("a", tmp_path / "a.fmu"),), (), step_size=0.0)
 
 
@@ -123,7 +123,8 @@ def test_ssd_round_trip_of_init_bindings(tmp_path):
 
 
 def test_init_binding_validation_and_cycles(tmp_path):
-    from cosim.master import CoSimError, initialization_order
+    from cosim.errors import InputError
+    from cosim.execution import initialization_order
 
     ok = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold")])
     # the source leaves initialization first; otherwise the component order is kept
@@ -132,26 +133,27 @@ def test_init_binding_validation_and_cycles(tmp_path):
     cyc = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
                                    Connection("actuator.p_a", "duty.p0"),
                                    Connection("duty.v_cmd", "load.x0_shift")])
-    with pytest.raises(CoSimError, match="cycle") as exc:
+    with pytest.raises(InputError, match="cycle") as exc:
         initialization_order(cyc)
     assert "load.F_hold -> actuator.F_hold" in str(exc.value)
-    with pytest.raises(CoSimError, match="own parameter"):
+    with pytest.raises(InputError, match="own parameter"):
         initialization_order(_bound_system(tmp_path, [Connection("load.F_hold", "load.F_hold0")]))
-    with pytest.raises(SystemError_, match="bound twice"):
+    with pytest.raises(SystemDescriptionError, match="bound twice"):
         _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
                                  Connection("duty.v_cmd", "actuator.F_hold")])
-    with pytest.raises(SystemError_, match="unknown component"):
+    with pytest.raises(SystemDescriptionError, match="unknown component"):
         _bound_system(tmp_path, [Connection("beam.F_hold", "actuator.F_hold")])
-    with pytest.raises(SystemError_, match="connection input"):
+    with pytest.raises(SystemDescriptionError, match="connection input"):
         _bound_system(tmp_path, [Connection("duty.M_ext", "load.M_ext")])
-    with pytest.raises(SystemError_, match="one or the other"):
+    with pytest.raises(SystemDescriptionError, match="one or the other"):
         _bound_system(tmp_path, [Connection("actuator.F_cyl", "load.x0")])
 
 
 def test_master_rejects_a_binding_cycle_before_loading_fmus(tmp_path):
-    from cosim.master import CoSimError, simulate
+    from cosim.errors import InputError
+    from cosim.master import simulate
 
     cyc = _bound_system(tmp_path, [Connection("load.F_hold", "actuator.F_hold"),
                                    Connection("actuator.p_a", "load.x0_shift")])
-    with pytest.raises(CoSimError, match="cycle"):  # the FMU files do not even exist
+    with pytest.raises(InputError, match="cycle"):  # the FMU files do not even exist
         simulate(cyc, ["load.x"])

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from cosim import multi
-from cosim.system import SystemError_
+from cosim.system import SystemDescriptionError
 from models.machines import load_machine
 
 PUMP = load_machine(multi.PUMP_MACHINE).pump
@@ -126,24 +126,27 @@ def test_each_actuator_reaches_its_commanded_velocity(run):
 
 def test_command_line_writes_a_result_folder(fmu_dir, tmp_path):
     out = tmp_path / "run"
-    rc = multi.main(["--out", str(out), "--fmu-dir", str(fmu_dir), "--stop-time", "0.3",
-                     "--boom-load", "beam", "-q"])
-    assert rc == multi.EXIT_OK
+    from cosim import errors
+    from cosim.cli import main
+
+    rc = main(["multi", "--out", str(out), "--fmu-dir", str(fmu_dir), "--stop-time", "0.3",
+               "--boom-load", "beam", "-q"])
+    assert rc == errors.EXIT_OK
     names = {p.name for p in out.iterdir()}
     assert {"results.csv", "metrics.json", "SystemStructure.ssd", "overview_ext.png",
             "overview_boom.png", "beam.png", "pump.png"} <= names
     assert not any(n.startswith(".") for n in names)
-    assert multi.main(["--out", str(tmp_path / "x"), "--fmu-dir", str(tmp_path / "none"), "-q"]) \
-        == multi.EXIT_MISSING
-    assert multi.main(["--out", str(tmp_path / "y"), "--boom-load", "soft"]) == multi.EXIT_USAGE
-    assert multi.main(["--out", str(tmp_path / "z"), "--fmu-dir", str(fmu_dir), "--controller",
-                       "no_such_kind"]) == multi.EXIT_USAGE
+    assert main(["multi", "--out", str(tmp_path / "x"), "--fmu-dir", str(tmp_path / "none"), "-q"]) \
+        == errors.EXIT_MISSING
+    assert main(["multi", "--out", str(tmp_path / "y"), "--boom-load", "soft"]) == errors.EXIT_USAGE
+    assert main(["multi", "--out", str(tmp_path / "z"), "--fmu-dir", str(fmu_dir), "--controller",
+                 "no_such_kind"]) == errors.EXIT_USAGE
 
 
 def test_system_description_errors_name_the_culprit(fmu_dir):
-    with pytest.raises(SystemError_, match="lift"):
+    with pytest.raises(SystemDescriptionError, match="lift"):
         multi.two_actuator_system(fmu_dir, tables={"lift": "0 0 0"})
-    with pytest.raises(SystemError_, match="boom_load"):
+    with pytest.raises(SystemDescriptionError, match="boom_load"):
         multi.two_actuator_system(fmu_dir, boom_load="soft")
     s = multi.two_actuator_system(fmu_dir, controllers={"boom": "ch9_1"})
     assert s.component("ctrl_boom").fmu.name == "ControllerCh9PE.fmu"

@@ -31,11 +31,15 @@ def fmu_dir(tmp_path_factory):
 
 
 def test_stroke_stats_golden_ramp():
-    # x = 0.5 t, E = 1000 t: 0.99 * 2.0 m is reached at t = 3.96 s exactly, E = 3960 J
+    # x = 0.5 t, E = 1000 t: 0.98 * 2.0 m (cosim.metrics.STROKE_END, the one definition of the
+    # stroke time) is reached at t = 3.92 s exactly, E = 3920 J
+    from cosim.metrics import STROKE_END
+
+    assert ex.STROKE_END == STROKE_END == 0.98
     t = np.linspace(0.0, 5.0, 501)
     s = ex.stroke_stats(t, 0.5 * t, 1000.0 * t, stroke=2.0)
-    assert s["stroke_time"] == pytest.approx(3.96, abs=1e-9)
-    assert s["energy"] == pytest.approx(3960.0, rel=1e-9)
+    assert s["stroke_time"] == pytest.approx(3.92, abs=1e-9)
+    assert s["energy"] == pytest.approx(3920.0, rel=1e-9)
     s = ex.stroke_stats(t, 0.1 * t, t, stroke=2.0)  # never reaches the end
     assert math.isnan(s["stroke_time"]) and math.isnan(s["energy"])
 
@@ -50,8 +54,11 @@ def test_table_rows_follow_the_thesis_text():
 
 
 def test_cli_missing_fmus_exit_code(tmp_path):
-    assert ex.main(["--fmu-dir", str(tmp_path / "none"), "table61", "--out", str(tmp_path / "o")]) == 3
-    assert ex.main(["boom"]) == 2  # --out is required
+    from cosim.cli import main
+
+    assert main(["--fmu-dir", str(tmp_path / "none"), "table61", "--out", str(tmp_path / "o")]) == 3
+    assert main(["table61", "--fmu-dir", str(tmp_path / "none"), "--out", str(tmp_path / "o")]) == 3
+    assert main(["boom"]) == 2  # --out is required
 
 
 @pytest.mark.slow

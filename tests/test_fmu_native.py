@@ -205,10 +205,10 @@ def test_native_host_without_shim_fails_as_reported(ecos, fmus, tmp_path):
 
 def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_master(ecos, fmus, tmp_path):
     """The whole crowd system (duty cycle, PE controller, actuator, rigid load) exported by
-    cosim.ssp and run natively by ecos equals cosim.master on fmpy with the same (Jacobi)
+    cosim.system.ssp and run natively by ecos equals cosim.master on fmpy with the same (Jacobi)
     coupling to the 6 decimals ecos writes (1e-6 relative).  Measured: worst 5.0e-7
     (load.x), i.e. CSV rounding."""
-    from cosim import ssp
+    from cosim.system import ssp
     from cosim.master import simulate
     from cosim.scenarios import build_system, scenario
 

@@ -21,7 +21,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from cosim.system import Component, Connection, System, SystemError_
+from cosim.system.model import Component, Connection, System, SystemDescriptionError
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -109,14 +109,14 @@ def _parse_value(el: ET.Element):
     t = el.find("ssv:Boolean", NS)
     if t is not None:
         return t.get("value") in ("true", "1")
-    raise SystemError_(f"parameter {el.get('name')!r} has no supported value type")
+    raise SystemDescriptionError(f"parameter {el.get('name')!r} has no supported value type")
 
 
 def from_xml(data: bytes, base: Path | None = None) -> System:
     root = ET.fromstring(data)
     sys_el = root.find("ssd:System", NS)
     if sys_el is None:
-        raise SystemError_("SSD has no ssd:System")
+        raise SystemDescriptionError("SSD has no ssd:System")
     comps = []
     kinds: dict[tuple[str, str], str] = {}
     for el in sys_el.iterfind("ssd:Elements/ssd:Component", NS):
@@ -161,7 +161,35 @@ def write_ssd(system: System, path: Path | str) -> Path:
 
 def read_ssd(path: Path | str) -> System:
     path = Path(path)
-    return from_xml(path.read_bytes(), base=path.parent)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SystemDescriptionError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    try:
+        return from_xml(data, base=path.parent)
+    except ET.ParseError as exc:
+        raise SystemDescriptionError(f"{path}: not well-formed XML ({exc})") from None
+
+
+def read_ssp(path: Path | str, dest: Path | str) -> System:
+    """Unpack an ``.ssp`` archive into ``dest`` and read its ``SystemStructure.ssd``
+    (component sources relative to the archive root).  Entries with absolute paths,
+    ``..`` or links are refused."""
+    path, dest = Path(path), Path(dest)
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SystemDescriptionError(f"{path}: not a readable SSP (zip archive): {exc}") from None
+    with zf:
+        for info in zf.infolist():
+            name = info.filename
+            parts = Path(name).parts
+            if name.startswith(("/", "\\")) or ".." in parts or (info.external_attr >> 16) & 0o170000 == 0o120000:
+                raise SystemDescriptionError(f"{path}: refusing archive entry {name!r} (absolute path, '..' or link)")
+        if "SystemStructure.ssd" not in zf.namelist():
+            raise SystemDescriptionError(f"{path}: no SystemStructure.ssd in the archive")
+        zf.extractall(dest)
+    return read_ssd(dest / "SystemStructure.ssd")
 
 
 def write_ssp(system: System, path: Path | str) -> Path:

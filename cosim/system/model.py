@@ -3,7 +3,7 @@
 A :class:`System` is what a co-simulation run needs to know about the plant and
 controller: which FMU each box is, with which parameter values, and which output
 feeds which input.  It is written to and read from SSP 1.0 ``SystemStructure.ssd``
-files by :mod:`cosim.ssp`, so that another SSP-capable tool (e.g. the native
+files by :mod:`cosim.system.ssp`, so that another SSP-capable tool (e.g. the native
 ``ecos`` engine) can run the same system.
 
 The order of ``components`` is the order in which the fixed-step master steps
@@ -14,14 +14,14 @@ at the end of the current step and those after it at the start of the step.
 value of one component (typically an output that its initialization computes,
 e.g. the FlexibleBeam's holding force ``F_hold``) to a *parameter* of another
 (the Actuator's ``F_hold``), applied once during initialization.  The master
-(:func:`cosim.master.simulate`) leaves initialization mode component by
+(:class:`cosim.execution.Execution`) leaves initialization mode component by
 component in an order in which every binding's source has left it (so its
 value is computed) before the value is set on the destination's parameter -
 which is still in initialization mode, where FMI 2.0 allows setting fixed
 parameters - and the destination leaves it.  A cycle of bindings has no such
-order (:func:`cosim.master.initialization_order` raises).  In the SSD they are
+order (:func:`cosim.execution.initialization_order` raises).  In the SSD they are
 connections with an ``org.imhydraulics.initialization`` annotation
-(:mod:`cosim.ssp`).
+(:mod:`cosim.system.ssp`).
 """
 from __future__ import annotations
 
@@ -32,7 +32,10 @@ from typing import Union
 ParamValue = Union[float, int, bool, str]
 
 
-class SystemError_(ValueError):
+from cosim.errors import InputError
+
+
+class SystemDescriptionError(InputError):
     """A system description is inconsistent (unknown component, variable, cycle...)."""
 
 
@@ -44,19 +47,34 @@ class Component:
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").isalnum():
-            raise SystemError_(f"component name must be alphanumeric/underscore, got {self.name!r}")
+            raise SystemDescriptionError(f"component name must be alphanumeric/underscore, got {self.name!r}")
         object.__setattr__(self, "fmu", Path(self.fmu))
 
 
 @dataclass(frozen=True)
 class Connection:
+    """``dst = factor * src + offset`` (SSP's linear transformation / unit conversion; Real only)."""
+
     src: str  #: "component.variable"
     dst: str  #: "component.variable"
+    factor: float = 1.0
+    offset: float = 0.0
 
     def __post_init__(self) -> None:
         for end in (self.src, self.dst):
             if end.count(".") < 1:
-                raise SystemError_(f"connection end must be 'component.variable', got {end!r}")
+                raise SystemDescriptionError(f"connection end must be 'component.variable', got {end!r}")
+        for name in ("factor", "offset"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or v != v or v in (float("inf"), float("-inf")):
+                raise SystemDescriptionError(f"connection {self.src} -> {self.dst}: {name} must be a finite "
+                                             f"number, got {v!r}")
+        if self.factor == 0:
+            raise SystemDescriptionError(f"connection {self.src} -> {self.dst}: factor must not be 0")
+
+    @property
+    def identity(self) -> bool:
+        return self.factor == 1.0 and self.offset == 0.0
 
     @property
     def src_component(self) -> str:
@@ -87,33 +105,33 @@ class System:
     def __post_init__(self) -> None:
         names = [c.name for c in self.components]
         if len(set(names)) != len(names):
-            raise SystemError_(f"duplicate component names in {names}")
+            raise SystemDescriptionError(f"duplicate component names in {names}")
         if not (self.step_size > 0.0):
-            raise SystemError_(f"step_size must be > 0, got {self.step_size!r}")
+            raise SystemDescriptionError(f"step_size must be > 0, got {self.step_size!r}")
         if not (self.stop_time > 0.0):
-            raise SystemError_(f"stop_time must be > 0, got {self.stop_time!r}")
+            raise SystemDescriptionError(f"stop_time must be > 0, got {self.stop_time!r}")
         dsts = set()
         for c in self.connections:
             for comp in (c.src_component, c.dst_component):
                 if comp not in names:
-                    raise SystemError_(f"connection {c.src} -> {c.dst}: unknown component {comp!r}")
+                    raise SystemDescriptionError(f"connection {c.src} -> {c.dst}: unknown component {comp!r}")
             if c.dst in dsts:
-                raise SystemError_(f"input {c.dst} is connected twice")
+                raise SystemDescriptionError(f"input {c.dst} is connected twice")
             dsts.add(c.dst)
         object.__setattr__(self, "init_bindings", tuple(self.init_bindings))
         bound = set()
         for b in self.init_bindings:
             if not isinstance(b, Connection):
-                raise SystemError_(f"init_bindings entries must be Connection, got {b!r}")
+                raise SystemDescriptionError(f"init_bindings entries must be Connection, got {b!r}")
             for comp in (b.src_component, b.dst_component):
                 if comp not in names:
-                    raise SystemError_(f"init binding {b.src} -> {b.dst}: unknown component {comp!r}")
+                    raise SystemDescriptionError(f"init binding {b.src} -> {b.dst}: unknown component {comp!r}")
             if b.dst in bound:
-                raise SystemError_(f"parameter {b.dst} is bound twice")
+                raise SystemDescriptionError(f"parameter {b.dst} is bound twice")
             if b.dst in dsts:
-                raise SystemError_(f"{b.dst} is both a connection input and an init-binding parameter")
+                raise SystemDescriptionError(f"{b.dst} is both a connection input and an init-binding parameter")
             if b.dst_variable in next(c for c in self.components if c.name == b.dst_component).parameters:
-                raise SystemError_(f"parameter {b.dst} has a value in the component's parameters and an "
+                raise SystemDescriptionError(f"parameter {b.dst} has a value in the component's parameters and an "
                                    f"init binding; give it one or the other")
             bound.add(b.dst)
 
@@ -121,7 +139,7 @@ class System:
         for c in self.components:
             if c.name == name:
                 return c
-        raise SystemError_(f"no component {name!r} in system {self.name!r}")
+        raise SystemDescriptionError(f"no component {name!r} in system {self.name!r}")
 
     def with_component(self, name: str, fmu: Path | str | None = None, **parameters: ParamValue) -> "System":
         """A copy with one component's FMU replaced and/or parameters updated (vendor swap)."""
@@ -135,6 +153,6 @@ class System:
                 c = Component(c.name, Path(fmu) if fmu is not None else c.fmu, params)
             comps.append(c)
         if not found:
-            raise SystemError_(f"no component {name!r} in system {self.name!r}")
+            raise SystemDescriptionError(f"no component {name!r} in system {self.name!r}")
         return System(self.name, tuple(comps), self.connections, self.step_size, self.stop_time,
                       self.init_bindings)

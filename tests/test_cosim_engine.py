@@ -1,0 +1,168 @@
+"""The engine's parts on mock slaves (tests/mock_slaves.py): algorithms, recorder, divergence,
+stop requests, interruption.  Fast and exact: the reference is the closed-form discrete map."""
+from __future__ import annotations
+
+import math
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from cosim.algorithms import GaussSeidel, Jacobi, make_algorithm
+from cosim.errors import DivergenceError, FMIError, InputError, Interrupted
+from cosim.master import simulate
+from cosim.observers import read_stream
+from mock_slaves import MockSlave, failing, feedback_loop, mock_execution, mock_system
+
+
+def _run(slaves, conns, *, dt=0.01, t_end=1.0, **kw):
+    system = mock_system(list(slaves), conns, dt, t_end)
+    return simulate(system, kw.pop("record", ["plant.x", "sensor.y"]), progress=False,
+                    execution=mock_execution(slaves), **kw)
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+def test_feedback_loop_follows_the_discrete_map(scheme):
+    lam, dt = 5.0, 0.01
+    slaves, conns = feedback_loop(lam)
+    res = _run(slaves, conns, dt=dt, scheme=scheme)
+    k = np.arange(len(res.time))
+    assert res.time == pytest.approx(k * dt)
+    if scheme == "gauss-seidel":  # plant reads the sensor's y of the previous step: x_k = (1 - lam h)^k
+        expect = (1 - lam * dt) ** k
+    else:  # Jacobi: the sensor lags one step more: x_{k+1} = x_k - lam h x_{k-1}
+        expect = [1.0, 1.0 - lam * dt]
+        for _ in range(len(k) - 2):
+            expect.append(expect[-1] - lam * dt * expect[-2])
+        expect = np.array(expect)
+    assert np.max(np.abs(res["plant.x"] - expect)) < 1e-12
+    # and both converge to the continuous solution as the step shrinks (first order)
+    err = np.max(np.abs(res["plant.x"] - np.exp(-lam * res.time)))
+    res2 = _run(*feedback_loop(lam), dt=dt / 2, scheme=scheme)
+    err2 = np.max(np.abs(res2["plant.x"] - np.exp(-lam * res2.time)))
+    assert 1.6 < err / err2 < 2.4
+    assert res.steps == 100 and res.scheme == scheme
+
+
+def test_algorithms_step_every_stage_once_per_step_in_order():
+    slaves, conns = feedback_loop(1.0)
+    _run(slaves, conns, dt=0.1, t_end=0.3)
+    for s in slaves.values():
+        assert [c[1] for c in s.calls] == pytest.approx([0.0, 0.1, 0.2])
+        assert all(c[2] == pytest.approx(0.1) for c in s.calls)
+    assert isinstance(make_algorithm("jacobi"), Jacobi) and isinstance(make_algorithm("gauss-seidel"), GaussSeidel)
+    with pytest.raises(InputError, match="scheme"):
+        make_algorithm("runge-kutta")
+
+
+def test_last_step_ends_exactly_at_the_stop_time():
+    slaves, conns = feedback_loop(1.0)
+    res = _run(slaves, conns, dt=0.3, t_end=1.0)
+    assert res.time[-1] == 1.0 and res.time[-2] == pytest.approx(0.9)
+    assert slaves["plant"].calls[-1][2] == pytest.approx(0.1)
+
+
+def test_coupling_that_diverges_at_a_large_step_is_a_divergence_error():
+    # lam h = 4: |1 - lam h| = 3, the coupled loop grows 3x per step; the continuous system decays
+    slaves, conns = feedback_loop(100.0)
+    with pytest.raises(DivergenceError) as exc:
+        _run(slaves, conns, dt=0.04, t_end=1000.0)
+    e = exc.value
+    assert e.variable in ("plant.x", "sensor.y") and not math.isfinite(e.value)
+    assert "diverged at t = " in str(e) and e.variable in str(e)
+    assert e.partial is not None and len(e.partial.time) > 10
+    assert np.all(np.isfinite(e.partial["plant.x"][:-1]))  # the data up to the failure are kept
+    # at a small step the same system is fine
+    res = _run(*feedback_loop(100.0), dt=0.001, t_end=0.1)
+    assert abs(res["plant.x"][-1]) < 1e-3
+
+
+def test_declared_bounds_are_divergence():
+    slaves, conns = feedback_loop(100.0, bound=10.0)
+    with pytest.raises(DivergenceError, match=r"plant\.x = .* outside its declared range \[-10, 10\]") as exc:
+        _run(slaves, conns, dt=0.04, t_end=10.0)
+    assert abs(exc.value.value) > 10 and exc.value.time < 0.2  # 3^3 > 10: found within a few steps
+    # without the guard the run "succeeds" with nonsense, as before this check existed
+    res = _run(*feedback_loop(100.0, bound=10.0), dt=0.04, t_end=0.4, divergence=False)
+    assert abs(res["plant.x"][-1]) > 1e3
+
+
+def test_fmi_error_keeps_the_partial_result():
+    box = failing("fmi", at=0.5)
+    with pytest.raises(FMIError) as exc:
+        _run({"box": box}, [], dt=0.1, t_end=1.0, record=["box.z"])
+    p = exc.value.partial
+    assert p.time[-1] == pytest.approx(0.5) and p["box.z"][-1] == pytest.approx(0.5)
+    assert box.freed
+
+
+def test_an_fmu_asking_to_stop_ends_the_run_cleanly():
+    box = failing("stop", at=0.5)
+    res = _run({"box": box}, [], dt=0.1, t_end=1.0, record=["box.z"])
+    assert res.time[-1] == pytest.approx(0.5) and "asked to end the simulation" in res.note
+
+
+def test_sigint_during_a_step_interrupts_after_it_and_keeps_the_data():
+    def step(s, t, h):
+        s["z"] = s["z"] + h
+        if abs(t - 0.3) < 1e-9:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives inside the step, as Ctrl-C would
+
+    box = MockSlave("box", {"z": ("output", 0.0)}, step)
+    with pytest.raises(Interrupted, match="SIGINT") as exc:
+        _run({"box": box}, [], dt=0.1, t_end=1.0, record=["box.z"])
+    assert exc.value.partial.time[-1] == pytest.approx(0.4) and box.freed
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_recorder_streams_to_a_file_and_records_every_nth_step(tmp_path):
+    slaves, conns = feedback_loop(5.0)
+    path = tmp_path / "stream.bin"
+    res = _run(slaves, conns, dt=0.01, t_end=1.0, stream=path, record_every=30)
+    assert res.time == pytest.approx([0.0, 0.3, 0.6, 0.9, 1.0])  # every 30th and the last
+    t, data = read_stream(path)
+    assert np.array_equal(t, res.time) and np.array_equal(data["plant.x"], res["plant.x"])
+    with pytest.raises(InputError, match="record_every"):
+        _run(*feedback_loop(5.0), record_every=0)
+
+
+def test_a_crash_leaves_the_completed_rows_in_the_stream(tmp_path):
+    # what an isolated run (separate process) relies on: rows written as the run goes
+    box = failing("fmi", at=0.5)
+    path = tmp_path / "s.bin"
+    with pytest.raises(FMIError):
+        _run({"box": box}, [], dt=0.1, t_end=1.0, record=["box.z"], stream=path)
+    t, d = read_stream(path)
+    assert t[-1] == pytest.approx(0.5) and len(t) == 6
+
+
+def test_bad_record_names_and_times_are_input_errors():
+    slaves, conns = feedback_loop(1.0)
+    with pytest.raises(InputError, match="unknown instance 'nope'"):
+        _run(slaves, conns, record=["nope.x"])
+    for bad in (0.0, -1.0, math.nan, math.inf, "abc"):
+        with pytest.raises(InputError, match="stop_time"):
+            _run(*feedback_loop(1.0), t_end=1.0, stop_time=bad)
+
+
+def test_connection_factor_and_offset_convert_the_value():
+    # sensor.y = 100 * plant.x + 5 (e.g. a unit conversion); the plant is fed by the sensor, so
+    # its input sees the converted value: x_{k+1} = x_k - lam h (100 x_k + 5)
+    from cosim.system import Connection
+    from cosim.system.model import SystemDescriptionError
+
+    slaves, _ = feedback_loop(0.01)
+    system = mock_system(list(slaves), [], 0.01, 0.05)
+    system = type(system)(system.name, system.components,
+                          (Connection("sensor.y", "plant.u"), Connection("plant.x", "sensor.u", 100.0, 5.0)),
+                          0.01, 0.05)
+    res = simulate(system, ["plant.x", "sensor.y"], progress=False, execution=mock_execution(slaves))
+    x = [1.0]
+    y = [1.0]
+    for _ in range(5):  # Gauss-Seidel: plant reads y (previous), sensor reads the new x converted
+        x.append(x[-1] - 0.01 * 0.01 * y[-1])
+        y.append(100.0 * x[-1] + 5.0)
+    assert res["plant.x"] == pytest.approx(x, rel=1e-14) and res["sensor.y"][1:] == pytest.approx(y[1:], rel=1e-14)
+    with pytest.raises(SystemDescriptionError, match="factor"):
+        Connection("a.x", "b.u", float("nan"))
