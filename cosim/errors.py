@@ -86,6 +86,19 @@ class DivergenceError(CoSimError):
         self.value = value
 
 
+class ContractError(CoSimError):
+    """A controller FMU violates the controller contract (docs/interfaces.md, :mod:`cosim.gate.contract`).
+
+    The message lists every problem; ``problems``: the :class:`cosim.gate.contract.Problem` list,
+    ``fmu``: the FMU file.
+    """
+
+    def __init__(self, message: str, problems=(), fmu=None):
+        super().__init__(message)
+        self.problems = list(problems)
+        self.fmu = fmu
+
+
 class Interrupted(ImhydError):
     """The run was interrupted (SIGINT or SIGTERM)."""
 

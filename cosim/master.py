@@ -82,6 +82,7 @@ def simulate(
     scheme: "str | Algorithm" = "gauss-seidel",
     observers: Sequence[Observer] = (),
     stream: Path | str | None = None,
+    stream_flush_every: int = 512,
     divergence: bool = True,
     fmu_dir: Path | None = DEFAULT_FMU_DIR,
     execution: Callable[..., Execution] = Execution,
@@ -97,7 +98,9 @@ def simulate(
     ``record``: "instance.variable" names; default every output of every
     instance.  ``record_every``: record every n-th step (and the last).
     ``stream``: keep the recorded data in this file (see
-    :func:`cosim.observers.read_stream`); default a temporary file.
+    :func:`cosim.observers.read_stream`); default a temporary file;
+    ``stream_flush_every``: rows between writes (1: each completed step reaches the
+    file at once, what an isolated run needs to keep its data through a crash).
     ``progress``: a progress bar on stderr (default: when stderr is a
     terminal).  ``divergence``: check connected and recorded values for
     non-finite values and the FMUs' declared bounds (DivergenceError).
@@ -108,7 +111,7 @@ def simulate(
     dt = _positive("step_size", step_size if step_size is not None else system.step_size)
     t_end = _positive("stop_time", stop_time if stop_time is not None else system.stop_time)
     alg = make_algorithm(scheme)
-    recorder = Recorder(record, every=record_every, path=stream)
+    recorder = Recorder(record, every=record_every, path=stream, flush_every=stream_flush_every)
     obs: list[Observer] = [recorder]
     if divergence:
         obs.append(DivergenceGuard(recorder))

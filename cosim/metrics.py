@@ -46,6 +46,27 @@ def tracking_error(v: np.ndarray, v_cmd: np.ndarray, threshold: float = 1e-4) ->
     return rms(v[m] - v_cmd[m]) if np.any(m) else math.nan
 
 
+def velocity_dip(t: np.ndarray, v: np.ndarray, v_cmd: np.ndarray, t_stop: float = math.nan,
+                 reached: float = 0.9) -> float:
+    """Largest shortfall of the velocity below the command [m/s], in the command's direction.
+
+    Counted from the first time |v| reaches ``reached`` x |v_cmd| (the start-up is not a dip)
+    until ``t_stop`` (the stroke end; the whole record when NaN), where the command is non-zero.
+    0 when the velocity never falls short; NaN when it never reaches the command.
+    """
+    t, v, vc = np.asarray(t, float), np.asarray(v, float), np.asarray(v_cmd, float)
+    on = np.abs(vc) > 1e-4
+    if math.isfinite(t_stop):
+        on &= t <= t_stop
+    hit = np.nonzero(on & (np.abs(v) >= reached * np.abs(vc)))[0]
+    if len(hit) == 0:
+        return math.nan
+    sel = on.copy()
+    sel[:hit[0]] = False
+    short = np.sign(vc[sel]) * (vc[sel] - v[sel])
+    return float(max(0.0, np.max(short))) if short.size else 0.0
+
+
 def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
                      controller: str = "controller", duty: str = "duty",
                      stroke: float | None = None) -> dict[str, float]:
@@ -78,6 +99,12 @@ def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
             st = m.get("stroke_time", math.nan)
             upto = t <= st if math.isfinite(st) else np.ones_like(t, dtype=bool)
             m["v_tracking_rms"] = tracking_error(v[upto], vc[upto])
+    if v is not None and vc is not None:
+        m["v_dip"] = velocity_dip(t, v, vc, m.get("stroke_time", math.nan))
+    w = d.get(f"{load}.w_tip")
+    if w is not None and len(w):
+        # largest change of the tip deflection from its start (a hold start is statically deflected)
+        m["w_tip_peak"] = float(np.max(np.abs(np.asarray(w, float) - float(w[0]))))
     mode = d.get(f"{controller}.mode")
     if mode is not None:
         m["mode_changes"] = count_changes(mode)

@@ -25,6 +25,7 @@ from typing import Callable
 
 import numpy as np
 
+from cosim.errors import InputError
 from cosim.system import System, ssp
 
 FORMAT_VERSION = 1
@@ -64,8 +65,13 @@ def _jsonable(v):
 
 
 def write_csv(path: Path, result: RunResult) -> None:
-    names = list(result.data)
-    cols = np.column_stack([result.time] + [result.data[n] for n in names])
+    write_csv_columns(path, result.time, result.data)
+
+
+def write_csv_columns(path: Path, time, data: dict) -> None:
+    """results.csv: ``time`` then one column per name, full double precision."""
+    names = list(data)
+    cols = np.column_stack([time] + [data[n] for n in names])
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["time"] + names)
@@ -81,6 +87,107 @@ def read_csv(path: Path | str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return arr[:, 0], {n: arr[:, i + 1] for i, n in enumerate(header[1:])}
 
 
+#: a file in every result folder this project writes: only such a folder is ever replaced
+MARKER = ".imhyd-result"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _pid_of(name: str, kind: str) -> int | None:
+    try:
+        return int(name.split(f".{kind}-", 1)[1].split("-", 1)[0])
+    except (IndexError, ValueError):
+        return None
+
+
+def recover(folder: Path | str) -> None:
+    """Undo what a killed writer left beside ``folder``: a kill between the two renames of a
+    replace leaves ``folder`` absent and the previous result in ``.NAME.old-PID`` (restored); a
+    kill while writing leaves ``.NAME.tmp-PID-*`` (removed).  Leftovers of live processes stay."""
+    folder = Path(folder)
+    parent = folder.parent
+    if not parent.is_dir():
+        return
+    for kind in ("old", "tmp"):
+        for p in parent.glob(f".{folder.name}.{kind}-*"):
+            pid = _pid_of(p.name, kind)
+            if pid is None or pid == os.getpid() or _alive(pid):
+                continue
+            if kind == "old" and not folder.exists() and not folder.is_symlink():
+                os.replace(p, folder)
+            elif p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                p.unlink(missing_ok=True)
+
+
+def check_target(folder: Path | str, *, force: bool = False, what: str = "--out") -> bool:
+    """May a result be written to ``folder``?  True when an earlier result will be replaced.
+
+    Refuses (InputError, exit 2) a folder that is not one of this project's results (no
+    :data:`MARKER`) and not empty, and a file, unless ``force``; and a place that cannot be
+    written (checked before a run, not after it).
+    """
+    folder = Path(folder)
+    recover(folder)
+    exists = folder.exists() or folder.is_symlink()
+    if exists and not force:
+        if folder.is_symlink() or not folder.is_dir():
+            raise InputError(f"{what} {str(folder)!r} is a file, not a result folder; not replaced "
+                             f"(--force replaces it)")
+        if not (folder / MARKER).is_file() and any(folder.iterdir()):
+            raise InputError(f"{what} {str(folder)!r} exists and is not a result folder of this project; not "
+                             f"replaced (--force replaces it)")
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.probe-")
+        os.rmdir(probe)
+    except OSError as exc:
+        raise InputError(f"{what} {str(folder)!r}: cannot write there ({exc.strerror or exc})") from None
+    return exists
+
+
+def new_folder(folder: Path | str) -> Path:
+    """A hidden temporary folder beside ``folder`` to assemble a result in (see :func:`replace_folder`)."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-{os.getpid()}-"))
+
+
+def replace_folder(tmp: Path, folder: Path | str, *, force: bool = False) -> bool:
+    """Move the assembled ``tmp`` to ``folder`` (marking it as ours); an earlier result is replaced
+    only after the new one is complete.  Returns True when an earlier result was replaced."""
+    folder = Path(folder)
+    (Path(tmp) / MARKER).write_text("imhydraulics result folder: may be replaced by a newer run\n")
+    os.chmod(tmp, 0o777 & ~_umask())
+    replaced = check_target(folder, force=force)
+    if replaced:
+        old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
+        os.replace(folder, old)
+        os.replace(tmp, folder)
+        if old.is_dir() and not old.is_symlink():
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            old.unlink(missing_ok=True)
+    else:
+        os.replace(tmp, folder)
+    return replaced
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
 def write_run(
     folder: Path | str,
     result: RunResult,
@@ -88,13 +195,19 @@ def write_run(
     *,
     plots: Callable[[Path, RunResult], None] | None = None,
     overwrite: bool = False,
+    force: bool = False,
 ) -> Path:
-    """Write a run folder atomically. Raises FileExistsError unless ``overwrite``."""
+    """Write a run folder atomically.
+
+    An existing ``folder`` is replaced only with ``overwrite`` and only when it is one of this
+    project's result folders (or empty); ``force`` replaces anything.  FileExistsError when it
+    exists and neither is given.
+    """
     folder = Path(folder)
-    if folder.exists() and not overwrite:
+    if (folder.exists() or folder.is_symlink()) and not (overwrite or force):
         raise FileExistsError(f"result folder {str(folder)!r} exists (use overwrite)")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-"))
+    check_target(folder, force=force)
+    tmp = new_folder(folder)
     try:
         ssp.write_ssd(result.system, tmp / "SystemStructure.ssd")
         write_csv(tmp / "results.csv", result)
@@ -106,16 +219,12 @@ def write_run(
             "wall_time_s": result.wall_time,
             "metrics": metrics,
         }
+        if result.note:
+            meta["note"] = result.note
         (tmp / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True) + "\n")
         if plots is not None:
             plots(tmp, result)
-        if folder.exists():
-            old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
-            os.replace(folder, old)
-            os.replace(tmp, folder)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, folder)
+        replace_folder(tmp, folder, force=force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -32,3 +32,12 @@ def built_fmus():
     fixture = Path(__file__).resolve().parent / "imhyd_test_accumulator.py"
     res = build_fmu.build_cached(extra=[fixture])
     return {name: Path(path) for name, (path, _) in res.items()}
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(built_fmus):
+    """The folder of the session's built FMUs (built from the working tree, so the runs use the
+    repository's current models and machine files)."""
+    d = {p.parent for p in built_fmus.values()}
+    assert len(d) == 1, d
+    return d.pop()

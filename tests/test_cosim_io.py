@@ -63,7 +63,8 @@ def _result(tmp_path):
 def test_run_folder_atomic_and_complete(tmp_path):
     res = _result(tmp_path)
     out = write_run(tmp_path / "run1", res, {"E_pump": 1.5, "nan": float("nan")})
-    assert sorted(os.listdir(out)) == ["SystemStructure.ssd", "metrics.json", "results.csv"]
+    assert sorted(os.listdir(out)) == [".imhyd-result", "SystemStructure.ssd", "metrics.json", "results.csv"]
+    assert (os.stat(out).st_mode & 0o777) == 0o777 & ~_umask()  # the user's umask, not mkdtemp's 0700
     t, data = read_csv(out / "results.csv")
     np.testing.assert_array_equal(t, res.time)
     np.testing.assert_array_equal(data["act.p_a"], res.data["act.p_a"])
@@ -71,6 +72,64 @@ def test_run_folder_atomic_and_complete(tmp_path):
     assert meta["metrics"] == {"E_pump": 1.5, "nan": None}
     with pytest.raises(FileExistsError):
         write_run(tmp_path / "run1", res, {})
+
+
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def test_only_our_result_folders_are_replaced(tmp_path):
+    from cosim.errors import InputError
+
+    res = _result(tmp_path)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep").write_text("x")
+    with pytest.raises(InputError, match="not a result folder of this project"):
+        write_run(mine, res, {}, overwrite=True)
+    assert (mine / "keep").read_text() == "x"
+    f = tmp_path / "afile"
+    f.write_text("data")
+    with pytest.raises(InputError, match="is a file"):
+        write_run(f, res, {}, overwrite=True)
+    assert f.read_text() == "data" and not any(p.name.startswith(".afile") for p in tmp_path.iterdir())
+    write_run(mine, res, {}, force=True)  # --force: replaced
+    assert not (mine / "keep").exists() and (mine / "results.csv").is_file()
+    write_run(mine, res, {"E": 2.0}, overwrite=True)  # now it is ours
+    assert json.loads((mine / "metrics.json").read_text())["metrics"] == {"E": 2.0}
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    write_run(empty, res, {}, overwrite=True)  # an empty folder is fine
+
+
+def test_a_kill_between_the_renames_is_recovered(tmp_path):
+    import subprocess
+    import sys
+
+    res = _result(tmp_path)
+    out = write_run(tmp_path / "run", res, {"E": 1.0})
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    # what a writer killed between "OUT -> .OUT.old-PID" and ".OUT.tmp -> OUT" leaves behind
+    os.replace(out, tmp_path / f".run.old-{dead}")
+    (tmp_path / f".run.tmp-{dead}-abc").mkdir()
+    from cosim.results import recover
+
+    recover(tmp_path / "run")
+    assert json.loads((out / "metrics.json").read_text())["metrics"] == {"E": 1.0}
+    assert not any(p.name.startswith(".run") for p in tmp_path.iterdir())
+
+
+def test_an_unwritable_out_is_refused_before_the_run(tmp_path):
+    from cosim.errors import InputError
+    from cosim.results import check_target
+
+    with pytest.raises(InputError, match="cannot write there"):
+        check_target("/proc/imhyd_results")
+    with pytest.raises(InputError, match="cannot write there"):
+        check_target("/sys/x")
 
 
 def test_failed_write_leaves_nothing(tmp_path):

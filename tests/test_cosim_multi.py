@@ -20,11 +20,6 @@ T_END = 2.0
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return built_fmus["Pump"].parent
-
-
-@pytest.fixture(scope="module")
 def run(fmu_dir):
     system = multi.two_actuator_system(fmu_dir, controller="pe", stop_time=T_END)
     res, m = multi.run(system, progress=False)
@@ -135,7 +130,7 @@ def test_command_line_writes_a_result_folder(fmu_dir, tmp_path):
     names = {p.name for p in out.iterdir()}
     assert {"results.csv", "metrics.json", "SystemStructure.ssd", "overview_ext.png",
             "overview_boom.png", "beam.png", "pump.png"} <= names
-    assert not any(n.startswith(".") for n in names)
+    assert not any(n.startswith(".") for n in names - {".imhyd-result"})  # no temporary leftovers
     assert main(["multi", "--out", str(tmp_path / "x"), "--fmu-dir", str(tmp_path / "none"), "-q"]) \
         == errors.EXIT_MISSING
     assert main(["multi", "--out", str(tmp_path / "y"), "--boom-load", "soft"]) == errors.EXIT_USAGE

@@ -6,13 +6,6 @@ from cosim.master import simulate
 from cosim.scenarios import CONTROLLER_FMUS, SCENARIOS, build_system, default_record
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    d = {p.parent for p in built_fmus.values()}
-    assert len(d) == 1
-    return d.pop()
-
-
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_scenario_parameters_and_connections_exist(name, fmu_dir):
     sc = SCENARIOS[name]

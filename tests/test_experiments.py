@@ -1,34 +1,15 @@
 """Thesis experiments through the co-simulation (cosim.experiments).
 
-FMUs are built from the working tree into a temporary folder once per module
-(about 5 s), so the runs use the repository's current models and machine files.
+FMUs: the session's build (tests/conftest.py fmu_dir), from the working tree.
 """
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cosim import experiments as ex
-
-ROOT = Path(__file__).resolve().parent.parent
-NEEDED = ("Actuator", "RigidMass", "FlexibleBeam", "DutyCycle", "ControllerPE", "ControllerPositionSwitch",
-          "ControllerPHSRE")
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmu_exp")
-    r = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out", str(out), "--no-validate",
-                        "--only", *NEEDED], cwd=ROOT, capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.fail(f"FMU build failed ({r.returncode}): {r.stdout[-2000:]} {r.stderr[-2000:]}")
-    return out
-
 
 def test_stroke_stats_golden_ramp():
     # x = 0.5 t, E = 1000 t: 0.98 * 2.0 m (cosim.metrics.STROKE_END, the one definition of the

@@ -15,7 +15,7 @@ releases the pointer in an exit handler that runs first (imhyd_shim.c,
 ``release_pystate``).
 
 Measured before the fix (same machine, FMUs built from the same tree with the
-previous shim): ``python -m cosim.experiments boom`` aborted in 2 of 17 runs;
+previous shim): ``python -m cosim boom`` aborted in 2 of 17 runs;
 the reproducer below (:data:`REPRO`) in 1 of 40 runs (smaller variants: 5 of
 80); valgrind reported
 "Invalid read of size 4 at finalizePythonInterpreter ... 8 bytes inside a
@@ -95,13 +95,6 @@ def _env() -> dict:
 def run_repro(fmu_dir: Path, script: Path, timeout: float = 120.0) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, str(script), str(fmu_dir)], capture_output=True, text=True,
                           cwd=ROOT, env=_env(), timeout=timeout)
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus) -> Path:
-    d = {p.parent for p in built_fmus.values()}
-    assert len(d) == 1
-    return d.pop()
 
 
 @pytest.mark.slow
