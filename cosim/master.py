@@ -136,9 +136,9 @@ def simulate(
                 o.start(ex, 0.0)
             started = True
             startup = _time.perf_counter() - wall0
-            if alg.adaptive:
+            if alg.adaptive:  # the algorithm chooses its steps (at most up to the stop time)
                 while t < t_end * (1 - 1e-12):
-                    t += alg.step(t, min(dt, t_end - t))
+                    t += alg.step(t, t_end - t)
                     k += 1
                     for o in obs:
                         o.step_done(t, k)
@@ -169,6 +169,7 @@ def simulate(
         except BaseException:
             recorder.discard()
             raise
+        note = "; ".join(n for n in (getattr(alg, "note", ""), note) if n)
         for o in obs:
             o.finish(t)
         res = _result(system, recorder, ex, wall0, startup, alg, k, t, note)

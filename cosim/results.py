@@ -217,6 +217,9 @@ def write_run(
             "step_size": result.system.step_size,
             "stop_time": float(result.time[-1]) if len(result.time) else 0.0,
             "wall_time_s": result.wall_time,
+            "startup_time_s": result.startup_time,
+            "scheme": result.scheme,
+            "steps": {"accepted": result.steps, "rejected": result.rejected},
             "metrics": metrics,
         }
         if result.note:

@@ -166,3 +166,54 @@ def test_connection_factor_and_offset_convert_the_value():
     assert res["plant.x"] == pytest.approx(x, rel=1e-14) and res["sensor.y"][1:] == pytest.approx(y[1:], rel=1e-14)
     with pytest.raises(SystemDescriptionError, match="factor"):
         Connection("a.x", "b.u", float("nan"))
+
+
+def test_a_rejected_and_redone_step_equals_the_small_fixed_step():
+    # rtol so tight that every step longer than h_min is rejected: each one is rolled back
+    # (get/set state) and redone at h_min, so the run must equal the fixed h_min run exactly
+    from cosim.algorithms import Adaptive
+
+    h = 0.001
+    fixed = _run(*feedback_loop(100.0), dt=h, t_end=0.05)
+    alg = Adaptive(rtol=1e-14, atol_floor=1e-300, h0=h, h_min=h, h_max=0.01)
+    res = _run(*feedback_loop(100.0), dt=h, t_end=0.05, scheme=alg)
+    assert res.rejected >= 1 and res.rejected == alg.rejected and res.steps == 50
+    # equal up to the rounding of the accumulated time (t + h instead of k h)
+    assert np.max(np.abs(res.time - fixed.time)) < 1e-15
+    assert np.max(np.abs(res["plant.x"] - fixed["plant.x"])) < 1e-12
+
+
+def test_adaptive_step_grows_on_a_smooth_loop_and_keeps_the_error():
+    from cosim.algorithms import Adaptive
+
+    alg = Adaptive(rtol=1e-3, h0=1e-3, h_max=0.05)
+    res = _run(*feedback_loop(1.0), dt=1e-3, t_end=3.0, scheme=alg)
+    assert res.steps < 300 and np.max(np.diff(res.time)) > 0.02  # far fewer than the 3000 fixed steps
+    assert np.max(np.abs(res["plant.x"] - np.exp(-res.time))) < 0.02
+    # a stiff loop (lam h_max = 5 would diverge at a fixed h_max) stays stable: steps shrink
+    res = _run(*feedback_loop(100.0), dt=1e-3, t_end=0.5, scheme=Adaptive(rtol=1e-3, h0=1e-3, h_max=0.05))
+    # bounded at the tolerance level: once x is below rtol * max|x| the controller may grow the step
+    # into the unstable range until the (growing) oscillation reaches the tolerance again
+    assert np.all(np.abs(res["plant.x"]) <= 1.0 + 1e-12) and np.max(np.abs(res["plant.x"][res.time > 0.2])) < 2e-3
+    with pytest.raises(InputError, match="h_min"):
+        Adaptive(h_min=0.1, h_max=0.01)
+
+
+def test_adaptive_without_rollback_is_fixed_step_with_a_note():
+    from cosim.algorithms import Adaptive
+
+    slaves, conns = feedback_loop(1.0)
+    slaves["sensor"].can_rollback = False
+    res = _run(slaves, conns, dt=0.01, t_end=0.1, scheme=Adaptive())
+    assert res.steps == 10 and "sensor cannot roll back" in res.note
+
+
+def test_adaptive_steps_do_not_cross_the_sync_period():
+    from cosim.algorithms import Adaptive
+
+    res = _run(*feedback_loop(1.0), dt=1e-3, t_end=0.2, scheme=Adaptive(rtol=1e-2, h_max=0.05, sync=0.03))
+    k = np.round(res.time / 0.03)
+    # every multiple of 0.03 is a communication point
+    for m in range(1, 7):
+        assert np.min(np.abs(res.time - 0.03 * m)) < 1e-12
+    assert k is not None

@@ -163,19 +163,23 @@ def test_ssd_round_trip_of_init_bindings(tmp_path):
     assert back.init_bindings == s.init_bindings
     assert back.connections == s.connections  # the binding is not an ordinary connection
     assert back.component("load").parameters == {"machine": "telehandler_boom", "x0": 0.1, "hold": True}
-    # written as an SSP connection into a parameter connector, marked by the annotation
+    # written as our annotation on the ssd:System (an output -> parameter connection is not an
+    # allowed SSP 1.0 connection, and libcosim refuses it), with the connectors and their kinds
     import xml.etree.ElementTree as ET
     root = ET.fromstring(xml)
-    conns = root.findall(".//ssd:Connection", ssp.NS)
-    marked = [c for c in conns if c.find(".//ssc:Annotation", ssp.NS) is not None]
-    assert len(conns) == 4 and len(marked) == 1
-    assert marked[0].find(".//ssc:Annotation", ssp.NS).get("type") == ssp.INIT_BINDING_ANNOTATION
+    assert len(root.findall(".//ssd:Connection", ssp.NS)) == 3
+    assert root.find("ssd:System/ssd:Annotations/ssc:Annotation", ssp.NS).get("type") == ssp.INIT_BINDING_ANNOTATION
     kinds = {(e.get("name"), c.get("name")): c.get("kind") for e in root.iterfind(".//ssd:Component", ssp.NS)
              for c in e.iterfind(".//ssd:Connector", ssp.NS)}
     assert kinds[("actuator", "F_hold")] == "parameter" and kinds[("load", "F_hold")] == "output"
     # an SSD from another tool: a plain connection into a parameter connector is a binding too
-    plain = xml.replace(f'<ssc:Annotation type="{ssp.INIT_BINDING_ANNOTATION}" />'.encode(), b"")
-    assert plain != xml and ssp.from_xml(plain).init_bindings == s.init_bindings
+    from lxml import etree
+    doc = etree.fromstring(xml)
+    sys_el = doc.find("ssd:System", ssp.NS)
+    sys_el.remove(sys_el.find("ssd:Annotations", ssp.NS))
+    etree.SubElement(sys_el.find("ssd:Connections", ssp.NS), f"{{{ssp.NS['ssd']}}}Connection", startElement="load",
+                     startConnector="F_hold", endElement="actuator", endConnector="F_hold")
+    assert ssp.from_xml(etree.tostring(doc)).init_bindings == s.init_bindings
     # and through a file, and with_component keeps the bindings
     assert ssp.read_ssd(ssp.write_ssd(s, tmp_path / "s.ssd")).init_bindings == s.init_bindings
     assert s.with_component("actuator", x0=0.2).init_bindings == s.init_bindings

@@ -459,18 +459,26 @@ def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...
     p = Path(str(name_or_path))
     if not str(name_or_path).strip():
         raise ParameterError(f"machine must name a machine file, got {name_or_path!r}")
-    if not p.suffix:
+    if not p.suffix and p.name == str(name_or_path):
         for d in [*map(Path, search), MACHINE_DIR]:
             if (Path(d) / f"{name_or_path}.toml").is_file():
                 p = Path(d) / f"{name_or_path}.toml"
                 break
         else:
-            raise ParameterError(f"machine {str(name_or_path)!r} not found; available: {available()}")
-    if not p.is_file():
+            raise ParameterError(f"machine {str(name_or_path)!r} not found; available: {available()} "
+                                 f"(or a path to a machine .toml file)")
+    if not p.exists():
         raise ParameterError(f"machine file {str(p)!r} not found; available: {available()}")
+    if not p.is_file():
+        raise ParameterError(f"machine file {str(p)!r} is not a file")
     try:
         with p.open("rb") as fh:
             data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"machine file {str(p)!r} is not valid TOML: {exc}") from None
-    return machine_from_dict(data, name=p.stem)
+    except OSError as exc:
+        raise ParameterError(f"machine file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"machine file {str(p)!r} is not a machine file (not valid TOML: {exc})") from None
+    try:
+        return machine_from_dict(data, name=p.stem)
+    except ParameterError as exc:
+        raise ParameterError(f"machine file {str(p)!r}: {exc}") from None
