@@ -2,8 +2,13 @@
 """Build, complete and validate every FMU declared in fmu_src/.
 
     python build_fmu.py [--only NAME ...] [--out build/fmu] [--list] [--no-validate]
+    python build_fmu.py --source path/to/my_controller.py [...] --out DIR
 
-For each FMU of the registry (fmu_src/registry.py) it
+For each FMU of the registry (fmu_src/registry.py) -- or, with ``--source``,
+for each given module file outside fmu_src/ (a vendor's FMU, e.g. a copy of
+fmu_src/templates/controller_py/vendor_pe_controller.py: one ModelFmu subclass,
+whose name becomes the FMU's; any module name that is a valid identifier and
+shadows neither the standard library nor what travels in resources/) -- it
 
 1. lets pythonfmu (FmuBuilder.build_FMU) write the FMU from the thin slave
    module, with the project's ``models`` package and the FMU base helpers
@@ -94,6 +99,33 @@ _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 class BuildError(RuntimeError):
     pass
+
+
+class UsageError(KeyError):
+    """A bad --only name or --source file (exit 2)."""
+
+
+#: module names a --source file must not have: they would shadow what travels in the FMU's resources/
+RESERVED_MODULES = frozenset({"models", "fmu_src", "pythonfmu", "numpy", "scipy"})
+
+
+def source_entry(path):
+    """The registry entry of a module file outside fmu_src/ (``--source``), by the same build path."""
+    from fmu_src.registry import entry_from_file
+
+    p = Path(path)
+    if p.suffix != ".py" or not p.is_file():
+        raise UsageError(f"--source {path}: no such Python file")
+    stem = p.stem
+    if (not stem.isidentifier() or stem in RESERVED_MODULES or stem in sys.stdlib_module_names
+            or (ROOT / "fmu_src" / p.name).exists()):
+        raise UsageError(f"--source {path}: module name {stem!r} is not an identifier or would shadow a module "
+                         f"the FMU needs (the standard library, {', '.join(sorted(RESERVED_MODULES))}, "
+                         f"fmu_src/{p.name}); rename the file")
+    try:
+        return entry_from_file(p, require_prefix=False)
+    except Exception as exc:  # noqa: BLE001 - an import error, no ModelFmu subclass, ...
+        raise BuildError(f"{path}: cannot be imported as an FMU module: {type(exc).__name__}: {exc}") from None
 
 
 # --------------------------------------------------------------------- helpers
@@ -369,23 +401,25 @@ def validate(path: Path) -> list[str]:
 
 
 def build(names=None, out: Path = ROOT / "build" / "fmu", do_validate: bool = True, quiet: bool = False,
-          extra=()):
+          extra=(), sources=()):
     """Build (and validate) the FMUs; returns {name: (path, problems)}.
 
-    names: FMU names of the registry to build (None: all); extra: module files
-    outside fmu_src/ to build as well (test fixture FMUs).  Raises BuildError
-    (a build step failed) or KeyError (unknown name).
+    names: FMU names of the registry to build (None: all, unless ``sources`` are
+    given); extra: module files outside fmu_src/ to build as well (test fixture
+    FMUs, ``imhyd_`` names); sources: module files of any name (``--source``,
+    :func:`source_entry`).  Raises BuildError (a build step failed) or KeyError
+    (unknown name, bad source file).
     """
     from fmu_src.registry import discover, entry_from_file
 
-    entries = discover()
+    entries = discover() if names or not sources else []
     if names:
         known = {e.name: e for e in entries}
         unknown = [n for n in names if n not in known]
         if unknown:
             raise KeyError(f"unknown FMU(s) {unknown}; known: {sorted(known)}")
         entries = [known[n] for n in names]
-    entries = list(entries) + [entry_from_file(p) for p in extra]
+    entries = list(entries) + [entry_from_file(p) for p in extra] + [source_entry(p) for p in sources]
     out = Path(out)
     results = {}
     with tempfile.TemporaryDirectory(prefix="imhyd_fmu_") as tmp:
@@ -432,6 +466,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "build" / "fmu"), help="output folder (default build/fmu)")
     ap.add_argument("--list", action="store_true", help="list the registered FMUs and exit")
     ap.add_argument("--no-validate", action="store_true", help="skip the fmpy validation")
+    ap.add_argument("--source", nargs="+", metavar="FILE.py",
+                    help="build the FMUs of these module files (anywhere, e.g. a vendor's controller) "
+                         "instead of the registry's; give --out")
     args = ap.parse_args(argv)
     if args.list:
         from fmu_src.registry import discover
@@ -439,7 +476,7 @@ def main(argv=None) -> int:
             print(f"{e.name:24s} {e.path.relative_to(ROOT)}")
         return EXIT_OK
     try:
-        results = build(args.only, Path(args.out), not args.no_validate)
+        results = build(args.only, Path(args.out), not args.no_validate, sources=args.source or ())
     except KeyError as exc:
         print(f"error: {exc.args[0]}", file=sys.stderr)
         return EXIT_USAGE

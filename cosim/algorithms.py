@@ -43,14 +43,105 @@ class Algorithm:
         raise NotImplementedError
 
 
+class _Predictor:
+    """Moves a Real route's values as their average over the destination's step [t, t + h],
+    from the polynomial (order 1 or 2) through the last source values at their times.
+
+    ``fresh``: the source has already stepped to t + h when the value is read (a predecessor
+    in Gauss-Seidel order), so the polynomial interpolates; otherwise it extrapolates from t.
+    Order 1 averages with the midpoint value, order 2 with Simpson's rule (exact for the
+    quadratic).  The first steps, without enough history, hold the value (order 0).
+    """
+
+    def __init__(self, route, fresh: bool, order: int):
+        self.r, self.fresh, self.order = route, fresh, order
+        self.hist: list[tuple[float, list[float]]] = []
+        self.out = (ctypes.c_double * route.n)()
+
+    def move(self, t: float, h: float) -> None:
+        r = self.r
+        r._get(r.src_vr, r.n, r.buf, t)
+        tv = t + h if self.fresh else t
+        y = list(r.buf)
+        if self.hist and abs(self.hist[-1][0] - tv) < 1e-12 * max(1.0, abs(tv)):
+            self.hist[-1] = (tv, y)  # a redone step (rollback) or a repeated read
+        else:
+            self.hist.append((tv, y))
+            del self.hist[:-(self.order + 1)]
+        pts = self.hist
+        k = len(pts) - 1
+        if k == 0:
+            r._set(r.dst_vr, r.n, r.buf, t)
+            return
+        if k == 1:
+            xs = (t + 0.5 * h,)
+            ws = (1.0,)
+        else:
+            xs = (t, t + 0.5 * h, t + h)
+            ws = (1 / 6, 4 / 6, 1 / 6)
+        ts = [p[0] for p in pts]
+        coef = [0.0] * len(ts)  # weights of each history point in the average
+        for x, w in zip(xs, ws):
+            for i, ti in enumerate(ts):
+                li = 1.0
+                for j, tj in enumerate(ts):
+                    if j != i:
+                        li *= (x - tj) / (ti - tj)
+                coef[i] += w * li
+        out = self.out
+        for m in range(r.n):
+            out[m] = sum(c * p[1][m] for c, p in zip(coef, pts))
+        r._set(r.dst_vr, r.n, out, t)
+
+
+def _predictable(route) -> bool:
+    return route.typ == "Real" and type(route).__name__ == "Route" and all(_continuous(route.src, n)
+                                                                            for n in route.names)
+
+
 class GaussSeidel(Algorithm):
+    """``extrapolation``: 0 holds every input over the step (zero-order hold, the default);
+    1 or 2 give each continuous Real input the average over the step of the polynomial of
+    that order through its last values (:class:`_Predictor`)."""
+
     name = "gauss-seidel"
+
+    def __init__(self, extrapolation: int = 0):
+        if extrapolation not in (0, 1, 2):
+            raise InputError(f"extrapolation must be 0, 1 or 2, got {extrapolation!r}")
+        self.extrapolation = extrapolation
+        if extrapolation:
+            self.name = f"{type(self).name}+x{extrapolation}"
+
+    def _movers(self, st, stepped: set):
+        moves = []
+        for r in st.inputs:
+            if self.extrapolation and _predictable(r):
+                p = _Predictor(r, r.src.name in stepped, self.extrapolation)
+                moves.append(p.move)
+            else:
+                moves.append(lambda t, h, mv=r.move: mv(t))
+        return moves
 
     def setup(self, stages: Sequence) -> None:
         super().setup(stages)
-        self._plan = [(st.slave.do_step, [r.move for r in st.inputs]) for st in self.stages]
+        if not self.extrapolation:
+            self._plan = [(st.slave.do_step, [r.move for r in st.inputs]) for st in self.stages]
+            return
+        stepped: set = set()
+        plan = []
+        for st in self.stages:
+            plan.append((st.slave.do_step, self._movers(st, stepped)))
+            stepped.add(st.name)
+        self._plan_x = plan
 
     def step(self, t: float, h: float) -> float:
+        if self.extrapolation:
+            for do_step, moves in self._plan_x:
+                for mv in moves:
+                    mv(t, h)
+                do_step(t, h)
+            return h
         for do_step, moves in self._plan:
             for mv in moves:
                 mv(t)
@@ -58,17 +149,27 @@ class GaussSeidel(Algorithm):
         return h
 
 
-class Jacobi(Algorithm):
+class Jacobi(GaussSeidel):
+    """Every input from the outputs at t, then every stage steps (``extrapolation`` as GaussSeidel)."""
+
     name = "jacobi"
 
     def setup(self, stages: Sequence) -> None:
-        super().setup(stages)
-        self._moves = [r.move for st in self.stages for r in st.inputs]
+        Algorithm.setup(self, stages)
+        movers = [mv for st in self.stages for mv in self._movers(st, set())]
         self._steps = [st.slave.do_step for st in self.stages]
+        if self.extrapolation:
+            self._moves_x = movers
+        else:
+            self._moves = [r.move for st in self.stages for r in st.inputs]
 
     def step(self, t: float, h: float) -> float:
-        for mv in self._moves:
-            mv(t)
+        if self.extrapolation:
+            for mv in self._moves_x:
+                mv(t, h)
+        else:
+            for mv in self._moves:
+                mv(t)
         for do_step in self._steps:
             do_step(t, h)
         return h
@@ -107,6 +208,7 @@ class Adaptive(GaussSeidel):
                              f"h_max={h_max}")
         if sync is not None and not (math.isfinite(sync) and sync > 0):
             raise InputError(f"adaptive step: sync must be > 0, got {sync!r}")
+        super().__init__(0)
         self.rtol, self.h, self.h_min, self.h_max, self.sync = rtol, h0, h_min, h_max, sync
         self.atol_floor = atol_floor
         self.rejected = 0
@@ -202,10 +304,18 @@ ALGORITHMS = {GaussSeidel.name: GaussSeidel, Jacobi.name: Jacobi, Adaptive.name:
 
 
 def make_algorithm(scheme: "str | Algorithm") -> Algorithm:
-    """An algorithm by name ("gauss-seidel", "jacobi") or the given instance."""
+    """An algorithm by name ("gauss-seidel", "jacobi", "adaptive"; "gauss-seidel+x1",
+    "jacobi+x2": with input extrapolation of that order) or the given instance."""
     if isinstance(scheme, Algorithm):
         return scheme
+    name, _, x = str(scheme).partition("+x")
     try:
-        return ALGORITHMS[scheme]()
-    except (KeyError, TypeError):
-        raise InputError(f"scheme must be one of {sorted(ALGORITHMS)}, got {scheme!r}") from None
+        cls = ALGORITHMS[name]
+        if x:
+            if cls is Adaptive:
+                raise KeyError(name)
+            return cls(extrapolation=int(x))
+        return cls()
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"scheme must be one of {sorted(ALGORITHMS)} (gauss-seidel and jacobi also with "
+                         f"+x1 or +x2: input extrapolation), got {scheme!r}") from None

@@ -137,6 +137,8 @@ def message_of(exc: BaseException) -> str:
     """The one line a command prints for a failure."""
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted"
+    if type(exc).__name__ == "ContractError":
+        return f"controller contract violated: {exc}"
     if isinstance(exc, CoSimError):
         return f"co-simulation failed: {exc}"
     if isinstance(exc, Interrupted):

@@ -264,8 +264,13 @@ class FmuSlave:
         self.log: list[str] = []
         if name in _LOG_STORES:
             raise InputError(f"an FMU instance named {name!r} is already running in this process")
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
-                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        cwd = os.getcwd()
+        try:
+            self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
+                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        except Exception as exc:  # noqa: BLE001 - the binary does not load, or lacks an FMI function
+            os.chdir(cwd)  # fmpy leaves the process in the binaries folder when the library fails to load
+            raise FMIError(f"{name}: {self.fmu_path}: the FMU's binary cannot be loaded ({exc})") from None
         _LOG_STORES[name] = self.log
         self._instantiated = False
         try:

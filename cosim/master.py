@@ -84,6 +84,7 @@ def simulate(
     stream: Path | str | None = None,
     stream_flush_every: int = 512,
     divergence: bool = True,
+    bounds: dict | None = None,
     fmu_dir: Path | None = DEFAULT_FMU_DIR,
     execution: Callable[..., Execution] = Execution,
 ) -> RunResult:
@@ -103,7 +104,8 @@ def simulate(
     file at once, what an isolated run needs to keep its data through a crash).
     ``progress``: a progress bar on stderr (default: when stderr is a
     terminal).  ``divergence``: check connected and recorded values for
-    non-finite values and the FMUs' declared bounds (DivergenceError).
+    non-finite values, the FMUs' declared bounds and ``bounds`` ("instance.variable" ->
+    (min, max), physical limits of the system: DivergenceError).
     ``execution``: the class that owns the instances (tests pass one of mock slaves).
     """
     import sys
@@ -114,7 +116,7 @@ def simulate(
     recorder = Recorder(record, every=record_every, path=stream, flush_every=stream_flush_every)
     obs: list[Observer] = [recorder]
     if divergence:
-        obs.append(DivergenceGuard(recorder))
+        obs.append(DivergenceGuard(recorder, bounds=bounds))
     if progress is None:
         progress = sys.stderr.isatty()
     if progress:

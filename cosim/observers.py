@@ -202,23 +202,34 @@ class DivergenceGuard(Observer):
     """Fails the run when a connected Real value (or a recorded one) is non-finite or
     outside the [min, max] its FMU declares.  ``check_every``: steps between checks."""
 
-    def __init__(self, recorder: Recorder | None = None, *, check_every: int = 1):
+    def __init__(self, recorder: Recorder | None = None, *, check_every: int = 1,
+                 bounds: dict[str, tuple[float, float]] | None = None):
+        """``bounds``: physical bounds "instance.variable" -> (min, max) beyond the FMUs' declared
+        ones (e.g. the piston within its stroke, from the machine file: cosim.runs)."""
         self.recorder = recorder
         self.check_every = max(1, int(check_every))
+        self.extra = dict(bounds or {})
+
+    def _bounds(self, ex, names):
+        lo, hi = ex.bounds(names)
+        for i, n in enumerate(names):
+            if n in self.extra:
+                a, b = self.extra[n]
+                lo[i], hi[i] = max(lo[i], a), min(hi[i], b)
+        return np.array(lo), np.array(hi)
 
     def start(self, ex, t0: float) -> None:
         self._view = np.frombuffer(ex.real_buffer, dtype=np.float64)[:len(ex.real_names)]
         self._names = list(ex.real_names)
-        lo, hi = ex.bounds(self._names)
-        self._lo, self._hi = np.array(lo), np.array(hi)
+        self._lo, self._hi = self._bounds(ex, self._names)
         self._rec = None
         if self.recorder is not None:
             real = [(i + 1, n) for i, n in enumerate(self.recorder.names)
                     if ex.slaves[n.split(".", 1)[0]].var(n.split(".", 1)[1]).type == "Real"]
             if real:
                 cols = np.array([c for c, _ in real], dtype=np.intp)
-                rlo, rhi = ex.bounds([n for _, n in real])
-                self._rec = (cols, [n for _, n in real], np.array(rlo), np.array(rhi))
+                rlo, rhi = self._bounds(ex, [n for _, n in real])
+                self._rec = (cols, [n for _, n in real], rlo, rhi)
         self._rows_seen = 0
 
     def step_done(self, t: float, k: int) -> None:
@@ -243,7 +254,7 @@ class DivergenceGuard(Observer):
         if not math.isfinite(val):
             why = "is not finite"
         else:
-            why = f"is outside its declared range [{lo[i]:.6g}, {hi[i]:.6g}]"
+            why = f"is outside its physical or declared range [{lo[i]:.6g}, {hi[i]:.6g}]"
         more = int(np.count_nonzero(bad)) - 1
         extra = f" (and {more} more value(s))" if more > 0 else ""
         raise DivergenceError(f"diverged at t = {t:.6g} s: {names[i]} = {val:.6g} {why}{extra}",

@@ -1,13 +1,14 @@
 """Named scenarios: a system of FMUs (duty cycle, controller, actuator, load) and what to record.
 
-A scenario is data: which machine, which load model, the operator/environment
-table and the run length.  :func:`build_system` turns it into a
+A scenario is data, one TOML file each (cosim/scenario_files/, or a file of
+the user's: ``python -m cosim run my.toml``): which machine, which load model,
+the operator/environment table and the run length.  :func:`build_system` turns it into a
 :class:`cosim.system.System` pointing at the FMUs in ``fmu_dir``; the
 controller can be any FMU with the controller interface of docs/interfaces.md.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from cosim.execution import DEFAULT_FMU_DIR
@@ -48,54 +49,78 @@ class Scenario:
     pump_hold: float | None = None
 
 
-SCENARIOS: dict[str, Scenario] = {
-    s.name: s
-    for s in (
-        Scenario(
-            "crowd_air",
-            "Backhoe crowd full extension in the air at 0.5 km/h (thesis 9.3.1): gravity assists "
-            "at first, then opposes",
-            "backhoe_crowd", "rigid",
-            "0 0 -8000; 0.2 0.1389 -8000; 3.0 0.1389 6000; 6.5 0.1389 18000",
-            7.0, controller="ch9_1",
-        ),
-        Scenario(
-            "crowd_dig",
-            "Backhoe crowd extension while digging: high opposing load, pump held near 25 MPa by the "
-            "dead-headed bucket (thesis 9.2, 9.3.2)",
-            "backhoe_crowd", "rigid",
-            # assumed profile (the thesis gives none): gravity assists at first, then the soil resists
-            "0 0 -8000; 0.2 0.1389 -8000; 2.0 0.1389 13500; 7.0 0.1389 90000",
-            8.0, controller="ch9_1", pump_hold=24.5e6,
-        ),
-        Scenario(
-            "extender_full",
-            "Telehandler extender full stroke, boom horizontal, maximum command (thesis 6.4.2)",
-            "telehandler_extender", "rigid",
-            "0 0 0; 0.1 0.8 0; 10 0.8 0",
-            8.0, controller="pe",
-        ),
-        Scenario(
-            "boom_switch",
-            "Telehandler boom raised on the flexible beam, PE switched to HSRE at 400 mm (thesis 7.7.2); "
-            "starts at rest in static hold at x0 = 0.1 m (beam deflected under gravity, chamber "
-            "pressure carrying it: FlexibleBeam hold, F_hold bound to the Actuator)",
-            "telehandler_boom", "beam",
-            "0 0 0 0; 0.1 0.3 0 0; 10 0.3 0 0",
-            4.0, controller="position_switch",
-            controller_params={"switch_fraction": 0.400 / 0.845},  # 400 mm of the 845 mm stroke
-            actuator_params={"x0": 0.1},
-            load_params={"x0": 0.1, "hold": True},
-        ),
-    )
-}
+#: folder of the shipped scenario files (one TOML file each)
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenario_files"
+
+_KEYS = {f.name for f in fields(Scenario)}
+_TABLES = ("controller_params", "actuator_params", "load_params")
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """A scenario from its TOML file; every problem names the file and the key (InputError)."""
+    import math
+    import tomllib
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise SystemDescriptionError(f"scenario file {str(path)!r}: cannot be read ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SystemDescriptionError(f"scenario file {str(path)!r}: not valid TOML ({exc})") from None
+    where = f"scenario file {str(path)!r}"
+    unknown = set(data) - _KEYS
+    if unknown:
+        raise SystemDescriptionError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(_KEYS)}")
+    data.setdefault("name", path.stem)
+    data.setdefault("description", "")
+    for k in ("machine", "load", "table", "stop_time"):
+        if k not in data:
+            raise SystemDescriptionError(f"{where}: missing key {k!r}")
+    for k in ("name", "description", "machine", "load", "table", "controller"):
+        if k in data and not isinstance(data[k], str):
+            raise SystemDescriptionError(f"{where}: {k} must be a string, got {data[k]!r}")
+    if data["load"] not in ("rigid", "beam"):
+        raise SystemDescriptionError(f"{where}: load must be 'rigid' or 'beam', got {data['load']!r}")
+    for k in ("stop_time", "step_size", "pump_hold"):
+        if k in data:
+            v = data[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise SystemDescriptionError(f"{where}: {k} must be a number > 0, got {v!r}")
+            data[k] = float(v)
+    for k in _TABLES:
+        if k in data and not isinstance(data[k], dict):
+            raise SystemDescriptionError(f"{where}: [{k}] must be a table, got {data[k]!r}")
+    machine = data["machine"]
+    if machine.endswith(".toml") and not Path(machine).is_absolute():
+        data["machine"] = str((path.parent / machine).resolve())  # relative to the scenario file
+    return Scenario(**data)
+
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in map(load_scenario, sorted(SCENARIO_DIR.glob("*.toml")))}
 
 
 def scenario(name: str) -> Scenario:
+    """A shipped scenario by name, or a scenario file (``.toml``) by path."""
+    if str(name).endswith(".toml"):
+        return load_scenario(name)
     try:
         return SCENARIOS[name]
     except KeyError:
-        raise SystemDescriptionError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}") from None
+        raise SystemDescriptionError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)} "
+                                     f"(or a scenario .toml file)") from None
+
+
+def vary(sc: Scenario, *, machine: str | None = None, table: str | None = None) -> Scenario:
+    """The scenario with another machine file (for every component) and/or duty-cycle table."""
+    import dataclasses
+
+    changes = {}
+    if machine is not None:
+        changes["machine"] = str(machine)
+    if table is not None:
+        changes["table"] = str(table)
+    return dataclasses.replace(sc, **changes) if changes else sc
 
 
 def controller_fmu(kind_or_path: str, fmu_dir: Path = DEFAULT_FMU_DIR) -> Path:
@@ -144,13 +169,20 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
 
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-                 controller_params: dict | None = None) -> System:
+                 controller_params: dict | None = None, notes: list[str] | None = None) -> System:
+    """``controller``: a kind or a vendor's FMU path; a vendor's FMU is checked against the contract
+    (ContractError) and gets only the parameters it declares (``notes`` receives a line for each
+    contract parameter it lacks: cosim.gate.contract)."""
     fmu_dir = Path(fmu_dir)
     ctrl_path = controller_fmu(controller or sc.controller, fmu_dir)
     cparams = {"machine": sc.machine, **sc.controller_params, **(controller_params or {})}
     if controller is not None and controller not in CONTROLLER_FMUS:
-        # a vendor's FMU: only the contract parameters are set
-        cparams = {"machine": sc.machine, **(controller_params or {})}
+        # a vendor's FMU: the contract parameters it declares and the tuning parameters asked for
+        from cosim.gate.contract import vendor_controller
+
+        cparams, vnotes = vendor_controller(ctrl_path, {"machine": sc.machine, **(controller_params or {})})
+        if notes is not None:
+            notes.extend(vnotes)
     load_fmu = "RigidMass" if sc.load == "rigid" else "FlexibleBeam"
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),

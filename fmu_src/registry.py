@@ -39,13 +39,15 @@ def _only_class(mod, path):
     return classes[0]
 
 
-def entry_from_file(path) -> FmuEntry:
-    """An FMU module outside fmu_src/ (e.g. a test fixture FMU), imported by its file path."""
+def entry_from_file(path, require_prefix: bool = True) -> FmuEntry:
+    """An FMU module outside fmu_src/ (e.g. a test fixture FMU), imported by its file path.
+
+    ``require_prefix=False``: any module name (a vendor's source, ``build_fmu.py --source``)."""
     import importlib.util
     import sys
 
     path = Path(path).resolve()
-    if not path.stem.startswith(MODULE_PREFIX):
+    if require_prefix and not path.stem.startswith(MODULE_PREFIX):
         raise ValueError(f"FMU module names must start with {MODULE_PREFIX!r}, got {path.name}")
     name = f"_imhyd_extra_{path.stem}"
     spec = importlib.util.spec_from_file_location(name, path)

@@ -80,7 +80,7 @@ def test_coupling_that_diverges_at_a_large_step_is_a_divergence_error():
 
 def test_declared_bounds_are_divergence():
     slaves, conns = feedback_loop(100.0, bound=10.0)
-    with pytest.raises(DivergenceError, match=r"plant\.x = .* outside its declared range \[-10, 10\]") as exc:
+    with pytest.raises(DivergenceError, match=r"plant\.x = .* outside its physical or declared range \[-10, 10\]") as exc:
         _run(slaves, conns, dt=0.04, t_end=10.0)
     assert abs(exc.value.value) > 10 and exc.value.time < 0.2  # 3^3 > 10: found within a few steps
     # without the guard the run "succeeds" with nonsense, as before this check existed
@@ -217,3 +217,35 @@ def test_adaptive_steps_do_not_cross_the_sync_period():
     for m in range(1, 7):
         assert np.min(np.abs(res.time - 0.03 * m)) < 1e-12
     assert k is not None
+
+
+def test_input_extrapolation_removes_the_extra_lag_of_jacobi():
+    # Jacobi lags the feedback one step more than Gauss-Seidel; extrapolating the inputs over the
+    # step (first order: their value at the step's midpoint) takes that lag away
+    lam = 5.0
+
+    def err(scheme, dt):
+        slaves, conns = feedback_loop(lam)
+        r = _run(slaves, conns, dt=dt, scheme=scheme, record=["plant.x"])
+        return np.max(np.abs(r["plant.x"] - np.exp(-lam * r.time)))
+
+    e_j, e_jx, e_gs = err("jacobi", 0.01), err("jacobi+x1", 0.01), err("gauss-seidel", 0.01)
+    assert e_jx < 0.5 * e_j and e_jx < 1.2 * e_gs
+    assert err("jacobi+x2", 0.01) < 0.5 * e_j
+    with pytest.raises(InputError, match="extrapolation"):
+        make_algorithm("gauss-seidel+x3")
+    with pytest.raises(InputError):
+        make_algorithm("adaptive+x1")
+
+
+def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, capsys):
+    # crowd_air at a 10 ms communication step: the actuator-load loop diverges (it used to end
+    # with x = 2e67 m, believable headline metrics and exit 0); the chamber pressure leaves its
+    # physical range (4 x the pump's relief setting) first
+    from cosim.cli import main
+
+    rc = main(["run", "crowd_air", "--step", "0.01", "--fmu-dir", str(fmu_dir), "-q", "--no-plots",
+               "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert rc == 4 and "diverged at t = " in err and "actuator.p_" in err, err
+    assert not (tmp_path / "r").exists()

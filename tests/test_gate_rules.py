@@ -75,7 +75,10 @@ def test_bad_rules_are_refused_naming_the_problem(spec, msg):
 
 def test_matrix_files(tmp_path):
     m = load_matrix("default")
-    assert [e.name for e in m.entries] == ["crowd_air", "crowd_dig", "extender_full", "boom_switch"]
+    from cosim.scenarios import SCENARIOS
+
+    assert [e.name for e in m.entries] == ["crowd_air", "crowd_retract", "crowd_dig", "extender_full", "boom_switch"]
+    assert {e.name for e in m.entries} == set(SCENARIOS)  # every single-actuator scenario
     assert DEFAULT_MATRIX.is_file() and all(len(e.rules) >= 8 for e in m.entries)
     p = tmp_path / "m.toml"
     p.write_text('[defaults]\nrules = [{metric = "E_pump_stroke", max_increase = 0.01}]\ntimeout = 30\n'

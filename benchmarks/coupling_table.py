@@ -1,0 +1,113 @@
+"""What the coupling costs against the step size: error against a reference and wall time, per scheme.
+
+crowd_air (duty, controller, Actuator, RigidMass): reference = the same system at a 0.1 ms
+communication step (no monolithic FMU of a rigid load exists; the coupling error vanishes as
+the step does).  boom_switch (duty, controller, Actuator, FlexibleBeam): reference = the
+monolithic ActuatorBeam FMU (actuator and beam in one integrator) with the same duty cycle
+and controller, at 1 ms.
+
+Errors: piston velocity RMS difference / peak velocity of the reference (load.v, on the
+reference's time grid), and the relative difference of the pump energy at the end.
+Prints a markdown table; a run that diverges or fails is listed with its reason.
+
+Usage: python benchmarks/coupling_table.py [--scenario crowd_air|boom_switch|both]
+                                           [--steps 1e-3,2e-3,5e-3,1e-2]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from cosim.errors import CoSimError  # noqa: E402
+from cosim.runs import run  # noqa: E402
+from cosim.scenarios import SCENARIOS, build_system  # noqa: E402
+from cosim.system import Component, Connection, System  # noqa: E402
+
+SCHEMES = ("gauss-seidel", "gauss-seidel+x1", "jacobi", "jacobi+x1", "adaptive")
+
+
+def monolithic_boom(fmu_dir: Path) -> System:
+    """boom_switch with the ActuatorBeam FMU in place of Actuator + FlexibleBeam."""
+    sc = SCENARIOS["boom_switch"]
+    split = build_system(sc, None, fmu_dir)
+    comps = [c for c in split.components if c.name in ("duty", "controller")]
+    comps.append(Component("load", fmu_dir / "ActuatorBeam.fmu",
+                           {"machine": sc.machine, "x0": sc.load_params["x0"], "hold": True}))
+    conns = []
+    for c in split.connections:
+        src = c.src.replace("actuator.", "load.")
+        dst = c.dst.replace("actuator.", "load.")
+        if src.split(".")[0] == dst.split(".")[0] == "load":
+            continue  # actuator <-> load inside the monolithic FMU
+        if dst in ("load.F_cyl", "load.x", "load.v"):
+            continue
+        conns.append(Connection(src, dst))
+    return System("boom_switch_monolithic", tuple(comps), tuple(conns), sc.step_size, sc.stop_time)
+
+
+def errors(ref, res) -> tuple[float, float]:
+    t, v_ref = ref.time, ref["load.v"]
+    v = np.interp(t, res.time, res["load.v"])
+    e_v = float(np.sqrt(np.mean((v - v_ref) ** 2)) / np.max(np.abs(v_ref)))
+    key = "actuator.E_pump" if "actuator.E_pump" in res.data else "load.E_pump"
+    rkey = "actuator.E_pump" if "actuator.E_pump" in ref.data else "load.E_pump"
+    return e_v, float(res.final(key) / ref.final(rkey) - 1.0)
+
+
+def scheme_of(name: str, h: float):
+    if name == "adaptive":
+        from cosim.algorithms import Adaptive
+
+        return Adaptive(rtol=1e-2, h0=min(h, 1e-3), h_max=h, sync=0.01)
+    return name
+
+
+def table(scenario: str, steps, fmu_dir: Path) -> list[str]:
+    if scenario == "boom_switch":
+        mono = monolithic_boom(fmu_dir)
+        rec = ["load.v", "load.E_pump", "load.x"]
+        ref = run(mono, progress=False, record=rec, fmu_dir=fmu_dir).result
+        ref_label = "monolithic ActuatorBeam FMU, 1 ms"
+    else:
+        ref = run(scenario, progress=False, step_size=1e-4, fmu_dir=fmu_dir).result
+        ref_label = "the same system at 0.1 ms"
+    rows = [f"### {scenario} (reference: {ref_label}, wall {ref.wall_time:.1f} s)", "",
+            "| scheme | step [ms] | velocity RMS / peak | pump energy | wall [s] | real-time factor | steps (rejected) |",
+            "|---|---|---|---|---|---|---|"]
+    t_end = SCENARIOS[scenario].stop_time
+    for name in SCHEMES:
+        for h in steps:
+            try:
+                r = run(scenario, progress=False, step_size=h, scheme=scheme_of(name, h), fmu_dir=fmu_dir).result
+                ev, de = errors(ref, r)
+                rows.append(f"| {name} | {1e3 * h:g}{' (max)' if name == 'adaptive' else ''} | {100 * ev:.3f} % | "
+                            f"{100 * de:+.3f} % | {r.wall_time:.2f} | {t_end / r.wall_time:.1f} | "
+                            f"{r.steps} ({r.rejected}) |")
+            except CoSimError as exc:
+                msg = str(exc).split(" (")[0][:110]
+                rows.append(f"| {name} | {1e3 * h:g} | failed: {msg} | | | | |")
+            print(rows[-1], file=sys.stderr)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="both", choices=("crowd_air", "boom_switch", "both"))
+    ap.add_argument("--steps", default="1e-3,2e-3,5e-3,1e-2")
+    ap.add_argument("--fmu-dir", default=str(ROOT / "build" / "fmu"))
+    args = ap.parse_args(argv)
+    steps = [float(s) for s in args.steps.split(",")]
+    names = ("crowd_air", "boom_switch") if args.scenario == "both" else (args.scenario,)
+    for n in names:
+        print("\n".join(table(n, steps, Path(args.fmu_dir))) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
