@@ -297,7 +297,9 @@ class FmuSlave:
         try:
             return self.vars[name]
         except KeyError:
-            raise InputError(f"{self.name}: FMU {self.md.modelName!r} has no variable {name!r}") from None
+            params = sorted(v.name for v in self.vars.values() if v.causality == "parameter")
+            raise InputError(f"{self.name}: FMU {self.md.modelName!r} has no variable {name!r}; its parameters: "
+                             f"{', '.join(params) or 'none'}") from None
 
     def check(self, status: int, fn: str, t: float) -> None:
         if status > 1:
