@@ -183,8 +183,10 @@ def compare(matrix: Matrix, candidates: list[str], *, out: Path, baseline: str |
     scratch.mkdir(parents=True, exist_ok=True)
     try:
         results: dict[int, RunOutcome] = {}
+        # longest runs first (by simulated time): the pool then ends its workers at about the same time
+        order = sorted(range(len(all_specs)), key=lambda i: -_expected_length(all_specs[i]))
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            futs = {pool.submit(run_isolated, s, timeout=timeout, scratch=scratch): i for i, s in enumerate(all_specs)}
+            futs = {pool.submit(run_isolated, all_specs[i], timeout=timeout, scratch=scratch): i for i in order}
             done = 0
             for f in as_completed(futs):
                 results[futs[f]] = f.result()
@@ -214,6 +216,16 @@ def compare(matrix: Matrix, candidates: list[str], *, out: Path, baseline: str |
     if save_baseline is not None:
         write_baseline(gate, Path(save_baseline))
     return gate
+
+
+def _expected_length(spec: RunSpec) -> float:
+    """Simulated time of a run (its stop time; a scenario's own, else 1 s): the pool's ordering key."""
+    if spec.stop_time:
+        return float(spec.stop_time)
+    from cosim.scenarios import SCENARIOS
+
+    sc = SCENARIOS.get(spec.source)
+    return sc.stop_time if sc is not None else 1.0
 
 
 def write_baseline(gate: Gate, folder: Path) -> Path:
