@@ -3,17 +3,21 @@
     python -m cosim list
     python -m cosim run SCENARIO|SYSTEM.ssp|SYSTEM.ssd [--controller KIND|FMU] [--param k=v]
                         [--stop-time T] [--step S] [--scheme gauss-seidel|jacobi] [--out DIR]
+                        [--parameter-set NAME|FILE.ssv]
     python -m cosim compare SCENARIO --controller A --controller B [--baseline A]
                         [--baseline-metrics FILE] [--max-energy-increase 0.02]
                         [--max-stroke-time-increase 0.05] --out DIR
+    python -m cosim compare --matrix default|FILE --controller CANDIDATE [...] [--baseline-dir DIR]
+                        [--save-baseline DIR] [--workers N] [--timeout S] --out DIR
     python -m cosim export-ssp SCENARIO OUT.ssp|OUT.ssd [--controller KIND|FMU]
+    python -m cosim check-controller FMU [--scenario crowd_air]   may a vendor's controller FMU be compared?
     python -m cosim table61 --out DIR [--calibrate]      thesis Table 6.1 (extender, PE/HSRE switch)
     python -m cosim boom --out DIR                       boom PE -> HSRE at 400 mm: abrupt vs PHSRE
     python -m cosim multi --out DIR [--controller pe] [--boom-load rigid|beam] [--stop-time 3]
 
 Exit codes (the same for every command; cosim/errors.py):
     0    success; every rule passed
-    1    a rule failed (compare found a regression)
+    1    a rule failed (compare found a regression); 4 wins when a run is also unusable
     2    bad input: command line, scenario, SSP, machine file, tolerance
     3    an FMU file is missing or unreadable
     4    a run is unusable: FMI error, contract violation, divergence
@@ -66,7 +70,9 @@ def _progress(args) -> bool | None:
 def cmd_list(args) -> int:
     from cosim.scenarios import CONTROLLER_FMUS, SCENARIOS
 
-    print("scenarios:")
+    from cosim.scenarios import SCENARIO_DIR
+
+    print(f"scenarios ({SCENARIO_DIR}; or give your own scenario .toml, .ssp or .ssd file):")
     for s in SCENARIOS.values():
         print(f"  {s.name:16s} {s.description}")
     print("controllers (kinds; or give a path to any FMU with the controller interface):")
@@ -75,77 +81,141 @@ def cmd_list(args) -> int:
     return EXIT_OK
 
 
+def _out_folder(args, default: str) -> tuple[Path, bool]:
+    """The result folder, checked before the run: (path, an earlier result will be replaced)."""
+    from cosim.results import check_target
+
+    out = Path(args.out or default)
+    return out, check_target(out, force=args.force)
+
+
+def _replaced(flag: bool) -> str:
+    return "; the earlier result there was replaced" if flag else ""
+
+
 def cmd_run(args) -> int:
     from cosim.runs import run
 
-    r = run(args.system, controller=args.controller, params=_parse_params(args.param), stop_time=args.stop_time,
-            step_size=args.step, scheme=args.scheme, progress=_progress(args), fmu_dir=Path(args.fmu_dir))
-    out = Path(args.out or f"results/{r.system.name}")
-    r.save(out, plots=not args.no_plots)
+    name = Path(args.system).stem if args.system.endswith((".ssp", ".ssd")) else args.system
+    out, replacing = _out_folder(args, f"results/{name}")
+    params = _parse_params(args.param)
+    scheme = args.scheme
+    if scheme == "adaptive":
+        from cosim.algorithms import Adaptive
+
+        scheme = Adaptive(rtol=args.rtol, h0=args.step or 1e-3, h_max=args.max_step, sync=args.sync)
+    r = run(args.system, controller=args.controller, params=params, stop_time=args.stop_time,
+            step_size=args.step, scheme=scheme, progress=_progress(args), fmu_dir=Path(args.fmu_dir),
+            machine=args.machine, table=args.table, parameter_set=args.parameter_set)
+    r.save(out, plots=not args.no_plots, force=args.force)
     _print_metrics(r.system.name, r.metrics)
     if r.result.note:
         print(f"note: {r.result.note}")
-    print(f"results in {out}  (wall {r.result.wall_time:.1f} s for {r.result.time[-1]:.2f} s simulated)")
+    if r.result.scheme == "adaptive":
+        print(f"steps: {r.result.steps} accepted, {r.result.rejected} rejected and redone")
+    print(f"results in {out}  (wall {r.result.wall_time:.1f} s for {r.result.time[-1]:.2f} s simulated)"
+          + _replaced(replacing))
     return EXIT_OK
 
 
 # ----------------------------------------------------------------------------- compare
-def _regressions(base: dict, cand: dict, args) -> list[str]:
-    bad = []
-    checks = (("E_pump_stroke", args.max_energy_increase), ("stroke_time", args.max_stroke_time_increase))
-    for key, tol in checks:
-        b, c = base.get(key), cand.get(key)
-        if b is None or c is None:
-            continue
-        if not math.isfinite(c) and math.isfinite(b):
-            bad.append(f"{key}: baseline {b:.4g}, candidate did not reach it")
-        elif math.isfinite(b) and c > b * (1 + tol):
-            bad.append(f"{key}: {c:.4g} > baseline {b:.4g} (+{100 * tol:.1f} % allowed)")
-    if cand.get("fault_samples", 0) > base.get("fault_samples", 0):
-        bad.append(f"fault_samples: {cand['fault_samples']} > baseline {base.get('fault_samples', 0)}")
-    return bad
+def _tolerance(name: str, value) -> float:
+    if value is None:
+        return None
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"{name} must be finite and >= 0, got {value!r}")
+    return value
 
 
 def cmd_compare(args) -> int:
-    from cosim.plots import plot_compare
-    from cosim.runs import run
+    """The gate: a matrix (or one scenario) x candidates, isolated runs, rules, reports."""
+    from cosim.gate.compare import baseline_from_metrics, compare, load_baseline
+    from cosim.gate.report import write_report
+    from cosim.gate.rules import DEFAULT_RULES, Entry, Matrix, load_matrix, make_rules
+    from cosim.results import check_target, new_folder, replace_folder
 
-    ctrls = args.controller
-    if len(ctrls) < 2 and not args.baseline_metrics:
-        raise InputError("compare needs at least two --controller (or --baseline-metrics FILE)")
-    baseline = args.baseline or ctrls[0]
-    runs, table = {}, {}
-    for c in ctrls:
-        r = run(args.scenario, controller=c, stop_time=args.stop_time, progress=_progress(args),
-                fmu_dir=Path(args.fmu_dir))
-        runs[c], table[c] = r.result, r.metrics
-        _print_metrics(c, r.metrics)
-    base_m = table.get(baseline)
-    if args.baseline_metrics:
-        base_m = json.loads(Path(args.baseline_metrics).read_text())
-        base_m = base_m.get("metrics", base_m)
-    if base_m is None:
-        raise InputError(f"baseline {baseline!r} is not among the controllers {ctrls}")
-    verdict = {c: _regressions(base_m, m, args) for c, m in table.items() if c != baseline}
-    out = Path(args.out or f"results/compare_{args.scenario}")
-    out.mkdir(parents=True, exist_ok=True)
-    report = {"scenario": args.scenario, "baseline": baseline, "metrics": table, "regressions": verdict}
-    tmp = out / ".comparison.json.tmp"
-    tmp.write_text(json.dumps(report, indent=2, sort_keys=True, default=lambda o: None) + "\n")
-    tmp.replace(out / "comparison.json")
-    lines = ["| controller | stroke time [s] | pump energy to stroke end [kJ] | throttling [kJ] | "
-             "mode changes | verdict |",
-             "|---|---|---|---|---|---|"]
-    for c, m in table.items():
-        v = "baseline" if c == baseline else ("REGRESSION: " + "; ".join(verdict[c]) if verdict.get(c) else "ok")
-        lines.append(f"| {c} | {m.get('stroke_time', math.nan):.3f} | {m.get('E_pump_stroke', math.nan) / 1e3:.2f} | "
-                     f"{m.get('E_throttle_stroke', math.nan) / 1e3:.2f} | {m.get('mode_changes', 0)} | {v} |")
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
-    if not args.no_plots:
-        plot_compare(out / "comparison.png", runs)
-    print("\n".join(lines))
-    print(f"report in {out}")
-    return EXIT_REGRESSION if any(verdict.values()) else EXIT_OK
+    e_tol = _tolerance("--max-energy-increase", args.max_energy_increase)
+    t_tol = _tolerance("--max-stroke-time-increase", args.max_stroke_time_increase)
+    timeout = _tolerance("--timeout", args.timeout)
+    if timeout == 0:
+        raise InputError("--timeout must be > 0")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.baseline_dir and args.baseline_metrics:
+        raise InputError("give --baseline-dir or --baseline-metrics, not both")
+    ctrls = list(args.controller or [])
+    stored_given = bool(args.baseline_dir or args.baseline_metrics)
+    if args.matrix:
+        if args.scenario:
+            raise InputError("give a scenario or --matrix, not both")
+        matrix = load_matrix(args.matrix)
+        candidates = ctrls
+    else:
+        if not args.scenario:
+            raise InputError("compare needs a scenario or --matrix FILE|default")
+        rules = [dict(r) for r in DEFAULT_RULES]
+        for r in rules:  # the two classic tolerances of the command line
+            if r["metric"] == "E_pump_stroke" and e_tol is not None:
+                r["max_increase"] = e_tol
+            if r["metric"] == "stroke_time" and t_tol is not None:
+                r["max_increase"] = t_tol
+        if stored_given:
+            baseline, candidates = None, ctrls
+        else:
+            if len(ctrls) < 2 and not args.baseline:
+                raise InputError("compare needs at least two --controller (or --baseline KIND, --baseline-dir DIR, "
+                                 "--baseline-metrics FILE)")
+            baseline = args.baseline or ctrls[0]
+            candidates = [c for c in ctrls if c != baseline]
+        from cosim.runs import load_source
+
+        load_source(args.scenario, fmu_dir=Path(args.fmu_dir))  # a bad scenario fails here, before any run
+        matrix = Matrix((Entry(Path(args.scenario).stem if args.scenario.endswith((".ssp", ".ssd")) else args.scenario,
+                               args.scenario, baseline, make_rules(rules, "command line"), args.stop_time),),
+                        600.0, "")
+    if args.stop_time is not None and args.matrix:
+        matrix = Matrix(tuple(type(e)(e.name, e.source, e.baseline, e.rules, args.stop_time, e.params)
+                              for e in matrix.entries), matrix.timeout, matrix.path)
+    stored = None
+    if args.baseline_dir:
+        stored = load_baseline(Path(args.baseline_dir))
+        missing = [e.name for e in matrix.entries if e.name not in stored]
+        if missing:
+            raise InputError(f"stored baseline {args.baseline_dir!r} has no run of {missing}")
+    elif args.baseline_metrics:
+        stored = baseline_from_metrics(Path(args.baseline_metrics), matrix.entries)
+    if not candidates and not args.save_baseline:
+        raise InputError("no candidate controller to compare (every --controller is the baseline)")
+    out = Path(args.out or "results/compare")
+    check_target(out, force=args.force)
+    save = Path(args.save_baseline) if args.save_baseline else None
+    if save is not None:
+        check_target(save, force=args.force, what="--save-baseline")
+
+    def progress(done, total, r):
+        if not args.quiet:
+            print(f"[{done}/{total}] {r.spec.label}: {r.status}" + (f" ({r.message})" if r.message else "")
+                  + f", {r.wall_time:.1f} s", file=sys.stderr)
+
+    tmp = new_folder(out)
+    try:
+        gate = compare(matrix, candidates, out=tmp, baseline=args.baseline if args.matrix else None,
+                       stored=stored, save_baseline=save, workers=args.workers, timeout=timeout,
+                       params=_parse_params(args.param), fmu_dir=Path(args.fmu_dir), progress=progress)
+        write_report(gate, tmp, plots=not args.no_plots)
+        gate.out = out
+        replaced = replace_folder(tmp, out, force=args.force)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    print((tmp / "summary.md").read_text() if (tmp / "summary.md").exists() else (out / "summary.md").read_text())
+    if save is not None:
+        print(f"baseline stored in {save}")
+    print(f"report in {out}/report.html (junit.xml, summary.md, comparison.json, runs/)"
+          + ("; the earlier result there was replaced" if replaced else ""))
+    return gate.exit_code
 
 
 # ----------------------------------------------------------------------------- export
@@ -154,14 +224,26 @@ def cmd_export(args) -> int:
     from cosim.scenarios import build_system, scenario
     from cosim.system import ssp
 
+    out = Path(args.out)
+    if out.is_dir():
+        raise InputError(f"export-ssp: {str(out)!r} is a folder; give a file name ending in .ssp or .ssd")
+    if out.suffix.lower() not in (".ssp", ".ssd"):
+        raise InputError(f"export-ssp: the file name must end in .ssp or .ssd, got {str(out)!r}")
     system = build_system(scenario(args.scenario), args.controller, Path(args.fmu_dir))
     if str(args.out).endswith(".ssp"):
         check_fmus(system, Path(args.fmu_dir))
         ssp.write_ssp(system, args.out)
-    else:
-        ssp.write_ssd(system, args.out)
+    else:  # init-binding values for other engines need the FMUs (cosim.system.ssp)
+        ssp.write_ssd(system, args.out, resolve_bindings=all(Path(c.fmu).is_file() for c in system.components))
     print(f"wrote {args.out}")
     return EXIT_OK
+
+
+# ----------------------------------------------------------------------------- check-controller
+def cmd_check_controller(args) -> int:
+    from cosim.gate.check import cmd_check_controller as check
+
+    return check(args)
 
 
 # ----------------------------------------------------------------------------- experiments
@@ -205,10 +287,11 @@ def cmd_multi(args) -> int:
     from cosim import multi
     from cosim.results import write_run
 
+    out, replacing = _out_folder(args, "results/two_actuators")
     system = multi.two_actuator_system(args.fmu_dir, controller=args.controller, boom_load=args.boom_load,
                                        stop_time=args.stop_time)
     res, m = multi.run(system, progress=_progress(args))
-    write_run(Path(args.out), res, m, plots=None if args.no_plots else multi.plot, overwrite=True)
+    write_run(out, res, m, plots=None if args.no_plots else multi.plot, overwrite=True, force=args.force)
     for f, _, _ in multi.FUNCTIONS:
         print(f"{f}: x_end={m[f + '.x_end']:.4f} m, v_peak={m[f + '.v_peak']:.4f} m/s, "
               f"E_pump(own supply)={m.get(f + '.E_pump', math.nan) / 1e3:.3f} kJ, "
@@ -216,7 +299,7 @@ def cmd_multi(args) -> int:
     print(f"pump: E_pump={m['pump.E_pump'] / 1e3:.3f} kJ (int p_sys Q_total dt = "
           f"{m['pump.E_p_sys_Q_total'] / 1e3:.3f} kJ), E_prv={m['pump.E_prv'] / 1e3:.3f} kJ, "
           f"p_sys_max={m['pump.p_sys_max'] / 1e6:.2f} MPa")
-    print(f"results in {args.out}  (wall {res.wall_time:.1f} s for {res.time[-1]:.2f} s simulated)")
+    print(f"results in {out}  (wall {res.wall_time:.1f} s for {res.time[-1]:.2f} s simulated)" + _replaced(replacing))
     return EXIT_OK
 
 
@@ -240,28 +323,55 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="scenarios and controllers", parents=[common]).set_defaults(fn=cmd_list)
 
     r = sub.add_parser("run", help="run a scenario or an SSP/SSD system", parents=[common])
-    r.add_argument("system", help="scenario name (see `list`) or a .ssp/.ssd file")
+    r.add_argument("system", help="scenario name (see `list`), a scenario .toml file, or a .ssp/.ssd file")
     r.add_argument("--controller", help="controller kind or path to a controller FMU")
     r.add_argument("--param", action="append", help="controller parameter name=value (repeatable)")
+    r.add_argument("--machine", help="scenarios: another machine file (name or path) for every component")
+    r.add_argument("--table", help='scenarios: another duty-cycle table, rows "t v_cmd F_ext [M_ext]; ..."')
     r.add_argument("--stop-time", type=float, help="stop time [s] (default: the system's)")
     r.add_argument("--step", type=float, help="communication step [s] (default: the system's)")
+    r.add_argument("--parameter-set", metavar="NAME|FILE.ssv",
+                   help=".ssp/.ssd: apply only the bindings of the SSP parameter set NAME (as ecos's "
+                        "--parameterSet), or apply FILE.ssv (component.variable names) on top")
     r.add_argument("--out", help="result folder (default results/<system>)")
     r.add_argument("--no-plots", action="store_true")
-    r.add_argument("--scheme", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
-                   help="coupling scheme (jacobi: as native engines such as ecos)")
+    r.add_argument("--force", action="store_true", help="replace --out even if it is not one of our results")
+    r.add_argument("--scheme", choices=("gauss-seidel", "jacobi", "adaptive"), default="gauss-seidel",
+                   help="coupling scheme (jacobi: as native engines such as ecos; adaptive: Gauss-Seidel with "
+                        "step control and rollback)")
+    r.add_argument("--rtol", type=float, default=1e-3, help="adaptive: relative tolerance of the coupling error")
+    r.add_argument("--max-step", type=float, default=0.05, help="adaptive: largest communication step [s]")
+    r.add_argument("--sync", type=float, help="adaptive: never step across multiples of this period [s] "
+                                              "(e.g. the controllers' sample time 0.01)")
     r.set_defaults(fn=cmd_run)
 
-    c = sub.add_parser("compare", help="compare controller FMUs on one scenario (CI gate)", parents=[common])
-    c.add_argument("scenario")
-    c.add_argument("--controller", action="append", required=True)
-    c.add_argument("--baseline", help="which --controller is the baseline (default: the first)")
-    c.add_argument("--baseline-metrics", help="metrics.json of a stored baseline run")
-    c.add_argument("--max-energy-increase", type=float, default=0.02)
-    c.add_argument("--max-stroke-time-increase", type=float, default=0.05)
+    c = sub.add_parser("compare", help="the controller-comparison gate: a scenario or a matrix x candidates",
+                       parents=[common])
+    c.add_argument("scenario", nargs="?", help="one scenario or .ssp/.ssd (or use --matrix)")
+    c.add_argument("--matrix", help="matrix file (TOML: scenarios, baselines, rules) or 'default'")
+    c.add_argument("--controller", action="append", help="candidate controller kind or FMU (repeatable)")
+    c.add_argument("--baseline", help="baseline controller (default: the first --controller, with --matrix the "
+                                      "matrix's baseline per scenario)")
+    c.add_argument("--baseline-dir", help="a stored baseline folder (--save-baseline): every --controller is a "
+                                          "candidate")
+    c.add_argument("--baseline-metrics", help="metrics.json of a stored baseline run (one scenario)")
+    c.add_argument("--save-baseline", metavar="DIR", help="store the baseline runs in DIR for later gates")
+    c.add_argument("--max-energy-increase", type=float, help="pump energy to the stroke end, relative (0.02)")
+    c.add_argument("--max-stroke-time-increase", type=float, help="stroke time, relative (0.05)")
+    c.add_argument("--param", action="append", help="candidate controller parameter name=value (repeatable)")
     c.add_argument("--stop-time", type=float)
-    c.add_argument("--out")
+    c.add_argument("--timeout", type=float, help="wall-clock limit per run [s] (default 600)")
+    c.add_argument("--workers", type=int, help="parallel runs (default: the machine's cores)")
+    c.add_argument("--out", help="report folder (default results/compare)")
+    c.add_argument("--force", action="store_true", help="replace --out even if it is not one of our results")
     c.add_argument("--no-plots", action="store_true")
     c.set_defaults(fn=cmd_compare)
+
+    k = sub.add_parser("check-controller", parents=[common],
+                       help="check a controller FMU: fmpy validation, the contract, smoke runs (cosim/gate/check.py)")
+    k.add_argument("fmu", help="the controller FMU")
+    k.add_argument("--scenario", default="crowd_air", help="scenario of the smoke runs (default crowd_air)")
+    k.set_defaults(fn=cmd_check_controller)
 
     e = sub.add_parser("export-ssp", help="write a scenario's system as .ssd or .ssp", parents=[common])
     e.add_argument("scenario")
@@ -286,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--boom-load", default="rigid", choices=("rigid", "beam"))
     m.add_argument("--stop-time", type=float, default=3.0)
     m.add_argument("--no-plots", action="store_true")
+    m.add_argument("--force", action="store_true", help="replace --out even if it is not one of our results")
     m.set_defaults(fn=cmd_multi)
     return p
 

@@ -110,6 +110,21 @@ class Interrupted(ImhydError):
         self.time = time
 
 
+def read_toml(path, what: str) -> dict:
+    """The TOML file ``path`` as a dict; InputError naming ``what`` and the file when it cannot be
+    read or parsed (matrix files, scenario files)."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{what} {str(path)!r}: cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{what} {str(path)!r}: not valid TOML ({exc})") from None
+
+
 def parse_args(parser: argparse.ArgumentParser, argv: Sequence[str] | None):
     """``parser.parse_args`` returning (args, None), or (None, exit code) for --help / bad usage."""
     try:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import sys
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from typing import Callable
 from cosim.errors import InputError
 from cosim.execution import DEFAULT_FMU_DIR
 from cosim.results import RunResult, write_run
-from cosim.system import System
+from cosim.system import Component, System
 
 __all__ = ["Run", "run", "load_source", "system_metrics"]
 
@@ -36,13 +37,16 @@ class Run:
     metrics: dict
     title: str = ""
     plotter: Callable[[Path, RunResult], object] | None = field(default=None, repr=False)
+    #: one line each, e.g. a contract parameter a vendor's controller FMU lacks (also printed on stderr)
+    notes: list[str] = field(default_factory=list)
 
-    def save(self, folder: Path | str, *, plots: bool = True, overwrite: bool = True) -> Path:
-        """Write the result folder (SystemStructure.ssd, results.csv, metrics.json, plots)."""
-        plot = None
-        if plots and self.plotter is not None:
-            plot = self.plotter
-        return write_run(Path(folder), self.result, self.metrics, plots=plot, overwrite=overwrite)
+    def save(self, folder: Path | str, *, plots: bool = True, overwrite: bool = True, force: bool = False) -> Path:
+        """Write the result folder (SystemStructure.ssd, results.csv, metrics.json, plots).
+
+        An existing folder is replaced only when it is one of this project's results
+        (``overwrite``, the default) or with ``force`` (docs/results.md)."""
+        plot = self.plotter if plots else None
+        return write_run(Path(folder), self.result, self.metrics, plots=plot, overwrite=overwrite, force=force)
 
 
 @dataclass
@@ -55,23 +59,43 @@ class Source:
     metrics: Callable[[RunResult], dict]
     plotter: Callable[[Path, RunResult], object] | None
     cleanup: Callable[[], None] = lambda: None
+    notes: list[str] = field(default_factory=list)
 
 
 def load_source(source, *, controller: str | None = None, params: dict | None = None,
-                fmu_dir: Path | str = DEFAULT_FMU_DIR) -> Source:
-    """A scenario name or :class:`~cosim.scenarios.Scenario`, a :class:`System`, or a path to an
-    ``.ssp``/``.ssd`` file, as a :class:`Source`.  ``controller``/``params`` apply to
-    scenarios (the controller kind or FMU, its extra parameters)."""
+                machine: str | None = None, table: str | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR,
+                parameter_set: str | Path | None = None) -> Source:
+    """A scenario (name, ``.toml`` file or :class:`~cosim.scenarios.Scenario`), a :class:`System`,
+    or a path to an ``.ssp``/``.ssd`` file, as a :class:`Source`.  ``controller``/``params``:
+    the controller kind or FMU and its extra parameters; ``machine``/``table`` (scenarios
+    only): another machine file for every component, another duty-cycle table; ``parameter_set``
+    (.ssp/.ssd only): apply only the SSP parameter set of this name, or this .ssv file on top
+    (:mod:`cosim.system.ssp`)."""
     from cosim import scenarios as sc_mod
 
+    if parameter_set is not None and Path(str(source)).suffix.lower() not in (".ssp", ".ssd"):
+        raise InputError("a parameter set (--parameter-set) applies to .ssp/.ssd systems only")
+
+    notes: list[str] = []  # a vendor controller's absent contract parameters (cosim.gate.contract)
     if isinstance(source, System):
         if controller is not None or params:
-            source = _swap_controller(source, controller, params)
-        return Source(source, None, source.name, system_metrics, _plotter(source.name))
-    if isinstance(source, sc_mod.Scenario) or (isinstance(source, str) and source in sc_mod.SCENARIOS):
+            source = _swap_controller(source, controller, params, fmu_dir, notes)
+        return Source(source, None, source.name, system_metrics, _plotter(source.name), notes=notes)
+    if isinstance(source, sc_mod.Scenario) or (isinstance(source, str) and (source in sc_mod.SCENARIOS
+                                                                              or source.endswith(".toml"))):
         sc = source if isinstance(source, sc_mod.Scenario) else sc_mod.scenario(source)
-        system = sc_mod.build_system(sc, controller, Path(fmu_dir), params)
-        return Source(system, sc_mod.default_record(sc), sc.description, system_metrics, _plotter(sc.description))
+        if params and "machine" in params:  # plant and controller must not disagree on the machine
+            params = dict(params)
+            m = params.pop("machine")
+            if machine is not None and str(m) != str(machine):
+                raise InputError(f"machine given twice: --machine {machine!r} and --param machine={m!r}")
+            machine = str(m)
+            notes.append(f"machine={machine} applies to every component (controller, actuator, load)")
+        sc = sc_mod.vary(sc, machine=machine, table=table)
+        _check_machine(sc.machine)  # a bad machine file is bad input (exit 2), found before any FMU loads
+        system = sc_mod.build_system(sc, controller, Path(fmu_dir), params, notes=notes)
+        return Source(system, sc_mod.default_record(sc), sc.description, system_metrics, _plotter(sc.description),
+                      notes=notes)
     path = Path(str(source))
     if path.suffix.lower() in (".ssp", ".ssd"):
         if not path.is_file():
@@ -82,30 +106,56 @@ def load_source(source, *, controller: str | None = None, params: dict | None = 
         if path.suffix.lower() == ".ssp":
             tmp = Path(tempfile.mkdtemp(prefix="imhyd-ssp-"))
             try:
-                system = ssp.read_ssp(path, tmp)
+                system = ssp.read_ssp(path, tmp, parameter_set=parameter_set)
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
             cleanup = lambda: shutil.rmtree(tmp, ignore_errors=True)  # noqa: E731
         else:
-            system = ssp.read_ssd(path)
+            system = ssp.read_ssd(path, parameter_set=parameter_set)
         if controller is not None or params:
-            system = _swap_controller(system, controller, params, fmu_dir)
-        return Source(system, None, system.name, system_metrics, _plotter(system.name), cleanup)
+            try:
+                system = _swap_controller(system, controller, params, fmu_dir, notes)
+            except BaseException:
+                cleanup()
+                raise
+        return Source(system, None, system.name, system_metrics, _plotter(system.name), cleanup, notes)
     raise InputError(f"unknown scenario or system file {str(source)!r}; scenarios: {sorted(sc_mod.SCENARIOS)}, "
                      f"or give a .ssp/.ssd file")
 
 
-def _swap_controller(system: System, controller, params, fmu_dir=DEFAULT_FMU_DIR) -> System:
-    from cosim.scenarios import controller_fmu
+def _swap_controller(system: System, controller, params, fmu_dir=DEFAULT_FMU_DIR,
+                     notes: list[str] | None = None) -> System:
+    from cosim.scenarios import CONTROLLER_FMUS, controller_fmu
 
     try:
-        system.component("controller")
+        old = system.component("controller")
     except InputError:
         raise InputError(f"system {system.name!r} has no component named 'controller' to give "
                          f"--controller/--param to") from None
     fmu = None if controller is None else controller_fmu(controller, Path(fmu_dir))
+    if controller is not None and controller not in CONTROLLER_FMUS:
+        # a vendor's FMU: checked against the contract; the old controller's contract parameter values
+        # (not its tuning parameters) and the ones asked for, as far as the FMU declares them
+        from cosim.gate.contract import PARAMETERS, vendor_controller
+
+        wanted = {k: v for k, v in old.parameters.items() if k in PARAMETERS} | dict(params or {})
+        cparams, vnotes = vendor_controller(fmu, wanted)
+        if notes is not None:
+            notes.extend(vnotes)
+        comps = tuple(Component(c.name, fmu, cparams) if c.name == "controller" else c for c in system.components)
+        return System(system.name, comps, system.connections, system.step_size, system.stop_time,
+                      system.init_bindings)
     return system.with_component("controller", fmu, **(params or {}))
+
+
+def _check_machine(machine: str) -> None:
+    from models.machines import ParameterError, load_machine
+
+    try:
+        load_machine(machine)
+    except ParameterError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _plotter(title: str):
@@ -129,6 +179,38 @@ def _stroke_of(system: System, actuator: str) -> float | None:
     return load_machine(machine).cylinder.stroke
 
 
+#: plausibility limits of a run of the project's plant FMUs (DivergenceGuard): beyond them the
+#: co-simulation has diverged, whatever the FMUs report.  The end stops stop the piston within a
+#: few mm of the stroke ends, so 10 % of the stroke outside is not a motion; a chamber cannot hold
+#: 4 x the pump's relief setting (the cylinder's burst margin is about that; rated pressure
+#: flags are the business of the Actuator FMU, issue 11).
+STROKE_MARGIN = 0.10
+PRESSURE_FACTOR = 4.0
+
+
+def physical_bounds(system: System) -> dict[str, tuple[float, float]]:
+    """Bounds "instance.variable" -> (min, max) for the project's Actuator and load FMUs in
+    ``system`` (by FMU file name), from their ``machine`` parameter."""
+    from models.machines import ParameterError, load_machine
+
+    out: dict[str, tuple[float, float]] = {}
+    for c in system.components:
+        kind, machine = Path(c.fmu).stem, c.parameters.get("machine")
+        if kind not in ("Actuator", "RigidMass", "FlexibleBeam", "ActuatorBeam") or not isinstance(machine, str):
+            continue
+        try:
+            m = load_machine(machine)
+        except ParameterError:
+            continue  # the FMU reports it at instantiation
+        if kind in ("Actuator", "ActuatorBeam"):
+            for p in ("p_a", "p_b"):
+                out[f"{c.name}.{p}"] = (-1.2e5, PRESSURE_FACTOR * m.pump.p_max)
+        if kind != "Actuator":
+            s = m.cylinder.stroke
+            out[f"{c.name}.x"] = (-STROKE_MARGIN * s, (1 + STROKE_MARGIN) * s)
+    return out
+
+
 def system_metrics(res: RunResult) -> dict:
     """Standard metrics of every hydraulic function found by name.
 
@@ -147,8 +229,13 @@ def system_metrics(res: RunResult) -> dict:
 
 def run(source, *, controller: str | None = None, params: dict | None = None, stop_time: float | None = None,
         step_size: float | None = None, scheme: str = "gauss-seidel", progress: bool | None = None,
-        record: list[str] | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR, **simulate_kw) -> Run:
-    """Run a scenario (name or Scenario), a System, or an .ssp/.ssd file; return a :class:`Run`.
+        record: list[str] | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR, machine: str | None = None,
+        table: str | None = None, parameter_set: str | Path | None = None, **simulate_kw) -> Run:
+    """Run a scenario (name, .toml file or Scenario), a System, or an .ssp/.ssd file; return a :class:`Run`.
+
+    ``machine``/``table`` vary a scenario: another machine file for every component, another
+    duty-cycle table ("t v_cmd F_ext [M_ext]; ...").  ``parameter_set`` (.ssp/.ssd): the SSP parameter
+    set to apply, by name or as a .ssv file (:mod:`cosim.system.ssp`).
 
     Keyword arguments go to :func:`cosim.master.simulate` (``stream``,
     ``record_every``, ``observers``, ``divergence``...).  Failures raise the
@@ -156,10 +243,14 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
     """
     from cosim.master import simulate
 
-    src = load_source(source, controller=controller, params=params, fmu_dir=fmu_dir)
+    src = load_source(source, controller=controller, params=params, machine=machine, table=table, fmu_dir=fmu_dir,
+                      parameter_set=parameter_set)
+    for note in src.notes:
+        print(f"note: {note}", file=sys.stderr)
     try:
+        simulate_kw.setdefault("bounds", physical_bounds(src.system))
         res = simulate(src.system, record if record is not None else src.record, stop_time=stop_time,
                        step_size=step_size, scheme=scheme, progress=progress, **simulate_kw)
     finally:
         src.cleanup()
-    return Run(src.system, res, src.metrics(res), src.title, src.plotter)
+    return Run(src.system, res, src.metrics(res), src.title, src.plotter, list(src.notes))

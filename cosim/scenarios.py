@@ -59,15 +59,11 @@ _TABLES = ("controller_params", "actuator_params", "load_params")
 def load_scenario(path: Path | str) -> Scenario:
     """A scenario from its TOML file; every problem names the file and the key (InputError)."""
     import math
-    import tomllib
+
+    from cosim.errors import read_toml
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise SystemDescriptionError(f"scenario file {str(path)!r}: cannot be read ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SystemDescriptionError(f"scenario file {str(path)!r}: not valid TOML ({exc})") from None
+    data = read_toml(path, "scenario file")
     where = f"scenario file {str(path)!r}"
     unknown = set(data) - _KEYS
     if unknown:

@@ -113,7 +113,6 @@ def test_repeated_runs_exit_zero(fmu_dir, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed (apt-get install valgrind)")
 def test_no_use_after_free_at_exit_under_valgrind(fmu_dir, tmp_path):
     """Memcheck sees no invalid access at all (pythonfmu's exit path included).
 
@@ -121,6 +120,10 @@ def test_no_use_after_free_at_exit_under_valgrind(fmu_dir, tmp_path):
     .../binaries/linux64/pythonfmu-export.so) ... Address is 8 bytes inside a
     block of size 128 free'd ... by __run_exit_handlers" in every run.
     """
+    if shutil.which("valgrind") is None:
+        if os.environ.get("IMHYD_REQUIRE_VALGRIND"):  # .ci/run installs it: a silent skip would hide a regression
+            pytest.fail("valgrind is required here (IMHYD_REQUIRE_VALGRIND=1) but not installed")
+        pytest.skip("valgrind not installed (apt-get install valgrind)")
     script = tmp_path / "one.py"
     script.write_text(ONE_FMU)
     supp = tmp_path / "ldso.supp"

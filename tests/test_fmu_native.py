@@ -234,3 +234,106 @@ def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_mas
         col = got[(inst, var)]
         ok = _close(col, ref[k][:n])
         assert ok.all(), f"{k}: first mismatch at step {np.argmin(ok)}: ecos {col[~ok][0]} fmpy {ref[k][:n][~ok][0]}"
+
+
+# ----------------------------------------------------------------------------- exported SSPs, other engines
+# `python -m cosim export-ssp` output run unchanged by ecos (native) and libcosim (PyPI libcosimpy, in a
+# child Python process of the venv: our pythonfmu FMUs need numpy/scipy there) over the SSD's whole
+# DefaultExperiment, against cosim.master with the same (Jacobi) coupling.  Measured (full runs):
+#   ecos      within the 6 decimals of its CSV (<= 5.0e-7 absolute) for every value of boom_switch and
+#             for load.x, load.v, E_pump and the currents of crowd_air (7 s); crowd_air's pressures up to
+#             5.9e-5 Pa (actuator.p_b, 2e-11 relative: ecos accumulates t += h, ulp time differences)
+#   libcosim  crowd_air (7 s): load.x 1.4e-13 m, load.v 2.7e-11 m/s, actuator.p_b 4.0e-3 Pa (1.5e-9
+#             relative), actuator.E_pump 1.2e-7 J; boom_switch (4 s): load.x 1.6e-7 m, load.v 2.7e-6 m/s,
+#             actuator.p_a 25 Pa (2.6e-6 relative), controller.i_sa 2.9e-5 A, growing after the
+#             PE -> HSRE switch at 2.2 s (before it: 1e-13 relative).  The cause is time arithmetic
+#             alone: libcosim's time points are integer nanoseconds and it passes h = t_k+1 - t_k, which
+#             differ from our t_k = k h by an ulp (first seen in duty.v_cmd at step 9: 0.026999999999999993
+#             vs 0.027); with that arithmetic our master gives libcosim's results bit for bit.
+EXPORT_KEYS = ["load.x", "load.v", "actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.F_cyl",
+               "actuator.E_pump", "controller.i_sa", "controller.i_bt", "controller.p_s_cmd"]
+_REFS: dict = {}
+
+
+@pytest.fixture(scope="session")
+def libcosim():
+    from cosim.system import engines
+
+    reason = engines.libcosim_available()
+    if reason:
+        _unavailable(reason)
+    return True
+
+
+def _exported(fmus, tmp_path, name):
+    from cosim.scenarios import build_system, scenario
+    from cosim.system import ssp
+
+    system = build_system(scenario(name), fmu_dir=Path(fmus["Actuator"]).parent)
+    return system, ssp.write_ssp(system, tmp_path / f"{name}.ssp")
+
+
+def _jacobi(system, name):
+    from cosim.master import simulate
+
+    if name not in _REFS:
+        _REFS[name] = simulate(system, EXPORT_KEYS, progress=False, scheme="jacobi")
+    return _REFS[name]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["crowd_air", "boom_switch"])
+def test_exported_ssp_runs_in_ecos_like_the_jacobi_master(ecos, fmus, tmp_path, name):
+    from cosim.system import engines
+
+    system, archive = _exported(fmus, tmp_path, name)
+    start, stop, step = engines.experiment(archive)
+    assert (start, stop, step) == (0.0, system.stop_time, system.step_size)
+    cmd = engines.ecos_command(archive, executable=ecos)
+    assert cmd[cmd.index("--stopTime") + 1] == repr(system.stop_time) and "--parameterSet" in cmd
+    got = engines.read_ecos_csv(engines.run_ecos(archive, tmp_path / "out", executable=ecos))
+    ref = _jacobi(system, name)
+    n = len(got["time"])
+    assert n >= round(stop / step) and np.allclose(got["time"], ref.time[:n])
+    assert np.max(ref["load.v"]) > 0.1  # the loop moves the load
+    worst = {}
+    for k in EXPORT_KEYS:
+        ok = _close(got[k], ref[k][:n])
+        assert ok.all(), f"{k}: first mismatch at step {np.argmin(ok)}: ecos {np.array(got[k])[~ok][0]} " \
+                         f"master {ref[k][:n][~ok][0]}"
+        worst[k] = float(np.max(np.abs(np.array(got[k]) - ref[k][:n])))
+    print(f"\necos vs jacobi master, {name} 0..{stop} s, max |diff|: {worst}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["crowd_air", "boom_switch"])
+def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, fmus, tmp_path, name, monkeypatch):
+    from cosim import execution
+    from cosim.master import simulate
+    from cosim.system import engines
+
+    system, archive = _exported(fmus, tmp_path, name)
+    _, stop, step = engines.experiment(archive)
+    got = engines.run_libcosim(archive, EXPORT_KEYS)  # the values after each step: t = h, 2h, ...
+    m = len(got["time"])
+    assert m == round(stop / step)
+    ref = _jacobi(system, name)
+    worst = {k: float(np.max(np.abs(np.array(got[k]) - ref[k][1:m + 1]))) for k in EXPORT_KEYS}
+    print(f"\nlibcosim vs jacobi master, {name} 0..{stop} s, max |diff|: {worst}")
+    # ulp time differences (below), amplified in 7 s of crowd_air to 1.5e-9, by boom_switch's mode switch to 2e-5
+    rtol = 1e-8 if name == "crowd_air" else 1e-4
+    for k in EXPORT_KEYS:
+        scale = max(1.0, float(np.max(np.abs(ref[k]))))
+        assert worst[k] <= rtol * scale, f"{k}: {worst[k]} > {rtol} x {scale}"
+
+    # libcosim's time arithmetic in our master: the same results, bit for bit
+    do_step = execution.FmuSlave.do_step
+
+    def ns_time(self, t, h):
+        a, b = round(t * 1e9), round((t + h) * 1e9)
+        return do_step(self, a / 1e9, b / 1e9 - a / 1e9)
+
+    monkeypatch.setattr(execution.FmuSlave, "do_step", ns_time)
+    same = simulate(system, EXPORT_KEYS, progress=False, scheme="jacobi")
+    for k in EXPORT_KEYS:
+        np.testing.assert_array_equal(np.array(got[k]), same[k][1:m + 1], err_msg=k)

@@ -3,6 +3,7 @@ exit codes, stored baselines, output folders, reports (junit, HTML in a headless
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -80,6 +81,8 @@ def test_output_folder_rules(fmu_dir, tmp_path, capsys):
 def test_report_html_in_a_headless_browser(fmu_dir, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
     if chromium is None:
+        if os.environ.get("IMHYD_REQUIRE_BROWSER"):  # .ci/run installs it
+            pytest.fail("a headless browser is required here (IMHYD_REQUIRE_BROWSER=1) but chromium is missing")
         pytest.skip("no headless browser (Debian: apt-get install chromium)")
     out = tmp_path / "g"
     rc = main(["compare", "--fmu-dir", str(fmu_dir), "-q", "crowd_air", "--controller", "ch9_1", "--controller",

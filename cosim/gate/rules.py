@@ -42,13 +42,12 @@ Every number is validated (finite, >= 0) and every unknown key refused
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import InputError
+from cosim.errors import InputError, read_toml
 
 #: the rule set of the shipped matrix (and of `compare` without --matrix): what a
 #: controller release must not make worse on any scenario
@@ -269,13 +268,7 @@ _DEFAULT_KEYS = {"rules", "stop_time", "timeout"}
 def load_matrix(path: Path | str) -> Matrix:
     """Read and validate a matrix file (``default``: the shipped one)."""
     path = DEFAULT_MATRIX if str(path) == "default" else Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise InputError(f"matrix file {str(path)!r}: cannot be read ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"matrix file {str(path)!r}: not valid TOML ({exc})") from None
-    return matrix_from_dict(data, path)
+    return matrix_from_dict(read_toml(path, "matrix file"), path)
 
 
 def matrix_from_dict(data: dict, path: Path | None = None) -> Matrix:
