@@ -152,6 +152,25 @@ def read_fmu(path: Path):
     return md
 
 
+def sweep_stale() -> list[Path]:
+    """Remove what killed runs (SIGKILL, a crash) left in the temp dir: ``imhyd-cosim-PID-*``
+    folders of extracted FMUs and ``imhyd-stream-PID-*`` files whose process is gone."""
+    from cosim.results import _alive
+
+    removed = []
+    for p in Path(tempfile.gettempdir()).glob("imhyd-*-*"):
+        kind, _, rest = p.name[len("imhyd-"):].partition("-")
+        pid = rest.split("-", 1)[0]
+        if kind not in ("cosim", "stream") or not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+        removed.append(p)
+    return removed
+
+
 # ----------------------------------------------------------------------------- logging
 #: log stores by FMU instance name.  fmpy's native proxy that formats the
 #: variadic log arguments keeps ONE target logger per process, the one of the
@@ -508,6 +527,7 @@ class Execution:
         from fmpy import extract
 
         check_fmus(self.system, self.fmu_dir)
+        sweep_stale()
         self._tmp = Path(tempfile.mkdtemp(prefix=f"imhyd-cosim-{os.getpid()}-"))
         unzipped: dict[Path, tuple[str, object]] = {}
         for comp in self.system.components:

@@ -249,3 +249,24 @@ def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, cap
     err = capsys.readouterr().err
     assert rc == 4 and "diverged at t = " in err and "actuator.p_" in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_leftovers_of_killed_runs_are_swept(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+    import tempfile
+
+    from cosim.execution import sweep_stale
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    (tmp_path / f"imhyd-cosim-{dead}-abc").mkdir()  # what a SIGKILL during a run leaves
+    (tmp_path / f"imhyd-stream-{dead}-x.bin").write_bytes(b"")
+    mine = tmp_path / f"imhyd-cosim-{os.getpid()}-def"  # a live process's: kept
+    mine.mkdir()
+    other = tmp_path / "imhyd-cosim-notapid"
+    other.mkdir()
+    removed = sweep_stale()
+    assert sorted(p.name for p in removed) == sorted([f"imhyd-cosim-{dead}-abc", f"imhyd-stream-{dead}-x.bin"])
+    assert mine.exists() and other.exists()
