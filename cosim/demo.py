@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     # the comparison a CI job would run: controller 4 must not cost more energy than controller 1
     rc = cli_main(["compare", "crowd_air", "--controller", "ch9_1", "--controller", "ch9_4",
                    "--max-stroke-time-increase", "0.10", "--out", str(out / "compare")])
-    print("demo finished: see results/demo/ (overview.png per run, compare/comparison.md)")
+    print("demo finished: see results/demo/ (overview.png per run; compare/report.html, summary.md, junit.xml)")
     return rc
 
 
