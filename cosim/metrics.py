@@ -78,7 +78,12 @@ def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
     if x is not None:
         m["x_end"] = float(x[-1])
         if stroke is not None:
-            m["stroke_time"] = first_crossing(t, x, STROKE_END * stroke)
+            # the stroke the duty cycle commands: extension (to STROKE_END of the stroke) or,
+            # when the command is mostly negative, retraction (to 1 - STROKE_END)
+            vc = d.get(f"{duty}.v_cmd")
+            retract = vc is not None and len(t) > 1 and float(np.sum(np.asarray(vc)[1:] * np.diff(t))) < 0
+            m["stroke_time"] = (first_crossing(t, x, (1.0 - STROKE_END) * stroke, rising=False) if retract
+                                else first_crossing(t, x, STROKE_END * stroke))
     for name in ("E_pump", "E_throttle", "t_cav"):
         key = f"{actuator}.{name}"
         if key in d:

@@ -38,3 +38,21 @@ def test_stroke_metrics_stop_at_the_stroke_end(tmp_path):
     assert m["E_pump"] == pytest.approx(2000.0)
     assert m["v_tracking_rms"] == pytest.approx(0.0, abs=1e-12)
     assert m["mode_changes"] == 1
+
+
+def test_stroke_time_of_a_retraction():
+    # x from 0.7 m down at 0.1 m/s on a 1 m stroke: 2 % of the stroke (0.02 m) is reached at 6.8 s
+    import numpy as np
+
+    from cosim.metrics import actuator_metrics
+    from cosim.results import RunResult
+    from cosim.system import System
+
+    t = np.linspace(0.0, 8.0, 801)
+    x = np.maximum(0.7 - 0.1 * t, 0.0)
+    res = RunResult(System("r", (), ()), t, {"load.x": x, "duty.v_cmd": -0.1 * np.ones_like(t),
+                                             "load.v": np.where(x > 0, -0.1, 0.0)})
+    m = actuator_metrics(res, stroke=1.0)
+    assert abs(m["stroke_time"] - 6.8) < 1e-9
+    ext = RunResult(System("e", (), ()), t, {"load.x": 0.1 * t, "duty.v_cmd": 0.1 * np.ones_like(t)})
+    assert abs(actuator_metrics(ext, stroke=0.5)["stroke_time"] - 4.9) < 1e-9  # 0.98 * 0.5 m

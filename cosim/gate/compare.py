@@ -170,8 +170,9 @@ def compare(matrix: Matrix, candidates: list[str], *, out: Path, baseline: str |
     for e in matrix.entries:
         if stored is None or e.name not in stored:
             b = baseline or e.baseline  # None: the controller the scenario / system ships with
-            base_specs[e.name] = RunSpec(f"{e.name} / baseline {_label(b or 'default')}", e.source, b,
-                                         str(runs_dir / _safe(e.name) / f"baseline_{_safe(_label(b or 'default'))}"),
+            lab = _label(b) if b else _own_controller(e.source)
+            base_specs[e.name] = RunSpec(f"{e.name} / baseline {lab}", e.source, b,
+                                         str(runs_dir / _safe(e.name) / f"baseline_{_safe(lab)}"),
                                          {}, e.stop_time, str(fmu_dir) if fmu_dir else None)
         for c in candidates:
             specs.append(RunSpec(f"{e.name} / {_label(c)}", e.source, c,
@@ -216,6 +217,14 @@ def compare(matrix: Matrix, candidates: list[str], *, out: Path, baseline: str |
     if save_baseline is not None:
         write_baseline(gate, Path(save_baseline))
     return gate
+
+
+def _own_controller(source: str) -> str:
+    """The name of the controller a scenario ships with ("default" for a system file)."""
+    from cosim.scenarios import SCENARIOS
+
+    sc = SCENARIOS.get(source)
+    return sc.controller if sc is not None else "default"
 
 
 def _expected_length(spec: RunSpec) -> float:

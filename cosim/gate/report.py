@@ -77,7 +77,7 @@ def _overlay_png(entry_name: str, base, runs: list[Judged]) -> str:
     for ax, (key, scale, label) in zip(axes, sigs):
         if base.data is not None and key in base.data and base.time is not None:
             ax.plot(base.time, np.asarray(base.data[key]) * scale, color="k", lw=1.6,
-                    label=f"baseline {_label(base.spec.controller or '')}",
+                    label=base.spec.label.split(" / ", 1)[-1],
                     drawstyle="steps-post" if key.endswith("mode") else "default")
         for j in runs:
             if key in j.run.data and j.run.time is not None:
@@ -227,7 +227,7 @@ def _write_html(gate: Gate, folder: Path, plots: bool) -> Path:
         base = gate.baselines.get(entry.name)
         parts.append(f"<h2 id='sc-{e(entry.name)}'>{e(entry.name)}</h2>")
         if base is not None:
-            parts.append(f"<p>Baseline <code>{e(_label(base.spec.controller or ''))}</code>: "
+            parts.append(f"<p>Baseline <code>{e(base.spec.label.split(' / ', 1)[-1])}</code>: "
                          + (f"<span class='pass'>ok</span>" if base.ok else
                             f"<span class='unusable'>{e(base.status)}: {e(base.message)}</span>") + "</p>")
         for j in runs:
