@@ -133,3 +133,26 @@ def from_si(value: float, unit: str) -> float:
 
 def known_units() -> list[str]:
     return sorted(_TO_SI)
+
+
+#: unit name -> physical dimension (what a machine-file entry of that unit measures)
+DIMENSION: dict[str, str] = {
+    "1": "dimensionless", "-": "dimensionless",
+    "Pa": "pressure", "kPa": "pressure", "bar": "pressure", "MPa": "pressure", "GPa": "pressure",
+    "m": "length", "mm": "length",
+    "m^2": "area", "mm^2": "area",
+    "m^3": "volume", "mm^3": "volume", "L": "volume", "cm^3": "volume",
+    "m^3/s": "flow", "L/h": "flow", "L/min": "flow", "GPM": "flow",
+    "LPH/sqrt(MPa)": "conductance", "m^3/(s*sqrt(Pa))": "conductance",
+    "kg": "mass", "N": "force", "kN": "force", "N*s/m": "damping", "N/m": "stiffness",
+    "N*m": "moment", "kN*m": "moment", "s": "time", "ms": "time",
+    "m/s": "velocity", "mm/s": "velocity", "km/h": "velocity",
+    "rad/s": "angular_velocity", "rad": "angle", "deg": "angle", "A": "current", "mA": "current",
+    "kg/m^3": "density", "kg/m": "mass_per_length", "Pa*s": "viscosity", "N*m^2": "bending_stiffness",
+    "kg*m^2": "inertia",
+}
+
+
+def units_of(dimension: str) -> list[str]:
+    """The unit names of a dimension (for error messages)."""
+    return sorted(u for u, d in DIMENSION.items() if d == dimension)

@@ -142,3 +142,84 @@ def test_parameters_frozen():
     m = load_machine("backhoe_crowd")
     with pytest.raises(Exception):
         m.cylinder.A_a = 1.0  # type: ignore[misc]
+
+
+# ---------------------------------------------------------------- what a machine-file entry must be
+def _load_text(tmp_path, mutate):
+    import copy
+
+    from models.machines import load_machine
+
+    d = copy.deepcopy(_data())
+    mutate(d)
+    p = tmp_path / "m.toml"
+    p.write_text(_dump(d))
+    return load_machine(p)
+
+
+def _dump(d: dict) -> str:
+    """Minimal TOML writer for machine data (tables of inline tables)."""
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace('\\\\', '\\\\\\\\').replace('"', '\\\\"') + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    lines = []
+
+    def table(prefix, t):
+        scalars = {k: v for k, v in t.items() if not (isinstance(v, dict) and "value" not in v)}
+        lines.append(f"[{prefix}]")
+        for k, v in scalars.items():
+            if isinstance(v, dict):
+                lines.append(f"{k} = {{ " + ", ".join(f"{a} = {val(b)}" for a, b in v.items()) + " }")
+            else:
+                lines.append(f"{k} = {val(v)}")
+        for k, v in t.items():
+            if isinstance(v, dict) and "value" not in v:
+                table(f"{prefix}.{k}", v)
+
+    for k, v in d.items():
+        table(k, v)
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("mutate, words", [
+    # item 7: a value without unit was taken as SI (A_a = 7854 -> 7854 m^2, x = -7.7 m)
+    (lambda d: d["cylinder"]["A_a"].pop("unit"), "cylinder.A_a: needs a unit (area"),
+    (lambda d: d["cylinder"]["A_a"].update(unit="kg"), "unit 'kg' is not a unit of area"),
+    (lambda d: d["fluid"]["air_fraction"].pop("unit"), 'dimensionless values write unit = "1"'),
+    # item 8: strings, Booleans, absurd values, unknown keys and sections
+    (lambda d: d["cylinder"]["A_a"].update(value="7854"), "value must be a number, got '7854' (a string)"),
+    (lambda d: d["load"]["F_ext"].update(value="5000"), "value must be a number, got '5000' (a string)"),
+    (lambda d: d["cylinder"]["A_a"].update(value=True), "value must be a number, got True"),
+    (lambda d: d["cylinder"]["A_a"].update(value=1e300), "outside the plausible range [1, 1e+06] mm^2"),
+    (lambda d: d["fluid"]["bulk_modulus"].update(value=1.4e9), "outside the plausible range"),  # Pa written as MPa
+    (lambda d: d["cylinder"].update(bore={"value": 100, "unit": "mm", "source": "assumed", "note": "x"}),
+     "cylinder.bore: unknown entry"),
+    (lambda d: d.update(beem={"EI": {"value": 1.0, "unit": "N*m^2", "source": "assumed", "note": "x"}}),
+     "unknown section [beem]"),
+    (lambda d: d["cylinder"]["A_a"].update(colour="red"), "unknown field(s) ['colour']"),
+    (lambda d: d["cylinder"]["A_a"].update(source="datasheet", ref=""), "a datasheet value must name"),
+])
+def test_bad_machine_entries_name_file_entry_and_value(tmp_path, mutate, words):
+    from models.machines import ParameterError
+
+    with pytest.raises(ParameterError) as exc:
+        _load_text(tmp_path, mutate)
+    msg = str(exc.value)
+    assert words in msg, msg
+    assert "m.toml" in msg  # the file
+
+
+def test_datasheet_and_measured_sources(tmp_path):
+    m = _load_text(tmp_path, lambda d: (d["cylinder"]["A_a"].update(source="datasheet", ref="Bosch CDT3 63/36"),
+                                        d["pump"]["q_max"].update(source="measured", ref="test bench 2026-11")))
+    assert m.source("cylinder.A_a").kind == "datasheet" and m.source("pump.q_max").ref == "test bench 2026-11"
+    # the same values as before: only the provenance changed
+    from models.machines import load_machine
+
+    assert m.cylinder == load_machine("backhoe_crowd").cylinder

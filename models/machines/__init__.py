@@ -6,10 +6,14 @@ Every entry in a machine file is a table ::
     mass = { value = 900, unit = "kg", source = "assumed", note = "why" }
 
 ``source`` is one of ``seed`` (a value read from the thesis; ``ref`` names the
-section, table or figure), ``reconstructed`` (derived from seed values; ``note``
-says how) or ``assumed`` (no value in the thesis; ``note`` says why this one).
-The loader refuses entries without a source, with an unknown unit, or with a
-reconstructed/assumed value that does not say how or why.
+section, table or figure), ``datasheet`` or ``measured`` (``ref`` names the
+document or the test), ``reconstructed`` (derived from other values; ``note``
+says how) or ``assumed`` (no value known; ``note`` says why this one).
+The loader refuses entries without a source, without a unit or with a unit of
+another dimension (:mod:`models.machines.schema`; dimensionless: ``unit = "1"``),
+values that are not numbers (a string, a Boolean), values outside the plausible
+range of their quantity, unknown entries and unknown sections; every message
+names the entry and the value as written (and, through :func:`load_machine`, the file).
 
 Values are converted to SI through :mod:`models.units`; the dataclasses hold SI
 only.  ``Machine.sources`` keeps the provenance of every value so that reports
@@ -31,7 +35,7 @@ from typing import Any, Mapping
 from models import units
 
 MACHINE_DIR = Path(__file__).resolve().parent
-SOURCES = ("seed", "reconstructed", "assumed")
+SOURCES = ("seed", "datasheet", "measured", "reconstructed", "assumed")
 
 
 class ParameterError(ValueError):
@@ -338,26 +342,60 @@ class Machine:
 # -------------------------------------------------------------------- loading
 
 
+_ENTRY_KEYS = {"value", "unit", "source", "ref", "note"}
+
+
+def _number(key: str, v: Any, unit: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        what = "a string" if isinstance(v, str) else type(v).__name__
+        raise ParameterError(f"{key}: value must be a number, got {v!r} ({what})")
+    si = units.to_si(float(v), unit)
+    if not math.isfinite(si):
+        raise ParameterError(f"{key}: value must be finite, got {v!r} {unit}")
+    return si
+
+
 def _parse_entry(key: str, entry: Any, sources: dict[str, Source]) -> Any:
+    """One machine-file entry: provenance checked, unit and dimension checked (schema.py),
+    value converted to SI and checked against the plausible range."""
+    from models.machines.schema import SCHEMA
+
     if not isinstance(entry, dict) or "value" not in entry:
         raise ParameterError(f"{key}: every entry needs a table with value/unit/source, got {entry!r}")
+    extra = set(entry) - _ENTRY_KEYS
+    if extra:
+        raise ParameterError(f"{key}: unknown field(s) {sorted(extra)}; an entry has {sorted(_ENTRY_KEYS)}")
     kind = entry.get("source")
     if kind not in SOURCES:
         raise ParameterError(f"{key}: source must be one of {SOURCES}, got {kind!r}")
     ref = str(entry.get("ref", ""))
     note = str(entry.get("note", ""))
-    if kind == "seed" and not ref:
-        raise ParameterError(f"{key}: a seed value must name its section in 'ref'")
+    if kind in ("seed", "datasheet", "measured") and not ref:
+        raise ParameterError(f"{key}: a {kind} value must name where it comes from in 'ref' "
+                             f"({'the section of the seed' if kind == 'seed' else 'the document or test'})")
     if kind in ("reconstructed", "assumed") and not note:
         raise ParameterError(f"{key}: a {kind} value must say how/why in 'note'")
-    unit = str(entry.get("unit", ""))
     raw = entry["value"]
-    sources[key] = Source(kind, ref, note, unit, raw)
-    if isinstance(raw, list):
-        return tuple(units.to_si(float(v), unit) for v in raw)
-    if isinstance(raw, str):
+    if isinstance(raw, str) and key not in SCHEMA:
+        sources[key] = Source(kind, ref, note, str(entry.get("unit", "")), raw)
         return raw
-    return units.to_si(float(raw), unit)
+    if key not in SCHEMA:
+        raise ParameterError(f"{key}: unknown entry (not a value the models read: a misspelled name?)")
+    dim, lo, hi = SCHEMA[key]
+    if "unit" not in entry:
+        raise ParameterError(f"{key}: needs a unit ({dim}: one of {units.units_of(dim)})"
+                             + ("; dimensionless values write unit = \"1\"" if dim == "dimensionless" else ""))
+    unit = str(entry["unit"])
+    if units.DIMENSION.get(unit) != dim:
+        raise ParameterError(f"{key}: unit {unit!r} is not a unit of {dim} (one of {units.units_of(dim)})")
+    sources[key] = Source(kind, ref, note, unit, raw)
+    vals = [_number(key, v, unit) for v in raw] if isinstance(raw, list) else [_number(key, raw, unit)]
+    for v, r in zip(vals, raw if isinstance(raw, list) else [raw]):
+        if not lo <= v <= hi:
+            raise ParameterError(f"{key}: {r!r} {unit} is outside the plausible range "
+                                 f"[{units.from_si(lo, unit):.6g}, {units.from_si(hi, unit):.6g}] {unit} "
+                                 f"(a wrong unit or a typo?)")
+    return tuple(vals) if isinstance(raw, list) else vals[0]
 
 
 def _section(data: dict, name: str, prefix: str, sources: dict[str, Source]) -> dict[str, Any]:
@@ -422,9 +460,13 @@ def machine_from_dict(data: dict, name: str = "machine") -> Machine:
 
     known = {"machine", "cylinder", "fluid", "friction", "end_stop", "valve", "pump",
              "return_line", "load", "control"}
+    from models.machines.schema import EXTRA_SECTIONS
+
     extra = {}
     for sec_name in data:
         if sec_name not in known:
+            if sec_name not in EXTRA_SECTIONS:
+                raise ParameterError(f"unknown section [{sec_name}]; known: {sorted(known | set(EXTRA_SECTIONS))}")
             extra[sec_name] = MappingProxyType(_section(data, sec_name, sec_name, sources))
     return Machine(
         name=str(meta.get("name", name)),
