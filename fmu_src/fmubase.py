@@ -250,6 +250,17 @@ class ModelFmu(Fmi2Slave):
         except Exception as exc:  # never let an exception reach pythonfmu's C++
             self._log_exc("setup_experiment", exc)
 
+    def enter_initialization_mode(self):
+        # FMI 2.0: outputs declared calculated in InitialUnknowns are readable in initialization
+        # mode; build from the parameters set so far, so that a host propagating values during
+        # initialization (FMPy's container FMU does) reads the real initial outputs, not 0.  A
+        # parameter error here is reported by exit_initialization_mode, which builds again with
+        # whatever was set in between (e.g. an init binding).
+        try:
+            self.build()
+        except Exception:  # noqa: BLE001 - reported at exit_initialization_mode
+            self.model = None
+
     def exit_initialization_mode(self):
         try:
             self.build()
@@ -318,17 +329,41 @@ class ModelFmu(Fmi2Slave):
         r = self._guard("get_string", super().get_string, vrs)
         return [""] * len(vrs) if r is None else r
 
+    def _settable(self, what: str, vrs) -> bool:
+        """FMI 2.0: only inputs, parameters (fixed ones before initialization ends, tunable ones
+        any time) may be set; anything else is fmi2Error (logged as an error: the loader
+        returns that status), not a silent change of an output until the next step."""
+        bad = []
+        for vr in vrs:
+            sv = self.vars.get(vr)
+            var = None if sv is None else self._var_by_name.get(sv.name)
+            if var is None:
+                continue  # an unknown value reference: pythonfmu's own error
+            if var.causality not in ("input", "parameter"):
+                bad.append(f"{var.name} (an {var.causality})")
+            elif var.causality == "parameter" and var.variability == "fixed" and self.initialized:
+                bad.append(f"{var.name} (a fixed parameter, after initialization)")
+        if bad:
+            self.log(f"{type(self).__name__} {self.instance_name}: {what}: cannot set {', '.join(bad)}",
+                     Fmi2Status.error)
+            return False
+        return True
+
     def set_real(self, vrs, values):
-        self._guard("set_real", super().set_real, vrs, [float(v) for v in values])
+        if self._settable("fmi2SetReal", vrs):
+            self._guard("set_real", super().set_real, vrs, [float(v) for v in values])
 
     def set_integer(self, vrs, values):
-        self._guard("set_integer", super().set_integer, vrs, values)
+        if self._settable("fmi2SetInteger", vrs):
+            self._guard("set_integer", super().set_integer, vrs, values)
 
     def set_boolean(self, vrs, values):
-        self._guard("set_boolean", super().set_boolean, vrs, values)
+        if self._settable("fmi2SetBoolean", vrs):
+            self._guard("set_boolean", super().set_boolean, vrs, values)
 
     def set_string(self, vrs, values):
-        self._guard("set_string", super().set_string, vrs, values)
+        if self._settable("fmi2SetString", vrs):
+            self._guard("set_string", super().set_string, vrs, values)
 
     # ------------------------------------------------------------- FMU state
     def _get_fmu_state(self):

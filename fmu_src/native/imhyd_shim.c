@@ -367,6 +367,28 @@ static void free_inner(Shim *s)
 
 /* ------------------------------------------------------------------ FMI 2.0 API */
 
+/* This FMU's GUID from <resources>/../modelDescription.xml (0: found).  FMI 2.0 requires
+ * fmi2Instantiate to refuse a GUID that is not the FMU's own (a host mixing up two FMUs). */
+static int own_guid(const char *resdir, char *out, size_t outlen)
+{
+    char path[PATH_MAX];
+    snprintf(path, sizeof path, "%s/../modelDescription.xml", resdir);
+    FILE *f = fopen(path, "rb");
+    if (!f) return -1;
+    static char buf[1 << 16]; /* the root element comes first: the head of the file is enough */
+    size_t n = fread(buf, 1, sizeof buf - 1, f);
+    fclose(f);
+    buf[n] = 0;
+    char *g = strstr(buf, "guid=\"");
+    if (!g) return -1;
+    g += 6;
+    char *e = strchr(g, '"');
+    if (!e || (size_t)(e - g) >= outlen) return -1;
+    memcpy(out, g, (size_t)(e - g));
+    out[e - g] = 0;
+    return 0;
+}
+
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
@@ -384,6 +406,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         return NULL;
     }
     uri_to_path(fmuResourceLocation, resdir, sizeof resdir);
+    char guid[256];
+    if (own_guid(resdir, guid, sizeof guid) == 0 && (!fmuGUID || strcmp(guid, fmuGUID) != 0)) {
+        char msg[512];
+        snprintf(msg, sizeof msg, "fmi2Instantiate: GUID %s is not this FMU's (%s): the host loaded another "
+                 "FMU's modelDescription", fmuGUID ? fmuGUID : "(null)", guid);
+        host_log(functions, instanceName, fmi2Error, "logStatusError", msg);
+        return NULL;
+    }
     if (load_inner(resdir) != 0) {
         host_log(functions, instanceName, fmi2Fatal, "logStatusFatal", load_error);
         return NULL;
