@@ -133,14 +133,18 @@ def read_fmu(path: Path):
     InputError when it is an FMU this master cannot run (FMI version, no co-simulation)."""
     from fmpy import read_model_description
 
+    from cosim.system.archive import check_archive, refuse_doctype
+
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as zf:
+            check_archive(zf, f"{path} (FMU)", MissingFMUError)
             names = set(zf.namelist())
-    except (zipfile.BadZipFile, OSError) as exc:
+            if "modelDescription.xml" not in names:
+                raise MissingFMUError(f"{path}: not an FMU (no modelDescription.xml in the archive)")
+            refuse_doctype(zf.read("modelDescription.xml"), f"{path}: modelDescription.xml", MissingFMUError)
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise MissingFMUError(f"{path}: not a readable FMU (zip archive): {exc}") from None
-    if "modelDescription.xml" not in names:
-        raise MissingFMUError(f"{path}: not an FMU (no modelDescription.xml in the archive)")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # noqa: BLE001 - fmpy raises many kinds
@@ -524,7 +528,7 @@ class Execution:
     # -- loading
     def load(self) -> None:
         """Check and extract the FMUs, instantiate, set up, set parameters, build the routes."""
-        from fmpy import extract
+        from cosim.system.archive import safe_extract
 
         check_fmus(self.system, self.fmu_dir)
         sweep_stale()
@@ -533,11 +537,8 @@ class Execution:
         for comp in self.system.components:
             fmu = Path(comp.fmu).resolve()
             if fmu not in unzipped:
-                md = read_fmu(fmu)
-                try:
-                    d = extract(str(fmu), unzipdir=str(self._tmp / f"u{len(unzipped)}"))
-                except Exception as exc:  # noqa: BLE001
-                    raise MissingFMUError(f"{fmu}: cannot be extracted: {exc}") from None
+                md = read_fmu(fmu)  # checked: entries, size, modelDescription
+                d = str(safe_extract(fmu, self._tmp / f"u{len(unzipped)}", f"{fmu} (FMU)", MissingFMUError))
                 unzipped[fmu] = (d, md)
             d, md = unzipped[fmu]
             self.slaves[comp.name] = FmuSlave(comp.name, fmu, d, md)

@@ -159,10 +159,21 @@ def inspect_fmu(fmu_path):
         raise MissingFMUError(f"{path}: controller FMU not found (no such file)")
     if path.is_dir():
         return None, set(), [Problem("not-fmu", "", "a directory, not an FMU (an .fmu file is a zip archive)")]
+    from cosim.system.archive import check_archive, refuse_doctype
+
     try:
         with zipfile.ZipFile(path) as zf:
+            try:
+                check_archive(zf, "archive")
+            except ValueError as exc:  # absolute paths, '..', links, a zip bomb
+                return None, set(), [Problem("unsafe-archive", "", f"not an FMU to load: {exc}")]
             names = set(zf.namelist())
             xml = zf.read("modelDescription.xml") if "modelDescription.xml" in names else None
+            if xml is not None:
+                try:
+                    refuse_doctype(xml, "modelDescription.xml")
+                except ValueError as exc:
+                    return None, names, [Problem("unsafe-xml", "", f"not an FMU to load: {exc}")]
     except zipfile.BadZipFile:
         return None, set(), [Problem("not-fmu", "", "not an FMU: not a zip archive (an FMU is a zip with "
                                                     "modelDescription.xml and binaries/)")]

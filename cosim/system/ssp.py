@@ -977,20 +977,12 @@ def read_ssd(path: Path | str, *, parameter_set: str | Path | None = None) -> Sy
 def read_ssp(path: Path | str, dest: Path | str, *, parameter_set: str | Path | None = None) -> System:
     """Unpack an ``.ssp`` archive into ``dest`` and read its ``SystemStructure.ssd`` (sources relative to
     the archive root).  Entries with absolute paths, ``..`` or links are refused."""
+    from cosim.system.archive import safe_extract
+
     path, dest = Path(path), Path(dest)
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise SystemDescriptionError(f"{path}: not a readable SSP (zip archive): {exc}") from None
-    with zf:
-        for info in zf.infolist():
-            name = info.filename
-            parts = Path(name).parts
-            if name.startswith(("/", "\\")) or ".." in parts or (info.external_attr >> 16) & 0o170000 == 0o120000:
-                raise SystemDescriptionError(f"{path}: refusing archive entry {name!r} (absolute path, '..' or link)")
-        if "SystemStructure.ssd" not in zf.namelist():
-            raise SystemDescriptionError(f"{path}: no SystemStructure.ssd in the archive")
-        zf.extractall(dest)
+    safe_extract(path, dest, f"{path} (SSP)", SystemDescriptionError)
+    if not (dest / "SystemStructure.ssd").is_file():
+        raise SystemDescriptionError(f"{path}: no SystemStructure.ssd in the archive")
     data = (dest / "SystemStructure.ssd").read_bytes()
     return from_xml(data, base=dest, parameter_set=parameter_set, file=f"{path}:SystemStructure.ssd")
 
