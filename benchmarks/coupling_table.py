@@ -7,7 +7,10 @@ monolithic ActuatorBeam FMU (actuator and beam in one integrator) with the same 
 and controller, at 1 ms.
 
 Errors: piston velocity RMS difference / peak velocity of the reference (load.v, on the
-reference's time grid), and the relative difference of the pump energy at the end.
+reference's time grid), over the whole run and over the stroke (until 0.98 of the reference's
+stroke time: the end-cap impact is a sharp event each scheme resolves at its own time), and
+the relative difference of the pump energy at the end.  "interface-jacobian": Gauss-Seidel
+with the Actuator's dF_dx, dF_dv connected to the load, the load stepped first (rigid loads).
 Prints a markdown table; a run that diverges or fails is listed with its reason.
 
 Usage: python benchmarks/coupling_table.py [--scenario crowd_air|boom_switch|both]
@@ -29,7 +32,7 @@ from cosim.runs import run  # noqa: E402
 from cosim.scenarios import SCENARIOS, build_system  # noqa: E402
 from cosim.system import Component, Connection, System  # noqa: E402
 
-SCHEMES = ("gauss-seidel", "gauss-seidel+x1", "jacobi", "jacobi+x1", "adaptive")
+SCHEMES = ("gauss-seidel", "gauss-seidel+x1", "jacobi", "jacobi+x1", "adaptive", "interface-jacobian")
 
 
 def monolithic_boom(fmu_dir: Path) -> System:
@@ -51,13 +54,15 @@ def monolithic_boom(fmu_dir: Path) -> System:
     return System("boom_switch_monolithic", tuple(comps), tuple(conns), sc.step_size, sc.stop_time)
 
 
-def errors(ref, res) -> tuple[float, float]:
+def errors(ref, res, t_stroke: float = np.inf) -> tuple[float, float, float]:
     t, v_ref = ref.time, ref["load.v"]
     v = np.interp(t, res.time, res["load.v"])
     e_v = float(np.sqrt(np.mean((v - v_ref) ** 2)) / np.max(np.abs(v_ref)))
+    sel = t < 0.98 * t_stroke
+    e_s = float(np.sqrt(np.mean((v - v_ref)[sel] ** 2)) / np.max(np.abs(v_ref)))
     key = "actuator.E_pump" if "actuator.E_pump" in res.data else "load.E_pump"
     rkey = "actuator.E_pump" if "actuator.E_pump" in ref.data else "load.E_pump"
-    return e_v, float(res.final(key) / ref.final(rkey) - 1.0)
+    return e_v, e_s, float(res.final(key) / ref.final(rkey) - 1.0)
 
 
 def scheme_of(name: str, h: float):
@@ -78,20 +83,32 @@ def table(scenario: str, steps, fmu_dir: Path) -> list[str]:
         ref = run(scenario, progress=False, step_size=1e-4, fmu_dir=fmu_dir).result
         ref_label = "the same system at 0.1 ms"
     rows = [f"### {scenario} (reference: {ref_label}, wall {ref.wall_time:.1f} s)", "",
-            "| scheme | step [ms] | velocity RMS / peak | pump energy | wall [s] | real-time factor | steps (rejected) |",
-            "|---|---|---|---|---|---|---|"]
+            "| scheme | step [ms] | velocity RMS / peak | same, over the stroke | pump energy | wall [s] | "
+            "real-time factor | steps (rejected) |",
+            "|---|---|---|---|---|---|---|---|"]
     t_end = SCENARIOS[scenario].stop_time
+    from cosim.metrics import STROKE_END, first_crossing
+    from models.machines import load_machine
+
+    stroke = load_machine(SCENARIOS[scenario].machine).cylinder.stroke
+    t_stroke = first_crossing(ref.time, ref["load.x"], STROKE_END * stroke)
+    t_stroke = t_stroke if np.isfinite(t_stroke) else np.inf
     for name in SCHEMES:
         for h in steps:
+            if name == "interface-jacobian" and SCENARIOS[scenario].load != "rigid":
+                continue  # the FlexibleBeam takes no dF_dx/dF_dv inputs yet
             try:
-                r = run(scenario, progress=False, step_size=h, scheme=scheme_of(name, h), fmu_dir=fmu_dir).result
-                ev, de = errors(ref, r)
+                jac = name == "interface-jacobian"
+                r = run(scenario, progress=False, step_size=h, scheme="gauss-seidel" if jac else scheme_of(name, h),
+                        fmu_dir=fmu_dir, jacobian=jac).result
+                ev, es, de = errors(ref, r, t_stroke)
                 rows.append(f"| {name} | {1e3 * h:g}{' (max)' if name == 'adaptive' else ''} | {100 * ev:.3f} % | "
+                            f"{100 * es:.3f} % | "
                             f"{100 * de:+.3f} % | {r.wall_time:.2f} | {t_end / r.wall_time:.1f} | "
                             f"{r.steps} ({r.rejected}) |")
             except CoSimError as exc:
                 msg = str(exc).split(" (")[0][:110]
-                rows.append(f"| {name} | {1e3 * h:g} | failed: {msg} | | | | |")
+                rows.append(f"| {name} | {1e3 * h:g} | failed: {msg} | | | | | |")
             print(rows[-1], file=sys.stderr)
     return rows
 

@@ -106,7 +106,7 @@ def cmd_run(args) -> int:
         scheme = Adaptive(rtol=args.rtol, h0=args.step or 1e-3, h_max=args.max_step, sync=args.sync)
     r = run(args.system, controller=args.controller, params=params, stop_time=args.stop_time,
             step_size=args.step, scheme=scheme, progress=_progress(args), fmu_dir=Path(args.fmu_dir),
-            machine=args.machine, table=args.table, parameter_set=args.parameter_set)
+            machine=args.machine, table=args.table, jacobian=args.interface_jacobian, parameter_set=args.parameter_set)
     r.save(out, plots=not args.no_plots, force=args.force)
     _print_metrics(r.system.name, r.metrics)
     if r.result.note:
@@ -339,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scheme", choices=("gauss-seidel", "jacobi", "adaptive"), default="gauss-seidel",
                    help="coupling scheme (jacobi: as native engines such as ecos; adaptive: Gauss-Seidel with "
                         "step control and rollback)")
+    r.add_argument("--interface-jacobian", action="store_true",
+                   help="scenarios with a rigid load: the actuator's dF_dx, dF_dv reach the load, which steps "
+                        "first (stable at coarse steps: crowd_air at 5 ms)")
     r.add_argument("--rtol", type=float, default=1e-3, help="adaptive: relative tolerance of the coupling error")
     r.add_argument("--max-step", type=float, default=0.05, help="adaptive: largest communication step [s]")
     r.add_argument("--sync", type=float, help="adaptive: never step across multiples of this period [s] "

@@ -110,6 +110,11 @@ def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
     if w is not None and len(w):
         # largest change of the tip deflection from its start (a hold start is statically deflected)
         m["w_tip_peak"] = float(np.max(np.abs(np.asarray(w, float) - float(w[0]))))
+    over = d.get(f"{actuator}.over_rated")
+    if over is not None and len(t) > 1:
+        # time above the cylinder's rated pressure (the flag holds over the step that follows a sample)
+        on = np.asarray(over)[:-1] != 0
+        m["t_over_rated"] = float(np.sum(np.diff(t)[on]))
     mode = d.get(f"{controller}.mode")
     if mode is not None:
         m["mode_changes"] = count_changes(mode)

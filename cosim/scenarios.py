@@ -136,7 +136,7 @@ CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd")
 
 
 def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, external: str = "F_ext",
-                  supply: str | tuple[str, int] = "controller") -> list[Connection]:
+                  supply: str | tuple[str, int] = "controller", jacobian: bool = False) -> list[Connection]:
     """The connections of one hydraulic function: duty -> controller -> actuator <-> load.
 
     ``external``: the load's external input fed by the duty cycle ("F_ext" for
@@ -144,7 +144,10 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
     supply pressure: "controller" (its p_s_cmd), "held" (a fixed actuator
     parameter, nothing connected) or ``(pump, slot)``: a shared Pump FMU takes the
     controller's request and the actuator's flow and feeds back the pressure
-    after the function's reducing valve (cosim.multi).
+    after the function's reducing valve (cosim.multi).  ``jacobian``: also connect the
+    actuator's interface sensitivities dF_dx, dF_dv to the load (interface-Jacobian
+    coupling, stable at coarse communication steps; RigidMass loads; build_system then
+    steps the load before the actuator, docs/architecture.md says why).
     """
     c = [Connection(f"{duty}.v_cmd", f"{controller}.v_cmd")]
     c += [Connection(f"{actuator}.{p}", f"{controller}.{p}") for p in CONTROLLER_INPUTS]
@@ -161,11 +164,14 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
         raise SystemDescriptionError(f"supply must be 'controller', 'held' or (pump, slot), got {supply!r}")
     c += [Connection(f"{load}.x", f"{actuator}.x"), Connection(f"{load}.v", f"{actuator}.v")]
     c += [Connection(f"{actuator}.F_cyl", f"{load}.F_cyl"), Connection(f"{duty}.{external}", f"{load}.{external}")]
+    if jacobian:  # interface-Jacobian coupling: the load feels the hydraulic spring within its step
+        c += [Connection(f"{actuator}.dF_dx", f"{load}.dF_dx"), Connection(f"{actuator}.dF_dv", f"{load}.dF_dv")]
     return c
 
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
-                 controller_params: dict | None = None, notes: list[str] | None = None) -> System:
+                 controller_params: dict | None = None, notes: list[str] | None = None,
+                 jacobian: bool = False) -> System:
     """``controller``: a kind or a vendor's FMU path; a vendor's FMU is checked against the contract
     (ContractError) and gets only the parameters it declares (``notes`` receives a line for each
     contract parameter it lacks: cosim.gate.contract)."""
@@ -180,6 +186,9 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
         if notes is not None:
             notes.extend(vnotes)
     load_fmu = "RigidMass" if sc.load == "rigid" else "FlexibleBeam"
+    if jacobian and sc.load != "rigid":
+        raise SystemDescriptionError(f"scenario {sc.name!r}: the interface-Jacobian coupling needs a rigid load "
+                                     f"(RigidMass); the FlexibleBeam takes no dF_dx/dF_dv inputs yet")
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
         Component("controller", ctrl_path, cparams),
@@ -188,9 +197,12 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
                    **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)})}),
         Component("load", fmu_dir / f"{load_fmu}.fmu", {"machine": sc.machine, **sc.load_params}),
     )
+    if jacobian:  # the load steps first (with the actuator's force and its sensitivities), then the actuator
+        comps = (comps[0], comps[1], comps[3], comps[2])
     conns = actuator_loop("duty", "controller", "actuator", "load",
                           external="F_ext" if sc.load == "rigid" else "M_ext",
-                          supply="controller" if sc.pump_hold is None else "held")
+                          supply="controller" if sc.pump_hold is None else "held",
+                          jacobian=jacobian)
     # a load started in static hold needs the actuator's chambers to carry it: bind its holding force
     binds = ()
     if sc.load_params.get("hold"):
@@ -208,7 +220,7 @@ def default_record(sc: Scenario) -> list[str]:
            "actuator.p_a", "actuator.p_b", "actuator.p_s", "actuator.p_r", "actuator.F_cyl",
            "actuator.K_sa", "actuator.K_sb", "actuator.K_at", "actuator.K_bt",
            "actuator.Q_s", "actuator.P_pump", "actuator.E_pump", "actuator.E_throttle",
-           "actuator.cavitation", "actuator.t_cav", "load.x", "load.v"]
+           "actuator.cavitation", "actuator.t_cav", "actuator.over_rated", "load.x", "load.v"]
     if sc.load == "beam":
         rec += ["load.theta", "load.omega", "load.w_tip"]
     return rec

@@ -42,6 +42,14 @@ class Actuator(ModelFmu):
             "hold start: NaN (default) = no hold, chambers at p_a0/p_b0; finite = start at rest with "
             "closed valves and the chamber pressures that give F_cyl = F_hold exactly (bind the load's "
             "F_hold output to it; p_a0/p_b0 must then stay 0)"),
+        Var("over_rated", "output", "discrete", None, None,
+            "1 while a chamber pressure is above the cylinder's rated pressure (machine control.p_chamber_max)",
+            type="Integer"),
+        Var("dF_dx", "output", "continuous", None, "N/m",
+            "interface sensitivity dF_cyl/dx: minus the hydraulic stiffness of the chambers (coupling: the "
+            "load uses it within its step)"),
+        Var("dF_dv", "output", "continuous", None, "N.s/m",
+            "interface sensitivity dF_cyl/dv: minus the friction slope (coupling: the load uses it within its step)"),
     )
 
     def build(self):
@@ -60,6 +68,7 @@ class Actuator(ModelFmu):
 
     def _publish(self, o):
         publish_actuator_outputs(self, o)
+        self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
 
     def step(self, t, dt):
         o = self.model.step(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,

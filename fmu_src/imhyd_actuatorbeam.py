@@ -39,7 +39,12 @@ class ActuatorBeam(ModelFmu):
     ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in _ACT_OUT) + (
         Var("cavitation", "output", "discrete", None, None, "1 while a chamber is at the vapour floor",
             type="Integer"),
-    ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in BEAM_OUTPUTS)
+    ) + tuple(Var(n, "output", "continuous", None, u, d) for n, u, d in BEAM_OUTPUTS) + (
+        # appended: value references of the older variables unchanged
+        Var("over_rated", "output", "discrete", None, None,
+            "1 while a chamber pressure is above the cylinder's rated pressure (machine control.p_chamber_max)",
+            type="Integer"),
+    )
 
     def build(self):
         m = machine_for(self)

@@ -31,6 +31,13 @@ class RigidMass(ModelFmu):
             "has no deflection, so the state is the same either way)"),
         Var("F_hold", "output", "discrete", None, "N",
             "cylinder force holding the mass at rest: F_const + the initial F_ext (constant)"),
+        Var("dF_dx", "input", "continuous", 0.0, "N/m",
+            "interface sensitivity of F_cyl to x (the Actuator's dF_dx; 0: F_cyl held over the step)"),
+        Var("dF_dv", "input", "continuous", 0.0, "N.s/m",
+            "interface sensitivity of F_cyl to v (the Actuator's dF_dv; 0: F_cyl held over the step)"),
+        Var("v_mean", "output", "continuous", None, "m/s",
+            "mean piston velocity over the last step (displacement / step): what the Actuator's chambers "
+            "must see to conserve volume when it steps after the load"),
     )
 
     def build(self):
@@ -43,8 +50,9 @@ class RigidMass(ModelFmu):
         else:  # no hold asked for: a bad initial input is reported by the first do_step
             self.F_hold = math.nan
         self.x, self.v, self.a = self.model.x, self.model.v, 0.0
+        self.v_mean = self.model.v
 
     def step(self, t, dt):
-        self.model.step(dt, self.F_cyl, self.F_ext)
-        self.x, self.v = self.model.x, self.model.v
+        self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv)
+        self.x, self.v, self.v_mean = self.model.x, self.model.v, self.model.v_mean
         self.a = float(self.model.derivatives(t + dt, self.model.get_state()[1:], self.F_cyl, self.F_ext)[1])

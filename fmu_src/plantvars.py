@@ -48,3 +48,4 @@ def publish_actuator_outputs(fmu, o) -> None:
         setattr(fmu, n, float(o[n]))
     fmu.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
     fmu.cavitation = int(bool(o["cavitation"]))
+    fmu.over_rated = int(bool(o["over_rated"]))

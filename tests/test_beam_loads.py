@@ -300,3 +300,31 @@ def test_static_hold_bad_position_raises():
         b.static_hold(float("nan"))
     with pytest.raises(ParameterError, match="out of reach"):
         b.static_hold(50.0)
+
+
+def test_rigid_mass_step_with_interface_sensitivities_against_expm():
+    """RigidMass.step with dF_dx, dF_dv (co-simulation interface Jacobian): the closed form of
+    M e'' = F - F_load + k e + c e' from rest against scipy's matrix exponential, over springs from
+    weak to stiff and damping from none to heavy (hypothesis-free grid, seeded)."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    from models.beam import RigidMass, RigidMassParameters
+
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        mass = 10 ** rng.uniform(1, 4)
+        k = -(10 ** rng.uniform(0, 10)) if rng.random() > 0.1 else 0.0
+        c = -(10 ** rng.uniform(0, 6)) if rng.random() > 0.1 else 0.0
+        F, dt, v0 = rng.normal() * 1e4, 10 ** rng.uniform(-4, -1.5), rng.normal()
+        rm = RigidMass(RigidMassParameters(mass, 0.0), x0=0.3, v0=v0)
+        rm.step(dt, F, 0.0, k, c)
+        A = np.array([[0, 1, 0], [k / mass, c / mass, F / mass], [0, 0, 0]])
+        e, de, _ = expm(A * dt) @ [0.0, 0.0, 1.0]
+        scale = abs(F) / mass * dt * dt + 1e-300
+        assert abs(rm.x - (0.3 + v0 * dt + e)) < 1e-6 * scale + 1e-15
+        assert abs(rm.v - (v0 + de)) < 1e-6 * abs(F) / mass * dt + 1e-15
+    # without sensitivities: the constant-acceleration step, unchanged
+    rm = RigidMass(RigidMassParameters(100.0, 0.0), x0=0.0, v0=1.0)
+    rm.step(0.1, 50.0)
+    assert rm.x == 0.1 + 0.5 * 0.5 * 0.01 and rm.v == 1.05

@@ -240,14 +240,14 @@ def test_input_extrapolation_removes_the_extra_lag_of_jacobi():
 
 def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, capsys):
     # crowd_air at a 10 ms communication step: the actuator-load loop diverges (it used to end
-    # with x = 2e67 m, believable headline metrics and exit 0); the chamber pressure leaves its
-    # physical range (4 x the pump's relief setting) first
+    # with x = 2e67 m, believable headline metrics and exit 0); the piston leaves its stroke (or a
+    # chamber pressure its physical range) long before anything overflows
     from cosim.cli import main
 
     rc = main(["run", "crowd_air", "--step", "0.01", "--fmu-dir", str(fmu_dir), "-q", "--no-plots",
                "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
-    assert rc == 4 and "diverged at t = " in err and "actuator.p_" in err, err
+    assert rc == 4 and "diverged at t = " in err and ("actuator.p_" in err or "load.x" in err), err
     assert not (tmp_path / "r").exists()
 
 

@@ -7,6 +7,7 @@ test.  Sources of the laws: thesis eq. 5.11 (valve dynamics), 5.13-5.17
 (chamber compressibility), 5.20 (friction); pump lag and relief/check laws:
 module docstrings of models.hydraulics.pump / return_line (assumed models).
 """
+import dataclasses
 import math
 from dataclasses import replace
 
@@ -136,6 +137,9 @@ def blocked_chamber_run(machine, x0, v, T, p_a0, p_b0, n=250, every=10):
     internal steps grow until the error is kPa-sized (5 kPa of 4 MPa in the
     air case); at 2 ms it is below 30 Pa.
     """
+    # a blocked chamber is compressed beyond the cylinder's rating here: lift the rating, so that
+    # the port reliefs (which open 1 MPa below it) stay shut and the closed form holds
+    machine = dataclasses.replace(machine, control=dataclasses.replace(machine.control, p_chamber_max=1e9))
     a = FourValveActuator(machine, mechanics=False, x0=x0, rtol=1e-7)
     a.reset(x0=x0, p_a=p_a0, p_b=p_b0)
     dt = T / n

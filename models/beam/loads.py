@@ -48,6 +48,37 @@ class RigidMassParameters:
         require_finite("rigid_mass.F_const", self.F_const)
 
 
+def _forced_response(kk: float, cc: float, a: float, t: float) -> tuple[float, float]:
+    """e(t), e'(t) of e'' = a + kk e + cc e' from rest (kk, cc <= 0): closed form.
+
+    Roots r = cc/2 +- sqrt(cc^2/4 + kk) (complex when underdamped); for kk != 0 the
+    particular solution is e_p = -a / kk and e = e_p (1 + (r2 e^{r1 t} - r1 e^{r2 t}) / (r1 - r2));
+    repeated roots and kk = 0 by their limits (series where the closed form cancels)."""
+    import cmath
+
+    if kk == 0.0:  # e'' = a + cc e'
+        if abs(cc * t) < 1e-6:
+            return a * t * t / 2 * (1 + cc * t / 3), a * t * (1 + cc * t / 2)
+        g = math.expm1(cc * t)
+        return a / cc * (g / cc - t), a / cc * g
+    disc = cc * cc / 4.0 + kk
+    sq = cmath.sqrt(disc)
+    r1, r2 = cc / 2.0 + sq, cc / 2.0 - sq
+    ep = -a / kk
+    if abs(sq) * t < 1e-6:  # repeated root r: e = ep (1 - e^{rt} (1 - r t))
+        r = cc / 2.0
+        ert = math.exp(r * t)
+        return ep * (1.0 - ert * (1.0 - r * t)), ep * ert * r * r * t
+    e1, e2 = cmath.exp(r1 * t), cmath.exp(r2 * t)
+    e = ep * (1.0 + (r2 * e1 - r1 * e2) / (r1 - r2))
+    de = ep * (r1 * r2 * (e1 - e2)) / (r1 - r2)
+    if abs(ep) > 1e5 * max(abs(e), 1e-300):  # the closed form cancels (weak spring over the step)
+        from scipy.linalg import expm
+
+        e, de, _ = expm(np.array([[0.0, 1.0, 0.0], [kk, cc, a], [0.0, 0.0, 0.0]]) * t) @ np.array([0.0, 0.0, 1.0])
+    return float(e.real), float(de.real)
+
+
 class RigidMass:
     """Rigid mass on the piston.  State y = (x, v).
 
@@ -59,6 +90,7 @@ class RigidMass:
         self.params = params
         self._y = np.array([require_finite("x0", x0), require_finite("v0", v0)])
         self._t = 0.0
+        self.v_mean = float(self._y[1])  #: mean velocity over the last step [m/s] (v0 before the first)
 
     @classmethod
     def from_machine(cls, machine, x0: float = 0.0) -> "RigidMass":
@@ -81,13 +113,29 @@ class RigidMass:
         self._y = y
         return F
 
-    def step(self, dt: float, F_cyl: float, external: float = 0.0) -> None:
+    def step(self, dt: float, F_cyl: float, external: float = 0.0, dF_dx: float = 0.0, dF_dv: float = 0.0) -> None:
+        """Advance by dt with F_cyl and ``external`` held.
+
+        ``dF_dx`` [N/m], ``dF_dv`` [N s/m] (<= 0; co-simulation interface sensitivities, e.g. the
+        Actuator's hydraulic stiffness and friction slope): within the step the cylinder force
+        follows the mass's own motion away from the one the actuator assumed (x0 + v0 s, v0),
+        F(s) = F_cyl + dF_dx e(s) + dF_dv e'(s) with e(s) = x(s) - x0 - v0 s.  Then
+        M e'' = F_cyl - F_load + dF_dx e + dF_dv e' with e(0) = e'(0) = 0 is integrated exactly
+        (matrix exponential), so the stiff actuator-load loop is stable at any step.  With both 0:
+        constant acceleration, exact.
+        """
         require_positive("dt", dt)
         F_cyl = require_finite("F_cyl", F_cyl)
         external = require_finite("external", external)
+        k, c = require_finite("dF_dx", dF_dx), require_finite("dF_dv", dF_dv)
         a = (F_cyl - self.params.F_const - external) / self.params.mass
         x, v = self._y
-        self._y = np.array([x + v * dt + 0.5 * a * dt * dt, v + a * dt])
+        if k == 0.0 and c == 0.0:
+            self._y = np.array([x + v * dt + 0.5 * a * dt * dt, v + a * dt])
+        else:
+            e, de = _forced_response(k / self.params.mass, c / self.params.mass, a, dt)
+            self._y = np.array([x + v * dt + e, v + de])
+        self.v_mean = float((self._y[0] - x) / dt)  # mean velocity over the step (displacement / dt)
         self._t += dt
 
     @property

@@ -3,7 +3,11 @@
 Plant: pump -> supply node p_s -> K_sa / K_sb -> head chamber a / rod chamber b
 -> K_at / K_bt -> return node p_r -> back-pressure check -> tank (fig. 5.1,
 5.9), with the makeup check tank -> return node, the relief supply -> tank,
-the return pressure set point (contract v2: the back-pressure valve cracks at
+the chamber port reliefs (chamber -> return node, cracking 1 MPa below the
+cylinder's rated pressure ``control.p_chamber_max`` and fully open at it: the
+relief cartridges an IM valve block carries; setting assumed, the shipped
+machine files rate the cylinders at 30 MPa), the return pressure set point
+(contract v2: the back-pressure valve cracks at
 max(p_crack, p_r_cmd), a reducing valve feeds makeup from the supply node
 into the return node below p_r_cmd; :mod:`models.hydraulics.return_line`),
 the four EHPV second-order conductance models (eq. 5.11), the cylinder with
@@ -26,10 +30,10 @@ Conventions
 
 Equations (eq. 5.16-5.17, 5.22 with the pump and return nodes):
 
-    dp_a/dt = B_a/V_a (Q_sa - Q_at - dV_a/dt)
-    dp_b/dt = B_b/V_b (Q_sb - Q_bt - dV_b/dt)       (dV_b/dt = -A_b v)
+    dp_a/dt = B_a/V_a (Q_sa - Q_at - Q_pra - dV_a/dt)
+    dp_b/dt = B_b/V_b (Q_sb - Q_bt - Q_prb - dV_b/dt)       (dV_b/dt = -A_b v)
     dp_s/dt = B_s/V_s (Q_pump - Q_sa - Q_sb - Q_relief - Q_reducer)
-    dp_r/dt = B_r/V_r (Q_at + Q_bt + Q_makeup + Q_reducer - Q_check)
+    dp_r/dt = B_r/V_r (Q_at + Q_bt + Q_pra + Q_prb + Q_makeup + Q_reducer - Q_check)
     K'' + 2 zeta omega K' + omega^2 K = omega^2 f(i, Phi)   (each valve)
 
 State vector layout (flat numpy array, ``get_state``/``set_state``)
@@ -49,14 +53,15 @@ idx   name        meaning
 19    E_check     loss in the back-pressure check
 20    E_makeup    loss in the makeup check
 21    E_reducer   loss in the makeup reducing valve int (p_s - p_r) Q_reducer dt
-22    E_relief    loss in the relief valve
+22    E_relief    loss in the relief valves: supply -> tank, and the two chamber port
+                  reliefs -> return line (open at the rated pressure control.p_chamber_max)
 23    E_tank      int p_tank (net flow to tank) dt (0 for a vented tank)
 24    W_hyd       int F_hyd v dt (hydraulic work on the piston)
 25    W_fric      int F_friction v dt (>= 0)
 26    W_stop      int -F_stop v dt (work into the end stops)
 27    W_load      useful work: int F_ext v dt (rigid load) / int F_cyl v dt
 28-31 E_comp_*    compression work int p (Q_net - dV/dt) dt of a, b, s, r
-32-33 Vin_a,b     int net flow into chamber a, b [m^3]
+32-33 Vin_a,b     int net flow into chamber a, b [m^3] (port relief flows included)
 34-35 t_cav_a,b   time at the cavitation floor [s]
 36    t           time [s]
 ====  ==========  ==========================================================
@@ -87,7 +92,7 @@ import numpy as np
 from models.hydraulics import chamber as ch
 from models.hydraulics.integrator import IntegrationError, TRBDF2
 from models.hydraulics.orifice import orifice_flow_scalar
-from models.hydraulics.pump import pressure_setpoint, pump_flow, relief_flow
+from models.hydraulics.pump import RELIEF_DP_FULL, RELIEF_K_FACTOR, pressure_setpoint, pump_flow, relief_flow, relief_law
 from models.hydraulics.return_line import (MakeupCheck, MakeupReducer, back_pressure_setting, check_flow,
                                            default_makeup, default_reducer, makeup_flow, reducer_flow)
 from models.hydraulics.valve import check_current, direction_weight
@@ -372,15 +377,20 @@ class FourValveActuator:
         Br = ch.bulk_modulus(fl, pr)
         Qout = Qsa + Qsb
         Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, valves[0].p_laminar)
+        # port reliefs of the chambers into the return line, fully open at the rated pressure
+        p_port = m.control.p_chamber_max - RELIEF_DP_FULL
+        Kport = RELIEF_K_FACTOR * ret.K_check
+        Qpa = relief_law(pa, p_port, Kport, pr, valves[0].p_laminar)
+        Qpb = relief_law(pb, p_port, Kport, pr, valves[0].p_laminar)
         Qchk = check_flow(ret, pr, back_pressure_setting(ret, p_r_cmd))
         Qmk = makeup_flow(self.makeup, ret.p_tank, pr)
         Qred = reducer_flow(self.reducer, ret, p_r_cmd, ps, pr)
         # the compensator sees everything drawn from the supply node: valves and makeup reducer
         Qpump = pump_flow(pump, p_set, ps, Qout + Qred, pump.V_supply / Bs0)
-        na = Qsa - Qat - dVa
-        nb = Qsb - Qbt - dVb
+        na = Qsa - Qat - Qpa - dVa
+        nb = Qsb - Qbt - Qpb - dVb
         ns = Qpump - Qout - Qrel - Qred
-        nr = Qat + Qbt + Qmk + Qred - Qchk
+        nr = Qat + Qbt + Qpa + Qpb + Qmk + Qred - Qchk
         dpa = Ba / Va * na
         dpb = Bb / Vb * nb
         dps_ = Bs / pump.V_supply * ns
@@ -401,11 +411,11 @@ class FourValveActuator:
         g = [
             ps * Qpump,
             dps[0] * Qsa, dps[1] * Qsb, dps[2] * Qat, dps[3] * Qbt,
-            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pr) * Qred, (ps - pt) * Qrel,
+            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pr) * Qred, (ps - pt) * Qrel + (pa - pr) * Qpa + (pb - pr) * Qpb,
             pt * (Qchk + Qrel - Qmk),
             Fhyd * v, Ff * v, -Fst * v, Pload,
             pa * na, pb * nb, ps * ns, pr * nr,
-            Qsa - Qat, Qsb - Qbt,
+            Qsa - Qat - Qpa, Qsb - Qbt - Qpb,
             1.0 - ga, 1.0 - gb,
         ]
         if not full:
@@ -415,8 +425,15 @@ class FourValveActuator:
             "K_sa": Kout[0], "K_sb": Kout[1], "K_at": Kout[2], "K_bt": Kout[3],
             "Q_pump": Qpump, "Q_s": Qout, "Q_r": Qchk - Qmk, "Q_check": Qchk, "Q_makeup": Qmk,
             "Q_reducer": Qred, "p_r_set": back_pressure_setting(ret, p_r_cmd),
-            "Q_relief": Qrel, "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
+            "Q_relief": Qrel, "Q_port_relief_a": Qpa, "Q_port_relief_b": Qpb,
+            "over_rated": bool(pa > m.control.p_chamber_max or pb > m.control.p_chamber_max),
+            "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
             "P_pump": ps * Qpump, "V_a": Va, "V_b": Vb, "p_set": p_set,
+            # interface sensitivities of F_cyl to the piston motion (co-simulation coupling: the load
+            # uses them within its step; cosim interface-Jacobian coupling)
+            "dF_dx": -ch.hydraulic_stiffness(cyl, Ba, Bb, Va, Vb, ga, gb) + ch.end_stop_slopes(m.end_stop, cyl.stroke,
+                                                                                               x, v)[0],
+            "dF_dv": -ch.friction_slope(m.friction, pa, pb, v) + ch.end_stop_slopes(m.end_stop, cyl.stroke, x, v)[1],
             "B_a": Ba, "B_b": Bb, "p_a": pa, "p_b": pb, "p_s": ps, "p_r": pr,
             "V_void_a": Va * (pv - pa_) / Ba if pa_ < pv else 0.0,
             "V_void_b": Vb * (pv - pb_) / Bb if pb_ < pv else 0.0,

@@ -83,6 +83,9 @@ __all__ = [
     "cavitation_indicator",
     "friction_force",
     "end_stop_force",
+    "friction_slope",
+    "end_stop_slopes",
+    "hydraulic_stiffness",
 ]
 
 MIN_VOLUME_FRACTION = 0.05  #: assumed: V_min = 5 % of the dead volume
@@ -146,10 +149,49 @@ def friction_force(fr: Friction, p_a: float, p_b: float, v: float) -> float:
     return seal * math.tanh(v / fr.v_smooth) + fr.C * v
 
 
+def friction_slope(fr: Friction, p_a: float, p_b: float, v: float) -> float:
+    """d friction_force / dv at fixed pressures [N s/m] (>= 0)."""
+    seal = _sabs(fr.a1 * (p_a - p_b)) + _sabs(fr.a2 * p_b)
+    c = math.cosh(v / fr.v_smooth)
+    return seal / (fr.v_smooth * c * c) + fr.C
+
+
+def hydraulic_stiffness(cyl, B_a: float, B_b: float, V_a: float, V_b: float, g_a: float = 1.0,
+                        g_b: float = 1.0) -> float:
+    """-d F_hyd / d x of the trapped chambers [N/m] (> 0): extending by dx lowers p_a by
+    B_a A_a dx / V_a and raises p_b by B_b A_b dx / V_b (eq. 5.16-5.17 with no flow), so
+    F_hyd = p_a A_a - p_b A_b falls by (B_a A_a^2 / V_a + B_b A_b^2 / V_b) dx.  ``g_a``, ``g_b``:
+    dP/dw of each chamber (1 above the cavitation band, 0 in the void: a chamber at the vapour
+    floor is no spring)."""
+    return g_a * B_a * cyl.A_a ** 2 / V_a + g_b * B_b * cyl.A_b ** 2 / V_b
+
+
+#: penetration [m] above which the end-cap contact stiffens (assumed: the cap, the rod and the
+#: pin take the load in series; a linear spring would let a load far beyond the machine push the
+#: piston centimetres through the cap): F = k d (1 + (d / END_STOP_D0)^2)
+END_STOP_D0 = 1.0e-3
+
+
+def end_stop_slopes(stop: EndStop, stroke: float, x: float, v: float) -> tuple[float, float]:
+    """(dF_stop/dx, dF_stop/dv) of :func:`end_stop_force` [N/m, N s/m] (0 outside contact)."""
+    if x < 0.0 or x > stroke:
+        if end_stop_force(stop, stroke, x, v) == 0.0:
+            return 0.0, 0.0  # separating: the contact pulls nothing
+        d = -x if x < 0.0 else x - stroke
+        return -stop.stiffness * (1.0 + 3.0 * (d / END_STOP_D0) ** 2), -stop.damping
+    return 0.0, 0.0
+
+
 def end_stop_force(stop: EndStop, stroke: float, x: float, v: float) -> float:
-    """Contact force [N] on the piston from the end caps (positive towards extension)."""
+    """Contact force [N] on the piston from the end caps (positive towards extension).
+
+    Progressive spring with damping: k d (1 + (d/d0)^2) - c v_in (d the penetration,
+    v_in its rate; never pulling).  At a few tenths of a millimetre (normal stops) it is the
+    linear stop within a few %; a load of 1e7 N stops the backhoe crowd within 5 mm."""
     if x < 0.0:
-        return max(0.0, stop.stiffness * (-x) - stop.damping * v)
+        d = -x
+        return max(0.0, stop.stiffness * d * (1.0 + (d / END_STOP_D0) ** 2) - stop.damping * v)
     if x > stroke:
-        return -max(0.0, stop.stiffness * (x - stroke) + stop.damping * v)
+        d = x - stroke
+        return -max(0.0, stop.stiffness * d * (1.0 + (d / END_STOP_D0) ** 2) + stop.damping * v)
     return 0.0

@@ -48,10 +48,11 @@ from models.hydraulics.orifice import orifice_flow_scalar, smooth_clip01, soft_c
 from models.machines import Pump
 
 __all__ = ["RELIEF_DP_FULL", "RELIEF_K_FACTOR", "PUMP_CLIP_W", "PUMP_CLIP_W_ZERO", "pressure_setpoint", "pump_flow",
-           "relief_flow", "ramp01"]
+           "relief_flow", "relief_law", "ramp01"]
 
 RELIEF_DP_FULL = 1.0e6  #: [Pa] assumed: relief fully open 1 MPa above p_max
 RELIEF_K_FACTOR = 1.0  #: assumed: relief conductance = K_check of the return line
+RELIEF_DP_CAP = 3.0e7  #: [Pa] relief flow capacity: the flow at this drop (see relief_law)
 PUMP_CLIP_W = 0.01  #: saturation corner C1-rounded over 98-100 % of q_max (assumed)
 PUMP_CLIP_W_ZERO = 1.0e-4  #: zero-flow corner rounded over 0-0.02 % of q_max only (leakage scale, assumed)
 _RAMP_W = 0.1
@@ -73,9 +74,19 @@ def ramp01(z: float, w: float = _RAMP_W) -> float:
     return smooth_clip01(-w + z * (1.0 + 2.0 * w), w)
 
 
-def relief_flow(pump: Pump, K_check: float, p_s: float, p_tank: float, p_laminar: float) -> float:
-    """Relief flow supply -> tank [m^3/s]; zero for p_s <= p_max."""
-    frac = ramp01((p_s - pump.p_max) / RELIEF_DP_FULL)
+def relief_law(p: float, p_crack: float, K: float, p_down: float, p_laminar: float) -> float:
+    """Flow [m^3/s] of a relief valve cracking at ``p_crack``, fully open (conductance ``K``)
+    :data:`RELIEF_DP_FULL` above it, discharging to ``p_down``; zero for p <= p_crack."""
+    frac = ramp01((p - p_crack) / RELIEF_DP_FULL)
     if frac <= 0.0:
         return 0.0
-    return RELIEF_K_FACTOR * K_check * frac * orifice_flow_scalar(1.0, p_s - p_tank, p_laminar)
+    # a fully open cartridge passes at most its flow at RELIEF_DP_CAP (30 MPa, the highest drop
+    # a relief of these circuits sees in operation, assumed): above it the flow saturates.  Below
+    # it nothing changes; it also keeps an implicit solver's trial states (1e13 Pa in a Radau
+    # Newton iteration) from flows that would stall the solver
+    return K * frac * orifice_flow_scalar(1.0, min(p - p_down, RELIEF_DP_CAP), p_laminar)
+
+
+def relief_flow(pump: Pump, K_check: float, p_s: float, p_tank: float, p_laminar: float) -> float:
+    """Relief flow supply -> tank [m^3/s]; zero for p_s <= p_max."""
+    return relief_law(p_s, pump.p_max, RELIEF_K_FACTOR * K_check, p_tank, p_laminar)

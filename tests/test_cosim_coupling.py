@@ -1,0 +1,52 @@
+"""Interface-Jacobian coupling (issue 9 item 3): the Actuator publishes dF_cyl/dx and dF_cyl/dv,
+the RigidMass uses them within its step (exactly, models.beam.RigidMass.step), the load steps
+first.  crowd_air then runs at a 5 ms communication step, where the plain zero-order hold fails."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.errors import CoSimError
+from cosim.runs import run
+from models.hydraulics import FourValveActuator
+from models.hydraulics.chamber import hydraulic_stiffness
+from models.machines import load_machine
+
+
+def test_the_actuator_sensitivity_is_the_chamber_spring():
+    # against a finite difference of the actuator itself: displace the piston by dx with the
+    # valves closed over a short step; F_cyl changes by dF_dx dx (both chambers compressed/expanded)
+    m = load_machine("backhoe_crowd")
+    a = FourValveActuator(m, mechanics=False, x0=0.4)
+    a.reset(x0=0.4, p_a=8e6, p_b=5e6)
+    o0 = a.outputs()
+    s0 = a.get_state()
+    dt, v = 1e-4, 0.01  # 1 um in 0.1 ms
+    o1 = a.step(dt, {"x": 0.4, "v": v, "p_s_cmd": 3e6})
+    fd = (o1["F_hyd"] - o0["F_hyd"]) / (v * dt)
+    assert o0["dF_dx"] == pytest.approx(fd, rel=2e-3)
+    assert o0["dF_dx"] == pytest.approx(-hydraulic_stiffness(m.cylinder, o0["B_a"], o0["B_b"], o0["V_a"], o0["V_b"]))
+    assert o0["dF_dv"] < 0  # friction opposes a faster piston
+    a.set_state(s0)
+
+
+def test_crowd_air_at_5_ms(fmu_dir):
+    ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
+    with pytest.raises(CoSimError):
+        run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)  # zero-order hold: fails
+    r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
+    assert [c.name for c in r.system.components] == ["duty", "controller", "load", "actuator"]
+    t = ref.result.time
+    sel = t < 5.8  # the stroke (the end-cap impact at 6 s is a sharp event both resolve differently)
+    v = np.interp(t, r.result.time, r.result["load.v"])
+    err = np.sqrt(np.mean((v - ref.result["load.v"])[sel] ** 2)) / np.max(np.abs(ref.result["load.v"]))
+    assert err < 0.01  # measured 0.69 % against the 0.1 ms run (docs/architecture.md)
+    assert r.metrics["E_pump_stroke"] == pytest.approx(ref.metrics["E_pump_stroke"], rel=0.005)
+    assert r.metrics["stroke_time"] == pytest.approx(ref.metrics["stroke_time"], abs=0.01)
+
+
+def test_jacobian_coupling_needs_a_rigid_load(fmu_dir):
+    from cosim.errors import InputError
+
+    with pytest.raises(InputError, match="rigid load"):
+        run("boom_switch", fmu_dir=fmu_dir, progress=False, jacobian=True, stop_time=0.1)
