@@ -1,12 +1,12 @@
 """Interface-Jacobian coupling (issue 9 item 3): the Actuator publishes dF_cyl/dx and dF_cyl/dv,
 the RigidMass uses them within its step (exactly, models.beam.RigidMass.step), the load steps
-first.  crowd_air then runs at a 5 ms communication step, where the plain zero-order hold fails."""
+first.  crowd_air then runs at a 5 ms communication step, where the plain zero-order hold does not
+resolve the end-cap impact."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from cosim.errors import CoSimError
 from cosim.runs import run
 from models.hydraulics import FourValveActuator
 from models.hydraulics.chamber import hydraulic_stiffness
@@ -32,15 +32,17 @@ def test_the_actuator_sensitivity_is_the_chamber_spring():
 
 def test_crowd_air_at_5_ms(fmu_dir):
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
-    with pytest.raises(CoSimError):
-        run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)  # zero-order hold: fails
+    # zero-order hold at 5 ms: the end-cap impact is not resolved, the piston bounces back 10 cm
+    zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
+    assert abs(zoh.metrics["x_end"] - ref.metrics["x_end"]) > 0.05
     r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
+    assert abs(r.metrics["x_end"] - ref.metrics["x_end"]) < 2e-3  # held at the cap
     assert [c.name for c in r.system.components] == ["duty", "controller", "load", "actuator"]
     t = ref.result.time
     sel = t < 5.8  # the stroke (the end-cap impact at 6 s is a sharp event both resolve differently)
     v = np.interp(t, r.result.time, r.result["load.v"])
     err = np.sqrt(np.mean((v - ref.result["load.v"])[sel] ** 2)) / np.max(np.abs(ref.result["load.v"]))
-    assert err < 0.01  # measured 0.69 % against the 0.1 ms run (docs/architecture.md)
+    assert err < 0.01  # measured 0.72 % against this 1 ms run, 0.69 % against the 0.1 ms one (docs)
     assert r.metrics["E_pump_stroke"] == pytest.approx(ref.metrics["E_pump_stroke"], rel=0.005)
     assert r.metrics["stroke_time"] == pytest.approx(ref.metrics["stroke_time"], abs=0.01)
 

@@ -151,8 +151,11 @@ def friction_force(fr: Friction, p_a: float, p_b: float, v: float) -> float:
 
 def friction_slope(fr: Friction, p_a: float, p_b: float, v: float) -> float:
     """d friction_force / dv at fixed pressures [N s/m] (>= 0)."""
+    u = v / fr.v_smooth
+    if abs(u) > 40.0:  # sech^2 below 1e-34: the seal term is flat (and cosh would overflow at ~710)
+        return fr.C
     seal = _sabs(fr.a1 * (p_a - p_b)) + _sabs(fr.a2 * p_b)
-    c = math.cosh(v / fr.v_smooth)
+    c = math.cosh(u)
     return seal / (fr.v_smooth * c * c) + fr.C
 
 
