@@ -55,8 +55,9 @@ def test_cosim_matches_monolithic_plant(built_fmus):
     err = np.sqrt(np.mean((v - v_ref) ** 2)) / peak
     print(f"co-simulation vs monolithic: velocity RMS error {100 * err:.3f} % of peak, "
           f"x_end {res['load.x'][-1]:.5f} vs {x_ref[-1]:.5f} m")
-    assert err < 0.02
-    assert res["load.x"][-1] == pytest.approx(x_ref[-1], rel=5e-3)
+    # measured 0.230 % and 3.9e-4 (docs/architecture.md quotes this test); bounds about twice that
+    assert err < 0.005
+    assert res["load.x"][-1] == pytest.approx(x_ref[-1], rel=8e-4)
 
 
 def test_parameter_error_names_instance_and_parameter(built_fmus):

@@ -62,8 +62,9 @@ def test_table61_switching_earlier_is_faster_and_costs_more(fmu_dir):
     assert early["energy"] > late["energy"] * 1.05
     # the co-simulation of the FMUs and the plain models agree (calibration used the latter)
     plain = ex.plain_stroke("telehandler_extender", rows[0])
-    assert late["stroke_time"] == pytest.approx(plain["stroke_time"], rel=0.02)
-    assert late["energy"] == pytest.approx(plain["energy"], rel=0.02)
+    # measured -0.024 % and -0.030 % (docs/experiments.md quotes this test); bounds about twice that
+    assert late["stroke_time"] == pytest.approx(plain["stroke_time"], rel=5e-4)
+    assert late["energy"] == pytest.approx(plain["energy"], rel=6e-4)
 
 
 @pytest.mark.slow

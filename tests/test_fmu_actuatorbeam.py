@@ -110,7 +110,7 @@ def test_cosimulation_cost_against_the_monolithic_fmu(built_fmus):
           f"peak difference {1e3 * w_peak_diff:.4f} mm, max difference {1e3 * w_max_diff:.4f} mm; "
           f"pump energy difference {100 * dE:+.3f} %")
     assert np.abs(w_m).max() > 0.02  # the boom really flexes (tens of mm at the tip)
-    # measured 0.28 %, 0.011 mm / 0.085 mm, +0.03 % (module docstring); bounds with margin
-    assert v_rms < 0.01
-    assert w_max_diff < 0.5e-3
-    assert abs(dE) < 3e-3
+    # measured 0.281 %, 0.011 mm / 0.085 mm, +0.030 % (module docstring); bounds about twice that
+    assert v_rms < 0.006
+    assert w_max_diff < 0.2e-3
+    assert abs(dE) < 6e-4
