@@ -70,17 +70,56 @@ def _read(s, outs):
     return vals
 
 
-def _init(s, t0=0.0):
+#: inputs that make every FMU's outputs move within the tests' windows (an FMU left at its default
+#: inputs mostly sits still, and "identical" would then be nearly automatic)
+DRIVE = {
+    "i_sa": 1.0, "i_bt": 1.2, "p_s_cmd": 12e6, "x": 0.3, "v": 0.05,  # Actuator: PE extension
+    "v_cmd": 0.1, "p_a": 6e6, "p_b": 2e6, "p_s": 8e6, "p_r": 0.7e6,  # controllers (and x, v)
+    "F_cyl": 5e3, "F_ext": 1e3, "M_ext": 2e3,  # loads
+    "p_s_cmd_1": 10e6, "Q_s_1": 1e-4, "p_s_cmd_2": 6e6, "Q_s_2": 5e-5,  # Pump
+    "u": 1.0,  # the test Accumulator
+}
+#: per FMU: the retraction-only controller is driven the other way
+DRIVE_FMU = {"ControllerPLSRR": {"v_cmd": -0.1}}
+DUTY_TABLE = "0 0 0; 0.2 0.1 1000; 0.5 0.05 2000; 1 0.12 3000; 2 0.1 1000"
+
+
+def _drive(md, s, t=None):
+    """Set the DRIVE inputs the FMU has (and the DutyCycle's table) before initialization; with
+    ``t``, their value at time t (each varies by +-30 % at 3 Hz, so that outputs keep moving)."""
+    names = {v.name: v for v in md.modelVariables}
+    values = {**DRIVE, **DRIVE_FMU.get(md.modelName, {})}
+    f = 1.0 if t is None else 1.0 + 0.3 * np.sin(2 * np.pi * 3.0 * t)
+    for n, val in values.items():
+        v = names.get(n)
+        if v is not None and v.causality == "input" and v.type == "Real":
+            s.setReal([v.valueReference], [val * f])
+    if t is None and "table" in names and names["table"].causality == "parameter":
+        s.setString([names["table"].valueReference], [DUTY_TABLE])
+
+
+def _init(s, t0=0.0, md=None):
     s.instantiate()
     s.setupExperiment(startTime=t0)
+    if md is not None:
+        _drive(md, s)
     s.enterInitializationMode()
     s.exitInitializationMode()
 
 
-def _run(s, outs, t0, n, dt):
+def _moving(rows) -> int:
+    """Number of output columns that change over the recorded window."""
+    rows = np.asarray(rows)
+    return int(np.count_nonzero(np.ptp(rows, axis=0) > 0)) if rows.size else 0
+
+
+def _run(s, outs, t0, n, dt, md=None):
+    """n steps of dt from t0; with ``md`` the DRIVE inputs are varied before each step."""
     rows = []
     t = t0
     for _ in range(n):
+        if md is not None:
+            _drive(md, s, t)
         s.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
         t += dt
         rows.append(_read(s, outs))
@@ -182,16 +221,18 @@ def test_two_instances_are_independent(fmus, name):
     """Instance B, stepped in between with another step size, does not disturb instance A."""
     md, a, d = _slave(fmus[name], "A")
     outs = _outputs(md)
-    _init(a)
-    alone = _run(a, outs, 0.0, 40, 0.025)
+    _init(a, md=md)
+    alone = _run(a, outs, 0.0, 40, 0.025, md)
     a.terminate(); a.freeInstance()
+    assert _moving(alone) >= 2, f"{name}: outputs must move in this window"
 
     _, a, _ = _slave(fmus[name], "A", d)
     _, b, _ = _slave(fmus[name], "B", d)
-    _init(a); _init(b)
+    _init(a, md=md); _init(b)  # B at its default inputs: a different trajectory
     t, rows = 0.0, []
     for _ in range(40):
         b.doStep(currentCommunicationPoint=2 * t, communicationStepSize=0.05)
+        _drive(md, a, t)
         a.doStep(currentCommunicationPoint=t, communicationStepSize=0.025)
         t += 0.025
         rows.append(_read(a, outs))
@@ -205,17 +246,19 @@ def test_all_fmus_together_in_one_process(fmus):
     alone, slaves = {}, {}
     for name in ALL:
         md, s, d = _slave(fmus[name], name)
-        _init(s)
-        alone[name] = _run(s, _outputs(md), 0.0, 20, 0.05)
+        _init(s, md=md)
+        alone[name] = _run(s, _outputs(md), 0.0, 20, 0.05, md)
         s.terminate(); s.freeInstance()
+        assert _moving(alone[name]) >= 2, name
         _, s2, _ = _slave(fmus[name], name + "_2", d)
         slaves[name] = (md, s2)
     for md, s in slaves.values():
-        _init(s)
+        _init(s, md=md)
     together = {n: [] for n in ALL}
     t = 0.0
     for _ in range(20):
         for name, (md, s) in slaves.items():
+            _drive(md, s, t)
             s.doStep(currentCommunicationPoint=t, communicationStepSize=0.05)
             together[name].append(_read(s, _outputs(md)))
         t += 0.05
@@ -229,19 +272,20 @@ def test_fmu_state_round_trip(fmus, name):
     """run to t1, save, run to t2, restore, run to t2 again: identical; also serialized."""
     md, s, _ = _slave(fmus[name])
     outs = _outputs(md)
-    _init(s)
-    _run(s, outs, 0.0, 10, 0.03)
+    _init(s, md=md)
+    _run(s, outs, 0.0, 10, 0.03, md)
     t1 = 10 * 0.03
     state = s.getFMUstate()
-    first = _run(s, outs, t1, 15, 0.03)
+    first = _run(s, outs, t1, 15, 0.03, md)
+    assert _moving(first) >= 2, f"{name}: outputs must move after the saved state"
     s.setFMUstate(state)
-    second = _run(s, outs, t1, 15, 0.03)
+    second = _run(s, outs, t1, 15, 0.03, md)
     np.testing.assert_array_equal(first, second)
     blob = s.serializeFMUstate(state)
     s.freeFMUstate(state)
     state2 = s.deSerializeFMUstate(blob)
     s.setFMUstate(state2)
-    third = _run(s, outs, t1, 15, 0.03)
+    third = _run(s, outs, t1, 15, 0.03, md)
     np.testing.assert_array_equal(first, third)
     s.freeFMUstate(state2)
     s.terminate(); s.freeInstance()
@@ -268,13 +312,15 @@ def test_fmu_state_includes_hidden_model_memory(fmus):
 def test_reset_restores_everything(fmus, name):
     md, s, _ = _slave(fmus[name])
     outs = _outputs(md)
-    _init(s)
-    first = _run(s, outs, 0.0, 12, 0.05)
+    _init(s, md=md)
+    first = _run(s, outs, 0.0, 12, 0.05, md)
+    assert _moving(first) >= 2, name
     s.reset()
     s.setupExperiment(startTime=0.0)
+    _drive(md, s)  # reset restores the defaults: drive again, the same way
     s.enterInitializationMode()
     s.exitInitializationMode()
-    again = _run(s, outs, 0.0, 12, 0.05)
+    again = _run(s, outs, 0.0, 12, 0.05, md)
     np.testing.assert_array_equal(first, again)
     s.terminate(); s.freeInstance()
 
