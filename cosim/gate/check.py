@@ -331,13 +331,10 @@ def _smoke(report: CheckReport, fmu: Path, params: dict, scenario: str, fmu_dir:
 def _smoke_isolated(report: CheckReport, fmu: Path, params: dict, scenario: str, fmu_dir: Path,
                     stop_time: float, timeout: float) -> None:
     import json
-    import os
     import shutil
-    import signal
-    import subprocess
     import tempfile
 
-    from cosim.gate.isolate import _kill_group
+    from cosim.gate.isolate import run_child, signal_name
 
     base = Path(tempfile.mkdtemp(prefix="imhyd-check-"))
     try:
@@ -345,26 +342,14 @@ def _smoke_isolated(report: CheckReport, fmu: Path, params: dict, scenario: str,
         spec.write_text(json.dumps({"fmu": str(fmu), "params": params, "scenario": scenario,
                                     "fmu_dir": str(fmu_dir), "stop_time": stop_time, "scenario_name": report.scenario}))
         (base / "tmp").mkdir()
-        env = dict(os.environ, TMPDIR=str(base / "tmp"))
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        with open(base / "log", "wb") as log:
-            proc = subprocess.Popen([sys.executable, "-m", "cosim.gate.check", str(spec)], stdin=subprocess.DEVNULL,
-                                    stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-            try:
-                rc = proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                _kill_group(proc)
-                proc.wait()
-                report.problems.append(Problem("smoke-hang", "", f"smoke runs: no answer for {timeout:g} s "
-                                                                 f"(the controller hangs)"))
-                return
+        rc, timed_out = run_child("cosim.gate.check", spec, base / "tmp", base / "log", timeout)
+        if timed_out:
+            report.problems.append(Problem("smoke-hang", "", f"smoke runs: no answer for {timeout:g} s "
+                                                             f"(the controller hangs)"))
+            return
         out = base / "result.json"
         if rc < 0 or not out.is_file():
-            try:
-                why = f"crashed with {signal.Signals(-rc).name}" if rc < 0 else f"ended with exit code {rc}"
-            except ValueError:
-                why = f"crashed with signal {-rc}"
+            why = f"crashed with {signal_name(rc)}" if rc < 0 else f"ended with exit code {rc}"
             report.problems.append(Problem("smoke-crash", "", f"smoke runs: the controller FMU {why}"))
             return
         res = json.loads(out.read_text())

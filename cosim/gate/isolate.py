@@ -71,10 +71,9 @@ class RunOutcome:
 
 
 def _kind_of(exc: BaseException) -> str:
-    from cosim.errors import DivergenceError, FMIError, InputError, MissingFMUError
+    from cosim.errors import ContractError, DivergenceError, FMIError, InputError, MissingFMUError
 
-    name = type(exc).__name__
-    if name == "ContractError":
+    if isinstance(exc, ContractError):
         return "contract"
     if isinstance(exc, DivergenceError):
         return "diverged"
@@ -133,23 +132,10 @@ def run_isolated(spec: RunSpec, *, timeout: float = 600.0, scratch: Path | None 
     tmp.mkdir()
     spec_path = work / "spec.json"
     spec_path.write_text(json.dumps(asdict(spec)))
-    env = dict(os.environ, TMPDIR=str(tmp), PYTHONUNBUFFERED="1")
-    root = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     t0 = _time.perf_counter()
-    log = open(work / "worker.log", "wb")
     try:
-        proc = subprocess.Popen([sys.executable, "-m", "cosim.gate.isolate", str(spec_path)], stdin=subprocess.DEVNULL,
-                                stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-        try:
-            rc = proc.wait(timeout=timeout)
-            timed_out = False
-        except subprocess.TimeoutExpired:
-            timed_out = True
-            _kill_group(proc)
-            rc = proc.wait()
+        rc, timed_out = run_child("cosim.gate.isolate", spec_path, tmp, work / "worker.log", timeout)
         wall = _time.perf_counter() - t0
-        log.close()
         times, data = None, {}
         if (work / "stream.bin").is_file():
             try:
@@ -164,11 +150,7 @@ def run_isolated(spec: RunSpec, *, timeout: float = 600.0, scratch: Path | None 
         if timed_out:
             out = RunOutcome(spec, "timeout", f"no answer for {timeout:g} s (last completed step{at})")
         elif rc < 0:
-            try:
-                sig = signal.Signals(-rc).name
-            except ValueError:
-                sig = f"signal {-rc}"
-            out = RunOutcome(spec, "crashed", f"crashed with {sig}{at}")
+            out = RunOutcome(spec, "crashed", f"crashed with {signal_name(rc)}{at}")
         elif not status_file.is_file():
             tail = (work / "worker.log").read_bytes()[-600:].decode("utf-8", "replace").strip()
             out = RunOutcome(spec, "crashed", f"the run ended with exit code {rc}{at} without a result"
@@ -181,9 +163,33 @@ def run_isolated(spec: RunSpec, *, timeout: float = 600.0, scratch: Path | None 
         out.time, out.data, out.wall_time, out.t_reached = times, data, wall, t_reached
         return out
     finally:
-        if not log.closed:
-            log.close()
         shutil.rmtree(base, ignore_errors=True)
+
+
+def run_child(module: str, spec_path: Path, tmpdir: Path, log_path: Path, timeout: float) -> tuple[int, bool]:
+    """``python -m module spec_path`` in a new process group with TMPDIR=tmpdir and this project on
+    its path, output to ``log_path``; killed (the whole group) after ``timeout`` [s].
+    Returns (exit code, negative for a signal; timed out).  Shared by the gate's runs and the
+    smoke runs of check-controller."""
+    env = dict(os.environ, TMPDIR=str(tmpdir), PYTHONUNBUFFERED="1")
+    root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen([sys.executable, "-m", module, str(spec_path)], stdin=subprocess.DEVNULL,
+                                stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        try:
+            return proc.wait(timeout=timeout), False
+        except subprocess.TimeoutExpired:
+            _kill_group(proc)
+            return proc.wait(), True
+
+
+def signal_name(rc: int) -> str:
+    """"SIGSEGV" for an exit code -11 (a process killed by a signal)."""
+    try:
+        return signal.Signals(-rc).name
+    except ValueError:
+        return f"signal {-rc}"
 
 
 def _kill_group(proc: subprocess.Popen) -> None:

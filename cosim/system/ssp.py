@@ -202,6 +202,21 @@ def _unit_def(name: str, *tables) -> U.Unit | None:
     return U.KNOWN.get(name)
 
 
+def _conversion(src: str, src_tables, dst: str, dst_tables, where: str, hint: str = "") -> tuple[float, float]:
+    """``(factor, offset)`` from unit ``src`` to ``dst`` (each looked up in its tables, then the known
+    units); SystemDescriptionError naming ``where`` for an undefined unit or different dimensions."""
+    a, b = _unit_def(src, *src_tables), _unit_def(dst, *dst_tables)
+    if a is None or b is None:
+        miss = src if a is None else dst
+        raise SystemDescriptionError(f"{where}: unit {miss!r} is not defined (ssd:Units, the FMU, known units); "
+                                     f"cannot convert {src} to {dst}")
+    try:
+        return a.conversion_to(b)
+    except ValueError:
+        raise SystemDescriptionError(f"{where}: units {src} [{a.dimension}] and {dst} [{b.dimension}] have "
+                                     f"different dimensions{hint}") from None
+
+
 # ----------------------------------------------------------------------------- writing
 def _as_type(typ: str, value, info: VarInfo | None, where: str):
     """``value`` as an SSV value of FMI type ``typ`` (Enumeration: the item name)."""
@@ -607,17 +622,8 @@ def _convert(v: ssv.Value, entry, pset: ssv.ParameterSet, ctx: _Ctx, comp: str, 
     if typ == "Real" and v.unit and var is not None and var.type == "Real" and var.unit and v.unit != var.unit \
             and not suppress:
         info = ctx.infos.get(comp)
-        a = _unit_def(v.unit, pset.units, ctx.units, info.units if info else None)
-        b = _unit_def(var.unit, info.units if info else None, ctx.units)
-        if a is None or b is None:
-            miss = v.unit if a is None else var.unit
-            raise SystemDescriptionError(f"{where}: unit {miss!r} is not defined (neither in the file's Units nor "
-                                         f"in the FMU nor a known unit), cannot convert {v.unit} to {var.unit}")
-        try:
-            f, o = a.conversion_to(b)
-        except ValueError:
-            raise SystemDescriptionError(f"{where}: the value is in {a.name} [{a.dimension}] but the variable is in "
-                                         f"{b.name} [{b.dimension}]: different dimensions") from None
+        f, o = _conversion(v.unit, (pset.units, ctx.units, info.units if info else None),
+                           var.unit, (info.units if info else None, ctx.units), where)
         value = f * value + o
     if entry is not None and entry.transformation is not None:
         value = entry.transformation.apply(value, where)
@@ -716,18 +722,10 @@ def _connection_transform(src: _Connector, dst: _Connector, el, ctx: _Ctx, label
     real = _family(src.eff_type) in ("Real", None) and _family(dst.eff_type) in ("Real", None)
     if real and not suppress and us and ud and us != ud:
         si, di = ctx.infos.get(src.comp), ctx.infos.get(dst.comp)
-        a = _unit_def(us, ctx.units, si.units if si else None)
-        b = _unit_def(ud, ctx.units, di.units if di else None)
-        if a is None or b is None:
-            miss = us if a is None else ud
-            raise SystemDescriptionError(f"{ctx.file} (line {el.sourceline}): connection {label}: unit {miss!r} is "
-                                         f"not defined (ssd:Units, the FMU, known units); cannot convert {us} to {ud}")
-        try:
-            factor, offset = a.conversion_to(b)
-        except ValueError:
-            raise SystemDescriptionError(f"{ctx.file} (line {el.sourceline}): connection {label}: units {us} "
-                                         f"[{a.dimension}] and {ud} [{b.dimension}] have different dimensions "
-                                         f"(set suppressUnitConversion=\"true\" to connect them anyway)") from None
+        factor, offset = _conversion(us, (ctx.units, si.units if si else None), ud,
+                                     (ctx.units, di.units if di else None),
+                                     f"{ctx.file} (line {el.sourceline}): connection {label}",
+                                     ' (set suppressUnitConversion="true" to connect them anyway)')
     tr = ssv.read_transformation(el, ctx.file)
     if tr is not None:
         if tr.kind != "linear":
