@@ -102,14 +102,17 @@ def main() -> int:
     w_base = baseline(s)
     res = simulate(s, ["load.x", "load.v"], progress=False)
     w_ours = res.wall_time
+    w_step = res.wall_time - res.startup_time
     w_plain = plain_models(a.stop_time)
     print(f"{'variant':44s} {'wall s / sim s':>15s} {'us / step':>10s} {'vs baseline':>12s}")
     for label, w in (("baseline: FMU2Slave get/set/doStep loop", w_base),
                      ("cosim.master.simulate (incl. setup, recording)", w_ours),
+                     ("cosim.master.simulate, stepping only", w_step),
                      ("plain models/ objects, no FMI", w_plain)):
         print(f"{label:44s} {w / a.stop_time:15.3f} {1e6 * w / n:10.1f} {w / w_base:12.2f}")
     print(f"FMI overhead of the master: {1e6 * (w_ours - w_plain) / n:.1f} us per step for 3 FMUs "
-          f"({1e6 * (w_ours - w_plain) / n / 3:.1f} us per FMU step)")
+          f"({1e6 * (w_ours - w_plain) / n / 3:.1f} us per FMU step; stepping only "
+          f"{1e6 * (w_step - w_plain) / n / 3:.1f})")
     return 0
 
 

@@ -2,7 +2,7 @@
 
 One small interface (:class:`Algorithm`)::
 
-    algorithm.setup(stages)            once, after initialization
+    algorithm.setup(stages, schedule)  once, after initialization (schedule: Schedule or None)
     taken = algorithm.step(t, h)       advance every stage from t by h (an adaptive one may
                                        take less and says how much); raises on failure
 
@@ -20,6 +20,24 @@ directly, so the tests drive them with plain-Python mock slaves.
   against its linear extrapolation from the two previous communication
   points), a step whose error is too large is rejected, the states restored
   (fmi2SetFMUstate) and the step redone smaller; a small error grows the step.
+
+Multirate (:class:`Schedule`, one implementation for all three): a stage of rate
+m steps only at every m-th communication point, from there to its next one
+(m steps later, or the stop time); its inputs are moved only then.  Where it
+steps, it takes its place in the order as always, so the stages after it in a
+Gauss-Seidel step see its new outputs at once, as when it is stepped every step.
+A sampled controller (it samples at the beginning of the doStep that contains
+t_k = k sample_time and holds its outputs in between, fmu_src/ctrlfmu.py) gives
+the same outputs at every communication point either way: tests/test_cosim_multirate.py.
+The adaptive algorithm never steps across a slower stage's next communication point.
+
+Speed: each set of stages that step together (a *pattern*: one for a single-rate
+system) is compiled once, at setup, into a straight-line Python function that
+calls the FMI functions through their ctypes handles with preallocated arrays
+(:func:`_compile`): no per-step lookups, objects or loops over routes.  The
+observers learn from :attr:`GaussSeidel.fresh` which route buffers hold a source's
+value of the end of the step (so the recorder need not read it again) and from
+:attr:`GaussSeidel.stepped` which stages did not step (their outputs did not change).
 """
 from __future__ import annotations
 
@@ -28,6 +46,65 @@ import math
 from typing import Sequence
 
 from cosim.errors import InputError
+from cosim.execution import CallCode as _Code
+
+#: largest number of communication steps after which the multirate pattern repeats
+MAX_PERIOD = 100_000
+
+
+class Schedule:
+    """Which stages step at which communication step.
+
+    ``rates[i] = m``: stage i steps at every m-th communication point of the system step
+    ``dt`` (1: every step), each time from there to its next one, ``min((k + m) dt, t_end)``.
+    ``masks``: the distinct sets of stages that step together (tuples of bools, one per
+    stage); ``pattern[k % period]``: the index into ``masks`` of fixed step k.
+    """
+
+    def __init__(self, rates: Sequence[int] = (), dt: float | None = None, t_end: float = math.inf):
+        self.rates = tuple(int(m) for m in rates)
+        if any(m < 1 for m in self.rates):
+            raise InputError(f"stage rates must be integers >= 1, got {self.rates}")
+        self.dt, self.t_end = dt, t_end
+        self.multirate = any(m > 1 for m in self.rates)
+        if self.multirate and not (dt is not None and dt > 0):
+            raise InputError("a multirate schedule needs the system step dt > 0")
+        self.period = math.lcm(*self.rates) if self.rates else 1
+        if self.period > MAX_PERIOD:
+            raise InputError(f"the stages' rates {self.rates} repeat only every {self.period} steps (at most "
+                             f"{MAX_PERIOD}); choose component steps with a smaller common multiple")
+        ids: dict[tuple, int] = {}
+        self.pattern = [ids.setdefault(tuple(j % m == 0 for m in self.rates), len(ids)) for j in range(self.period)]
+        self.masks: list[tuple] = list(ids)
+        self.ids = ids
+
+    def of(self, n: int) -> "Schedule":
+        """This schedule, or a single-rate one of ``n`` stages when it has none."""
+        if not self.rates:
+            return Schedule((1,) * n, self.dt, self.t_end)
+        if len(self.rates) != n:
+            raise InputError(f"schedule of {len(self.rates)} stages for {n} stages")
+        return self
+
+    # -- adaptive steps: the slow stages' communication points in seconds
+    def period_of(self, i: int) -> float:
+        return self.rates[i] * self.dt
+
+    def mask_at(self, t: float) -> tuple:
+        """The stages whose communication grid contains t (every stage of rate 1)."""
+        out = []
+        for i, m in enumerate(self.rates):
+            if m == 1:
+                out.append(True)
+            else:
+                x = t / self.period_of(i)
+                out.append(abs(x - round(x)) <= 1e-9 * max(1.0, abs(x)))
+        return tuple(out)
+
+    def next_point(self, i: int, t: float) -> float:
+        """Stage i's next communication point after t (or the stop time)."""
+        T = self.period_of(i)
+        return min((math.floor(t / T + 1e-9) + 1) * T, self.t_end)
 
 
 class Algorithm:
@@ -36,8 +113,9 @@ class Algorithm:
     name = "algorithm"
     adaptive = False
 
-    def setup(self, stages: Sequence) -> None:
+    def setup(self, stages: Sequence, schedule: Schedule | None = None) -> None:
         self.stages = list(stages)
+        self.schedule = (schedule or Schedule()).of(len(self.stages))
 
     def step(self, t: float, h: float) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -58,7 +136,9 @@ class _Predictor:
         self.hist: list[tuple[float, list[float]]] = []
         self.out = (ctypes.c_double * route.n)()
 
-    def move(self, t: float, h: float) -> None:
+    def observe(self, t: float, h: float) -> None:
+        """Read the source value into the history (what every step does, also one in which
+        the destination does not step: multirate)."""
         r = self.r
         r._get(r.src_vr, r.n, r.buf, t)
         tv = t + h if self.fresh else t
@@ -68,6 +148,10 @@ class _Predictor:
         else:
             self.hist.append((tv, y))
             del self.hist[:-(self.order + 1)]
+
+    def move(self, t: float, h: float) -> None:
+        self.observe(t, h)
+        r = self.r
         pts = self.hist
         k = len(pts) - 1
         if k == 0:
@@ -105,6 +189,9 @@ class GaussSeidel(Algorithm):
     that order through its last values (:class:`_Predictor`)."""
 
     name = "gauss-seidel"
+    #: a route reads its source either after the source stepped in this step or before the
+    #: source's inputs are set in it (what lets the divergence guard trust the recorder's values)
+    ordered = True
 
     def __init__(self, extrapolation: int = 0):
         if extrapolation not in (0, 1, 2):
@@ -113,39 +200,97 @@ class GaussSeidel(Algorithm):
         if extrapolation:
             self.name = f"{type(self).name}+x{extrapolation}"
 
-    def _movers(self, st, stepped: set):
-        moves = []
-        for r in st.inputs:
-            if self.extrapolation and _predictable(r):
-                p = _Predictor(r, r.src.name in stepped, self.extrapolation)
-                moves.append(p.move)
-            else:
-                moves.append(lambda t, h, mv=r.move: mv(t))
-        return moves
+    def setup(self, stages: Sequence, schedule: Schedule | None = None) -> None:
+        super().setup(stages, schedule)
+        sch = self.schedule
+        self._index = {st.name: i for i, st in enumerate(self.stages)}
+        self._predictors(sch)
+        #: per mask id: the compiled step; the route buffers holding their source's value of the
+        #: end of the step ((slave name, value reference) -> (buffer, index)); the stages stepped
+        self._fns, self.fresh, self.stepped = [], [], []
+        self._ids: dict[tuple, int] = {}
+        for mask in sch.masks:
+            self._mask_id(mask)
+        self.last: int | None = None  #: mask id of the last step taken
+        self._single = sch.period == 1
+        self._inv_dt = 1.0 / sch.dt if sch.dt else 0.0
 
-    def setup(self, stages: Sequence) -> None:
-        super().setup(stages)
-        if not self.extrapolation:
-            self._plan = [(st.slave.do_step, [r.move for r in st.inputs]) for st in self.stages]
-            return
-        stepped: set = set()
-        plan = []
+    def _predictors(self, sch: Schedule) -> None:
+        """Extrapolating movers of the continuous inputs (one per route: their history lasts the
+        run; fed at every step, whatever the rates of source and destination, as single-rate)."""
         for st in self.stages:
-            plan.append((st.slave.do_step, self._movers(st, stepped)))
-            stepped.add(st.name)
-        self._plan_x = plan
+            for r in st.inputs:
+                r.predictor = None
+                if not self.extrapolation or not _predictable(r):
+                    continue
+                fresh = self.ordered and self._index[r.src.name] < self._index[st.name]
+                r.predictor = _Predictor(r, fresh, self.extrapolation)
+
+    def _hc(self, i: int):
+        """The step of slow stage i from t (fixed steps: to its next communication point)."""
+        m, dt, t_end = self.schedule.rates[i], self.schedule.dt, self.schedule.t_end
+        return lambda t, k: min((k + m) * dt, t_end) - t
+
+    def _hvar(self, i: int) -> str:
+        return "h" if self.schedule.rates[i] == 1 else f"h{i}"
+
+    def _moves(self, code: _Code, i: int, st, due: bool) -> None:
+        """The moves into stage i.  An extrapolated input moves with the history and the average of
+        the system step, whether its destination steps now or not, so that a slower destination
+        gets the value it would get stepping every step (multirate changes no result)."""
+        for r in st.inputs:
+            if r.predictor is not None:
+                code.lines.append(f"{code.bind(r.predictor.move if due else r.predictor.observe)}(t, h)")
+            elif due:
+                code.move(r)
+
+    def _build(self, mask, m_id: int):
+        """The straight-line code of one set of stages stepping together: Gauss-Seidel steps each
+        stage right after its inputs moved, Jacobi (``ordered`` False) moves every input first."""
+        code = _Code()
+        for i, (st, due) in enumerate(zip(self.stages, mask)):
+            if due and self.schedule.rates[i] != 1:
+                code.lines.append(f"h{i} = {code.bind(self._hc(i))}(t, k)")
+            self._moves(code, i, st, due)
+            if due and self.ordered:
+                code.step(st.slave, self._hvar(i))
+        if not self.ordered:
+            for i, (st, due) in enumerate(zip(self.stages, mask)):
+                if due:
+                    code.step(st.slave, self._hvar(i))
+        return code.compile(f"{self.name.replace('-', '_').replace('+', '_')}_{m_id}")
+
+    def _mask_id(self, mask: tuple) -> int:
+        """The id of a set of stages stepping together; compiled on first use."""
+        m_id = self._ids.get(mask)
+        if m_id is None:
+            m_id = self._ids[mask] = len(self._fns)
+            self._fns.append(self._build(mask, m_id))
+            self.fresh.append(self._fresh(mask))
+            self.stepped.append(frozenset(st.name for st, due in zip(self.stages, mask) if due))
+        return m_id
+
+    def _fresh(self, mask) -> dict:
+        out = {}
+        for d, (st, due) in enumerate(zip(self.stages, mask)):
+            for r in st.inputs:
+                if r.typ != "Real" or not (due or r.predictor is not None):
+                    continue  # not read in this step
+                s = self._index[r.src.name]
+                if (not mask[s]) or (self.ordered and s < d):
+                    for j, vr in enumerate(r.src_vr):
+                        out.setdefault((r.src.name, vr), (r.buf, j))
+        return out
 
     def step(self, t: float, h: float) -> float:
-        if self.extrapolation:
-            for do_step, moves in self._plan_x:
-                for mv in moves:
-                    mv(t, h)
-                do_step(t, h)
+        if self._single:
+            self.last = 0
+            self._fns[0](t, h, 0)
             return h
-        for do_step, moves in self._plan:
-            for mv in moves:
-                mv(t)
-            do_step(t, h)
+        k = round(t * self._inv_dt)
+        m_id = self.schedule.pattern[k % self.schedule.period]
+        self.last = m_id
+        self._fns[m_id](t, h, k)
         return h
 
 
@@ -153,26 +298,7 @@ class Jacobi(GaussSeidel):
     """Every input from the outputs at t, then every stage steps (``extrapolation`` as GaussSeidel)."""
 
     name = "jacobi"
-
-    def setup(self, stages: Sequence) -> None:
-        Algorithm.setup(self, stages)
-        movers = [mv for st in self.stages for mv in self._movers(st, set())]
-        self._steps = [st.slave.do_step for st in self.stages]
-        if self.extrapolation:
-            self._moves_x = movers
-        else:
-            self._moves = [r.move for st in self.stages for r in st.inputs]
-
-    def step(self, t: float, h: float) -> float:
-        if self.extrapolation:
-            for mv in self._moves_x:
-                mv(t, h)
-        else:
-            for mv in self._moves:
-                mv(t)
-        for do_step in self._steps:
-            do_step(t, h)
-        return h
+    ordered = False
 
 
 class Adaptive(GaussSeidel):
@@ -185,7 +311,8 @@ class Adaptive(GaussSeidel):
     times the largest |y| seen so far, at least ``atol_floor``).  Next step:
     h * clamp(SAFETY * e^(-1/2), MIN_FACTOR, MAX_FACTOR), within [h_min, h_max].
     ``sync``: steps never cross a multiple of it (e.g. the controllers' sample
-    time, so a sampled component samples on time).  The first step has no
+    time, so a sampled component samples on time); nor do they cross the next
+    communication point of a slower stage (multirate).  The first step has no
     history and is taken at ``h0``.  Slaves that cannot roll back (FMI
     canGetAndSetFMUstate false) make it a fixed-step Gauss-Seidel with a note.
     """
@@ -214,15 +341,16 @@ class Adaptive(GaussSeidel):
         self.rejected = 0
         self.note = ""
 
-    def setup(self, stages: Sequence) -> None:
-        super().setup(stages)
-        self.slaves = [st.slave for st in self.stages]
+    def setup(self, stages: Sequence, schedule: Schedule | None = None) -> None:
+        self.slaves = [st.slave for st in stages]
         self.rollback = all(getattr(s, "can_rollback", False) for s in self.slaves)
         if not self.rollback:
             lacking = [s.name for s in self.slaves if not getattr(s, "can_rollback", False)]
             self.note = (f"fixed step: {', '.join(lacking)} cannot roll back (canGetAndSetFMUstate false); "
                          f"adaptive stepping needs every FMU to")
             self.adaptive = False
+        super().setup(stages, schedule)
+        self._slow = [i for i, m in enumerate(self.schedule.rates) if m > 1]
         # the error is estimated on continuous outputs only: a sampled (discrete) output, e.g. a
         # controller's currents, jumps at its samples by design, which no step size makes smaller
         self._probes = [(r, (ctypes.c_double * r.n)()) for st in self.stages for r in st.inputs
@@ -232,6 +360,13 @@ class Adaptive(GaussSeidel):
         self._y = self._read(0.0)
         self._scale = [abs(v) for v in self._y]
         self._h_prev = None
+
+    def _hc(self, i: int):
+        """Slow stage i steps from t (on its grid) to its next communication point."""
+        if not self.adaptive:  # no rollback: fixed steps
+            return super()._hc(i)
+        nxt = self.schedule.next_point
+        return lambda t, k: nxt(i, t) - t
 
     def _read(self, t: float) -> list[float]:
         out: list[float] = []
@@ -256,6 +391,12 @@ class Adaptive(GaussSeidel):
             e = max(e, d / tol)
         return e
 
+    def _one(self, t: float, h: float) -> None:
+        """One Gauss-Seidel step from t by h with the stages whose grid contains t."""
+        m_id = 0 if not self._slow else self._mask_id(self.schedule.mask_at(t))
+        self.last = m_id
+        self._fns[m_id](t, h, 0)
+
     def step(self, t: float, h_max: float) -> float:
         if not self.rollback:
             return super().step(t, h_max)
@@ -263,10 +404,12 @@ class Adaptive(GaussSeidel):
         if self.sync:
             nxt = (math.floor(t / self.sync + 1e-9) + 1) * self.sync
             h = min(h, nxt - t)
+        for i in self._slow:
+            h = min(h, self.schedule.next_point(i, t) - t)
         while True:
             states = [s.get_state() for s in self.slaves]
             try:
-                super().step(t, h)
+                self._one(t, h)
                 y_new = self._read(t + h)
                 err = self._error(y_new, h)
             except BaseException:

@@ -2,7 +2,7 @@
 
     python -m cosim list
     python -m cosim run SCENARIO|SYSTEM.ssp|SYSTEM.ssd [--controller KIND|FMU] [--param k=v]
-                        [--stop-time T] [--step S] [--scheme gauss-seidel|jacobi] [--out DIR]
+                        [--stop-time T] [--step S] [--scheme gauss-seidel|jacobi] [--single-rate] [--out DIR]
                         [--parameter-set NAME|FILE.ssv]
     python -m cosim compare SCENARIO --controller A --controller B [--baseline A]
                         [--baseline-metrics FILE] [--max-energy-increase 0.02]
@@ -106,7 +106,8 @@ def cmd_run(args) -> int:
         scheme = Adaptive(rtol=args.rtol, h0=args.step or 1e-3, h_max=args.max_step, sync=args.sync)
     r = run(args.system, controller=args.controller, params=params, stop_time=args.stop_time,
             step_size=args.step, scheme=scheme, progress=_progress(args), fmu_dir=Path(args.fmu_dir),
-            machine=args.machine, table=args.table, jacobian=args.interface_jacobian, parameter_set=args.parameter_set)
+            machine=args.machine, table=args.table, jacobian=args.interface_jacobian, parameter_set=args.parameter_set,
+            multirate=not args.single_rate)
     r.save(out, plots=not args.no_plots, force=args.force)
     _print_metrics(r.system.name, r.metrics)
     if r.result.note:
@@ -342,6 +343,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--interface-jacobian", action="store_true",
                    help="scenarios with a rigid load: the actuator's dF_dx, dF_dv reach the load, which steps "
                         "first (stable at coarse steps: crowd_air at 5 ms)")
+    r.add_argument("--single-rate", action="store_true",
+                   help="step every component at the system step (default: each at its own step, e.g. the "
+                        "controller at its sample_time; same results, docs/architecture.md 'Multirate')")
     r.add_argument("--rtol", type=float, default=1e-3, help="adaptive: relative tolerance of the coupling error")
     r.add_argument("--max-step", type=float, default=0.05, help="adaptive: largest communication step [s]")
     r.add_argument("--sync", type=float, help="adaptive: never step across multiples of this period [s] "

@@ -23,7 +23,14 @@ so that tests can drive the algorithms with plain-Python mock slaves
 
 Speed: the FMU slave calls the FMI functions through fmpy's ctypes handles
 with preallocated value-reference and value arrays (no per-step Python list
-conversions), about half the cost of ``FMU2Slave.setReal/getReal``.
+conversions), about half the cost of ``FMU2Slave.setReal/getReal``; the
+algorithms and the recorder compile their per-step calls into straight-line
+code (:class:`CallCode`, ``FmuSlave.raw``).
+
+Reuse across runs (:class:`Pool`, :func:`shared_pool`: what ``simulate`` uses by
+default): each FMU file extracted once per process, instances of a run that
+ended normally reset (fmi2Reset) and handed to the next run of the same FMU
+and instance name; bit-identical results, flat memory over a sweep.
 
 Initialization: parameters are set after fmi2SetupExperiment, every instance
 enters initialization mode, initial values move along the connections, then
@@ -80,7 +87,7 @@ class Slave(Protocol):  # pragma: no cover - interface
 class Route:
     """All values of one type moved from one source slave to one destination slave."""
 
-    __slots__ = ("src", "dst", "n", "typ", "src_vr", "dst_vr", "buf", "names", "_get", "_set")
+    __slots__ = ("src", "dst", "n", "typ", "src_vr", "dst_vr", "buf", "names", "_get", "_set", "fns", "predictor")
 
     def __init__(self, src: Slave, dst: Slave, src_vrs: Sequence[int], dst_vrs: Sequence[int], typ: str,
                  buf=None, names: Sequence[str] = ()):
@@ -94,6 +101,8 @@ class Route:
         self.names = tuple(names)  #: "instance.variable" of each source value
         self._get = src.get_real if typ == "Real" else src.get_integer
         self._set = dst.set_real if typ == "Real" else dst.set_integer
+        self.fns = ("fmi2GetReal", "fmi2SetReal") if typ == "Real" else ("fmi2GetInteger", "fmi2SetInteger")
+        self.predictor = None  #: an input extrapolation of the algorithm (cosim.algorithms), or None
 
     def move(self, t: float = 0.0) -> None:
         self._get(self.src_vr, self.n, self.buf, t)
@@ -337,9 +346,25 @@ class FmuSlave:
     def do_step(self, t: float, h: float) -> None:
         s = self._doStep(self._c, t, h, 1)
         if s > 1:
-            if s == 2 and self._terminated():
-                raise StopRequested(self.name, t + h)
-            self.check(s, "fmi2DoStep", t)
+            self.step_status(s, t, h)
+
+    def step_status(self, s: int, t: float, h: float) -> None:
+        """Raise for a bad fmi2DoStep status: StopRequested (Discard + fmi2Terminated) or FMIError."""
+        if s == 2 and self._terminated():
+            raise StopRequested(self.name, t + h)
+        self.check(s, "fmi2DoStep", t)
+
+    def raw(self, fn: str):
+        """(ctypes function, instance handle) of FMI function ``fn``: what compiled steps call
+        (cosim.algorithms); the caller checks the returned status (:meth:`check`)."""
+        return self.fns[fn], self._c
+
+    def start_value(self, name: str):
+        """The start value the modelDescription declares for ``name`` (None when it has none)."""
+        for v in self.md.modelVariables:
+            if v.name == name:
+                return getattr(v, "start", None)
+        return None
 
     def _terminated(self) -> bool:
         val = ctypes.c_int(0)
@@ -429,7 +454,8 @@ class FmuSlave:
             pass
         finally:
             self._instantiated = False
-            _LOG_STORES.pop(self.name, None)
+            if _LOG_STORES.get(self.name) is self.log:
+                del _LOG_STORES[self.name]
 
 
 def _float_or_none(v):
@@ -453,6 +479,64 @@ def _as_bool(value) -> bool:
 def _type_class(t: str) -> str:
     """The FMI get/set family of a variable type."""
     return "Integer" if t in _INTLIKE else t
+
+
+# ----------------------------------------------------------------------------- compiled call sequences
+def raw(slave, fn: str):
+    """``(function, handle)`` calling FMI function ``fn`` of ``slave``: the ctypes function and the
+    instance handle of an FMU slave (``slave.raw``), else an adapter of the slave's Python method
+    with the same arguments.  Every call returns the FMI status (adapters: 0; they raise)."""
+    get = getattr(slave, "raw", None)
+    if get is not None:
+        return get(fn)
+    if fn == "fmi2DoStep":
+        do_step = slave.do_step
+        return (lambda c, t, h, _new: do_step(t, h) or 0), None
+    method = getattr(slave, {"fmi2GetReal": "get_real", "fmi2SetReal": "set_real", "fmi2GetInteger": "get_integer",
+                             "fmi2SetInteger": "set_integer", "fmi2GetBoolean": "get_boolean",
+                             "fmi2SetBoolean": "set_boolean"}[fn])
+    return (lambda c, vrs, n, buf: method(vrs, n, buf) or 0), None
+
+
+class CallCode:
+    """Straight-line code ``f(t, h, k)`` of a sequence of FMI calls (one communication step of an
+    algorithm, one sample of the recorder): each call with its preallocated arguments bound as
+    globals of the generated function, its status checked (``slave.check`` / ``step_status``
+    raise): no attribute lookups, loops or argument objects per call."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+        self.env: dict = {"min": min}
+
+    def bind(self, obj) -> str:
+        name = f"_{len(self.env)}"
+        self.env[name] = obj
+        return name
+
+    def call(self, slave, fn: str, args: str, t: str = "t", h: str | None = None) -> None:
+        f, c = raw(slave, fn)
+        F, C, S = self.bind(f), self.bind(c), self.bind(slave)
+        on_bad = f"{S}.step_status(s, {t}, {h})" if fn == "fmi2DoStep" else f"{S}.check(s, {fn!r}, {t})"
+        self.lines.append(f"if (s := {F}({C}, {args})) > 1: {on_bad}")
+
+    def move(self, route) -> None:
+        """A route's get and set (a scaled route: its own move)."""
+        if type(route) in (Route, _BoolRoute):
+            args = f"{self.bind(route.src_vr)}, {route.n}, {self.bind(route.buf)}"
+            self.call(route.src, route.fns[0], args)
+            args = f"{self.bind(route.dst_vr)}, {route.n}, {self.bind(route.buf)}"
+            self.call(route.dst, route.fns[1], args)
+        else:
+            self.lines.append(f"{self.bind(route.move)}(t)")
+
+    def step(self, slave, h: str = "h") -> None:
+        self.call(slave, "fmi2DoStep", f"t, {h}, 1", h=h)
+
+    def compile(self, name: str):
+        body = "".join(f"    {line}\n" for line in self.lines) or "    pass\n"
+        code = compile(f"def {name}(t, h, k):\n{body}", f"<cosim {name}>", "exec")
+        exec(code, self.env)  # noqa: S102 - our own generated source, no input text in it
+        return self.env[name]
 
 
 # ----------------------------------------------------------------------------- initialization order
@@ -497,16 +581,18 @@ class Execution:
     """
 
     def __init__(self, system: System, *, stop_time: float, start_time: float = 0.0,
-                 fmu_dir: Path | None = DEFAULT_FMU_DIR):
+                 fmu_dir: Path | None = DEFAULT_FMU_DIR, pool: "Pool | None" = None):
         self.system = system
         self.start_time = float(start_time)
         self.stop_time = float(stop_time)
         self.fmu_dir = fmu_dir
+        self.pool = pool  #: extracted FMUs and idle instances to reuse (None: own, freed at close)
         self.order = initialization_order(system)  # a cycle of init bindings fails before any FMU loads
         self.slaves: dict[str, FmuSlave] = {}
         self.stages: list[Stage] = []
         self.routes: list[Route] = []
         self._tmp: Path | None = None
+        self._terminated = False
         self._bindings_by_dst: dict[str, list[Connection]] = {}
 
     # -- context
@@ -532,6 +618,11 @@ class Execution:
 
         check_fmus(self.system, self.fmu_dir)
         sweep_stale()
+        if self.pool is not None:
+            for comp in self.system.components:
+                self.slaves[comp.name] = self.pool.slave(comp.name, Path(comp.fmu).resolve())
+            self.configure()
+            return
         self._tmp = Path(tempfile.mkdtemp(prefix=f"imhyd-cosim-{os.getpid()}-"))
         unzipped: dict[Path, tuple[str, object]] = {}
         for comp in self.system.components:
@@ -641,15 +732,69 @@ class Execution:
     def terminate(self) -> None:
         for sl in self.slaves.values():
             sl.terminate()
+        self._terminated = True
 
     def close(self) -> None:
-        """Free every instance and remove the extracted files (idempotent)."""
+        """Free every instance and remove the extracted files (idempotent).  With a pool, the
+        instances of a run that ended with :meth:`terminate` go back to it (reset) instead."""
         for sl in self.slaves.values():
-            sl.free()
+            if self.pool is not None and self._terminated:
+                self.pool.release(sl)
+            elif self.pool is not None:
+                self.pool.discard(sl)
+            else:
+                sl.free()
         self.slaves = {}
         if self._tmp is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
+
+    # -- multirate
+    def rates(self, dt: float, multirate: bool = True) -> tuple[list[int], list[str]]:
+        """Each component's rate for a run with system step ``dt`` (m: it steps every m-th step,
+        from ``Component.step``; 1 everywhere when not ``multirate``) and notes.
+
+        A step given as a number must be a multiple of ``dt`` (InputError naming the component);
+        a step given as a parameter name (``"sample_time"``) takes that parameter's value in this
+        run (set, else declared); when it is none or not a multiple of ``dt`` the component runs at
+        ``dt`` and a note says so."""
+        from cosim.system.model import rate_of
+
+        out, notes = [], []
+        for comp in self.system.components:
+            st = comp.step if multirate else None
+            if st is None:
+                out.append(1)
+                continue
+            if not isinstance(st, str):
+                m = rate_of(st, dt)
+                if m is None:
+                    raise InputError(f"component {comp.name!r}: step {st!r} s is not a positive multiple of the "
+                                     f"run's step {dt!r} s (give another step, or run single-rate)")
+                out.append(m)
+                continue
+            sl = self.slaves[comp.name]
+            value = comp.parameters.get(st)
+            if value is None:
+                try:
+                    sl.var(st)
+                except InputError:
+                    notes.append(f"{comp.name}: no parameter {st!r} for its step: stepped at the system step")
+                    out.append(1)
+                    continue
+                getter = getattr(sl, "start_value", None)
+                value = getter(st) if getter is not None else sl.get_value(st)
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                value = math.nan
+            m = rate_of(value, dt) if math.isfinite(value) and value > 0 else None
+            if m is None:
+                notes.append(f"{comp.name}: {st} = {value:g} s is not a multiple of the step {dt:g} s: stepped at "
+                             f"the system step")
+                m = 1
+            out.append(m)
+        return out, notes
 
     # -- helpers for algorithms and observers
     def bounds(self, names: Sequence[str]) -> tuple[list[float], list[float]]:
@@ -673,6 +818,7 @@ class _BoolRoute(Route):
         self.typ = "Boolean"
         self._get = src.get_boolean
         self._set = dst.set_boolean
+        self.fns = ("fmi2GetBoolean", "fmi2SetBoolean")
 
 
 class _ScaledRoute(Route):
@@ -693,3 +839,160 @@ class _ScaledRoute(Route):
         for i in range(self.n):
             out[i] = a[i] * buf[i] + b[i]
         self._set(self.dst_vr, self.n, self.out, t)
+
+
+# ----------------------------------------------------------------------------- reuse across runs
+class Pool:
+    """Extracted FMUs and idle FMU instances, reused across runs in one process (sweeps).
+
+    Each FMU file is extracted once, keyed by its contents (SHA-256; looked up by path, mtime
+    and size, so an unchanged file is not hashed again): every run then loads the same
+    library files, and the process maps pythonfmu's library (which the FMUs' loader never
+    unmaps, docs/fmu.md) once instead of once per run.  With ``instances`` an instance of a
+    run that ended normally is kept, reset (fmi2Reset), and handed to the next run of the
+    same FMU contents and instance name, which sets up the experiment and the parameters again
+    (:meth:`Execution.configure`): after fmi2Reset an instance is as freshly instantiated
+    (FMI 2.0), and the runs are bit-identical to fresh ones (tests/test_cosim_pool.py).  An
+    instance of a failed or interrupted run is freed, never reused.
+
+    ``instances``: True (every FMU), ``"ours"`` (FMUs built by build_fmu.py, which carry
+    ``resources/imhyd_native.cfg``; the default: their reset is tested) or False.  ``limit``:
+    idle instances kept at most (the oldest are freed).  Use it as the ``execution`` of
+    :func:`cosim.master.simulate`::
+
+        pool = Pool()
+        for value in sweep:
+            simulate(system_for(value), execution=pool)
+        pool.close()          # or `with Pool() as pool:`; at the latest at interpreter exit
+
+    :func:`shared_pool` is the one ``simulate`` uses by default.
+    """
+
+    def __init__(self, *, instances: bool | str = "ours", limit: int = 64):
+        if instances not in (True, False, "ours"):
+            raise InputError(f"Pool(instances=...) must be True, False or 'ours', got {instances!r}")
+        self.instances = instances
+        self.limit = int(limit)
+        self._dir: Path | None = None
+        self._keys: dict[tuple, str] = {}  # (path, mtime_ns, size) -> sha256
+        self._fmus: dict[str, tuple[str, object, bool]] = {}  # sha256 -> (folder, modelDescription, reusable)
+        self._idle: dict[tuple[str, str], FmuSlave] = {}  # (sha256, instance name) -> reset instance
+        self._sha_of: dict[int, str] = {}  # id(slave) -> sha256 of its FMU
+        self.created = 0  #: instances created
+        self.reused = 0  #: instances handed out again
+        import atexit
+
+        atexit.register(self.close)
+
+    # -- as simulate's `execution`
+    def __call__(self, system: System, **kw) -> Execution:
+        return Execution(system, pool=self, **kw)
+
+    def __enter__(self) -> "Pool":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- FMU files
+    def _sha(self, fmu: Path) -> str:
+        import hashlib
+
+        try:
+            st = fmu.stat()
+        except OSError as exc:
+            raise MissingFMUError(f"{fmu}: {exc}") from None
+        key = (str(fmu), st.st_mtime_ns, st.st_size)
+        sha = self._keys.get(key)
+        if sha is None:
+            h = hashlib.sha256()
+            with open(fmu, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(block)
+            sha = self._keys[key] = h.hexdigest()
+        return sha
+
+    def extracted(self, fmu: Path) -> tuple[str, str, object]:
+        """(sha256, folder, modelDescription) of an FMU file, extracted on first use."""
+        from cosim.system.archive import safe_extract
+
+        sha = self._sha(fmu)
+        if sha not in self._fmus:
+            md = read_fmu(fmu)  # checked: entries, size, modelDescription
+            if self._dir is None:
+                self._dir = Path(tempfile.mkdtemp(prefix=f"imhyd-cosim-{os.getpid()}-pool-"))
+            d = safe_extract(fmu, self._dir / f"u{len(self._fmus)}", f"{fmu} (FMU)", MissingFMUError)
+            ours = (d / "resources" / "imhyd_native.cfg").is_file()
+            reusable = self.instances is True or (self.instances == "ours" and ours)
+            self._fmus[sha] = (str(d), md, reusable)
+        d, md, _ = self._fmus[sha]
+        return sha, d, md
+
+    # -- instances
+    def slave(self, name: str, fmu: Path) -> FmuSlave:
+        """An instance of ``fmu`` named ``name``: an idle one (reset) or a new one."""
+        sha, d, md = self.extracted(fmu)
+        sl = self._idle.pop((sha, name), None)
+        if sl is not None and name not in _LOG_STORES:
+            sl.fmu_path = Path(fmu)
+            sl.log.clear()
+            _LOG_STORES[name] = sl.log
+            _callbacks()  # re-target fmpy's one logger proxy at ours (another host may have moved it)
+            self.reused += 1
+        else:
+            if sl is not None:  # the name is in use by an instance outside the pool
+                sl.free()
+            sl = FmuSlave(name, fmu, d, md)
+            self.created += 1
+        self._sha_of[id(sl)] = sha
+        return sl
+
+    def release(self, sl: FmuSlave) -> None:
+        """Take back the instance of a run that ended normally: reset and keep it, or free it."""
+        sha = self._sha_of.pop(id(sl), None)
+        if sha is None or not self._fmus.get(sha, (None, None, False))[2] or not getattr(sl, "_instantiated", False):
+            sl.free()
+            return
+        try:
+            status = sl.fns["fmi2Reset"](sl._c)
+        except Exception:  # noqa: BLE001
+            status = 3
+        if status > 1:
+            sl.free()
+            return
+        _LOG_STORES.pop(sl.name, None)  # idle: the name is free for other instances
+        old = self._idle.pop((sha, sl.name), None)
+        if old is not None:
+            old.free()
+        self._idle[(sha, sl.name)] = sl
+        while len(self._idle) > self.limit:
+            self._idle.pop(next(iter(self._idle))).free()
+
+    def discard(self, sl: FmuSlave) -> None:
+        """Free the instance of a failed or interrupted run (never reused)."""
+        self._sha_of.pop(id(sl), None)
+        sl.free()
+
+    def close(self) -> None:
+        """Free the idle instances and remove the extracted files (idempotent)."""
+        idle, self._idle = self._idle, {}
+        if idle:
+            _callbacks()  # fmpy's logger proxy at ours: a message at free must not reach a freed logger
+        for sl in idle.values():
+            sl.free()
+        self._fmus.clear()
+        self._keys.clear()
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+
+
+_SHARED: Pool | None = None
+
+
+def shared_pool() -> Pool:
+    """The process's pool (:class:`Pool` with its defaults), created on first use."""
+    global _SHARED
+    if _SHARED is None:
+        _SHARED = Pool()
+    return _SHARED

@@ -27,9 +27,9 @@ import time as _time
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from cosim.algorithms import Algorithm, make_algorithm
+from cosim.algorithms import Algorithm, Schedule, make_algorithm
 from cosim.errors import CoSimError, InputError, Interrupted
-from cosim.execution import DEFAULT_FMU_DIR, Execution, StopRequested, initialization_order  # noqa: F401
+from cosim.execution import DEFAULT_FMU_DIR, Execution, StopRequested, initialization_order, shared_pool  # noqa: F401
 from cosim.observers import Callback, DivergenceGuard, Observer, Progress, Recorder
 from cosim.results import RunResult
 from cosim.system import System
@@ -86,7 +86,8 @@ def simulate(
     divergence: bool = True,
     bounds: dict | None = None,
     fmu_dir: Path | None = DEFAULT_FMU_DIR,
-    execution: Callable[..., Execution] = Execution,
+    execution: Callable[..., Execution] | None = None,
+    multirate: bool = True,
 ) -> RunResult:
     """Run ``system`` and return the recorded signals.
 
@@ -106,7 +107,13 @@ def simulate(
     terminal).  ``divergence``: check connected and recorded values for
     non-finite values, the FMUs' declared bounds and ``bounds`` ("instance.variable" ->
     (min, max), physical limits of the system: DivergenceError).
-    ``execution``: the class that owns the instances (tests pass one of mock slaves).
+    ``execution``: what owns the instances: default the process's
+    :func:`cosim.execution.shared_pool` (extracted FMUs and reset instances reused across
+    runs, bit-identical to fresh ones); :class:`cosim.execution.Execution` for fresh
+    extraction and instances; a :class:`cosim.execution.Pool` of one's own; tests pass a
+    class of mock slaves.  ``multirate``: step each component at its own step
+    (``Component.step``, e.g. a controller at its ``sample_time``: same results, fewer
+    steps; cosim.algorithms); False: every component at the system step.
     """
     import sys
 
@@ -130,11 +137,22 @@ def simulate(
     started = False
     k = 0
     t = 0.0
+    if execution is None:
+        execution = shared_pool()
     with execution(system, stop_time=t_end, fmu_dir=fmu_dir) as ex, _Signals() as sig:
         try:
+            rates, rate_notes = ex.rates(dt, multirate)
             ex.initialize()
-            alg.setup(ex.stages)
+            if _takes_schedule(alg):
+                alg.setup(ex.stages, Schedule(rates, dt, t_end))
+            else:  # an algorithm of one's own with the earlier setup(stages): single-rate
+                alg.setup(ex.stages)
+                if any(m > 1 for m in rates):
+                    rate_notes.append(f"{alg.name}: takes no schedule (setup(stages)): every component "
+                                      f"stepped at the system step")
             for o in obs:
+                if hasattr(alg, "fresh") and isinstance(o, (Recorder, DivergenceGuard)):
+                    o.follow(alg)
                 o.start(ex, 0.0)
             started = True
             startup = _time.perf_counter() - wall0
@@ -171,7 +189,7 @@ def simulate(
         except BaseException:
             recorder.discard()
             raise
-        note = "; ".join(n for n in (getattr(alg, "note", ""), note) if n)
+        note = "; ".join(n for n in (getattr(alg, "note", ""), *rate_notes, note) if n)
         for o in obs:
             o.finish(t)
         res = _result(system, recorder, ex, wall0, startup, alg, k, t, note)
@@ -184,6 +202,16 @@ def _result(system, recorder, ex, wall0, startup, alg, k, t, note) -> RunResult:
     times, data = recorder.result()
     return RunResult(system, times, data, _time.perf_counter() - wall0, ex.logs, steps=k,
                      rejected=getattr(alg, "rejected", 0), startup_time=startup, note=note, scheme=alg.name)
+
+
+def _takes_schedule(alg: Algorithm) -> bool:
+    import inspect
+
+    try:
+        params = inspect.signature(alg.setup).parameters
+    except (TypeError, ValueError):  # pragma: no cover
+        return True
+    return len(params) >= 2 or any(p.kind == p.VAR_POSITIONAL for p in params.values())
 
 
 def _positive(name: str, value) -> float:

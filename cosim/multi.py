@@ -111,7 +111,7 @@ def two_actuator_system(
         kind = kinds[f]
         cparams = {"machine": machine, **(controller_params or {}).get(f, {})}
         duties.append(Component(f"duty_{f}", fmu_dir / "DutyCycle.fmu", {"table": tables[f]}))
-        ctrls.append(Component(f"ctrl_{f}", controller_fmu(kind, fmu_dir), cparams))
+        ctrls.append(Component(f"ctrl_{f}", controller_fmu(kind, fmu_dir), cparams, "sample_time"))  # multirate
         acts.append(Component(f"act_{f}", fmu_dir / "Actuator.fmu", {"machine": machine}))
         loads.append(Component(f"load_{f}", fmu_dir / ("RigidMass.fmu" if load == "rigid" else "FlexibleBeam.fmu"),
                                {"machine": machine}))

@@ -8,11 +8,13 @@ completed communication step and when the run ends::
     finish(t)
 
 :class:`Recorder` streams the recorded variables to a binary file as the run
-goes (nothing is preallocated: a long run needs disk, not memory, and the data
-up to the last completed step survive a crash of the process); the result's
-arrays are a memory map of that file.  :class:`DivergenceGuard` checks every
-connected Real value (and the recorded ones) for non-finite values and for the
-bounds the FMUs declare (``min``/``max`` in modelDescription.xml).
+goes (one preallocated block of ``flush_every`` rows, written when full: a long
+run needs disk, not memory, and the data up to the last written row survive a
+crash of the process); the result's arrays are a memory map of that file.
+:class:`DivergenceGuard` checks every connected Real value (and the recorded
+ones) for non-finite values and for the bounds the FMUs declare (``min``/``max``
+in modelDescription.xml).  Both follow the stepping algorithm (``follow``, set by
+the master) so that a step's values are read once (cosim.algorithms, "Speed").
 """
 from __future__ import annotations
 
@@ -58,6 +60,14 @@ class Recorder(Observer):
     ``path``: the stream file to keep (its column header goes to ``path + '.json'``);
     default: a temporary file, unlinked once mapped.  ``flush_every``: rows held
     in memory before they are written (1: every row reaches the file at once).
+
+    A sample reads every recorded value into one preallocated row (``stage``: the Real
+    values first, then the Integer/Boolean ones, by instance), through one compiled call
+    sequence per pattern of the algorithm (:class:`cosim.execution.CallCode`).  With the
+    algorithm it follows (:meth:`follow`, what the master does) a sample does not read
+    again what the step has already read: a value whose route buffer holds the source's
+    value of the end of the step is copied from there (``algorithm.fresh``), and an
+    instance that did not step (multirate; when every step is recorded) keeps its values.
     """
 
     def __init__(self, names: Iterable[str] | None = None, *, every: int = 1, path: Path | str | None = None,
@@ -70,8 +80,13 @@ class Recorder(Observer):
         self.flush_every = max(1, int(flush_every))
         self.names: list[str] = []
         self.rows = 0
+        self.algorithm = None
         self._fh = None
         self._last_t = math.nan
+
+    def follow(self, algorithm) -> None:
+        """Use the ``fresh``/``stepped``/``last`` of a set-up stepping algorithm (cosim.algorithms)."""
+        self.algorithm = algorithm
 
     # -- observer
     def start(self, ex, t0: float) -> None:
@@ -89,20 +104,41 @@ class Recorder(Observer):
             fam = "Real" if var.type == "Real" else ("Boolean" if var.type == "Boolean" else "Integer")
             groups.setdefault((iname, fam), []).append((var.vr, col + 1))
         self.names = list(names)
-        self._reads = []
-        for (iname, fam), lst in groups.items():
+        # stage positions: Real groups first (contiguous: what the divergence guard checks)
+        order = sorted(groups, key=lambda g: g[1] != "Real")
+        n_vals = len(self.names)
+        self.stage = (ctypes.c_double * (1 + n_vals))()  # [t, values...]: one row
+        self._stage_np = np.frombuffer(self.stage, dtype=np.float64)
+        self._groups = []
+        perm = [0] * (n_vals + 1)
+        pos = 0
+        for iname, fam in order:
+            lst = groups[(iname, fam)]
             n = len(lst)
-            sl = ex.slaves[iname]
             vrs = (ctypes.c_uint * n)(*[a for a, _ in lst])
             if fam == "Real":
-                buf, get = (ctypes.c_double * n)(), sl.get_real
-                view = np.frombuffer(buf, dtype=np.float64)
+                buf = (ctypes.c_double * n).from_buffer(self.stage, 8 * (1 + pos))
             else:
-                buf, get = (ctypes.c_int * n)(), (sl.get_boolean if fam == "Boolean" else sl.get_integer)
-                view = np.frombuffer(buf, dtype=np.intc)
-            self._reads.append((get, vrs, n, buf, view, np.array([c for _, c in lst], dtype=np.intp)))
+                buf = (ctypes.c_int * n)()
+            for j, (_, col) in enumerate(lst):
+                perm[col] = 1 + pos + j
+            self._groups.append((ex.slaves[iname], fam, vrs, n, buf, pos))
+            pos += n
+        self.n_real = sum(n for _, fam, _, n, _, _ in self._groups if fam == "Real")
+        #: the recorded Real values of the last sample (a view of ``stage``) and their names
+        self.real_view = self._stage_np[1:1 + self.n_real]
+        self.real_names = [None] * self.n_real
+        for col, name in enumerate(self.names):
+            if perm[col + 1] - 1 < self.n_real:
+                self.real_names[perm[col + 1] - 1] = name
+        self._perm = np.array(perm, dtype=np.intp)  # requested column -> stage column (+1)
+        self._full = self._compile(None)
+        self._plans: list = []
         self.width = 1 + len(self.names)
         self._chunk = np.empty((self.flush_every, self.width))
+        self._base = self._chunk.ctypes.data
+        self._rb = 8 * self.width
+        self._saddr = ctypes.addressof(self.stage)
         self._i = 0
         if self.path is None:
             fd, tmp = tempfile.mkstemp(prefix=f"imhyd-stream-{os.getpid()}-", suffix=".bin")
@@ -118,9 +154,43 @@ class Recorder(Observer):
             self._fh = open(self.path, "wb", buffering=0)
         self.sample(t0)
 
+    def _compile(self, m_id: int | None):
+        """The reads of one sample after a step of pattern ``m_id`` (None: read everything)."""
+        from cosim.execution import CallCode
+
+        alg = self.algorithm
+        fresh = alg.fresh[m_id] if m_id is not None else {}
+        stepped = alg.stepped[m_id] if m_id is not None and self.every == 1 else None
+        code = CallCode()
+        S = code.bind(self.stage)
+        code.lines.append(f"{S}[0] = t")
+        for sl, fam, vrs, n, buf, pos in self._groups:
+            if stepped is not None and sl.name not in stepped:
+                continue  # did not step, no input set: its outputs are those of the last sample
+            src = [fresh.get((sl.name, vr)) for vr in vrs] if fam == "Real" else [None]
+            if all(x is not None for x in src):
+                for j, (rb, i) in enumerate(src):
+                    code.lines.append(f"{S}[{1 + pos + j}] = {code.bind(rb)}[{i}]")
+                continue
+            fn = "fmi2GetReal" if fam == "Real" else ("fmi2GetBoolean" if fam == "Boolean" else "fmi2GetInteger")
+            B = code.bind(buf)
+            code.call(sl, fn, f"{code.bind(vrs)}, {n}, {B}")
+            if fam != "Real":
+                for j in range(n):
+                    code.lines.append(f"{S}[{1 + pos + j}] = {B}[{j}]")
+        return code.compile("sample" if m_id is None else f"sample_{m_id}")
+
     def step_done(self, t: float, k: int) -> None:
-        if k % self.every == 0:
-            self.sample(t)
+        if k % self.every:
+            return
+        alg = self.algorithm
+        m_id = None if alg is None else alg.last
+        if m_id is None:
+            return self.sample(t)
+        plans = self._plans
+        while len(plans) <= m_id:  # one per pattern of the algorithm, compiled on first use
+            plans.append(self._compile(len(plans)))
+        self._row(t, plans[m_id])
 
     def finish(self, t: float) -> None:
         if t != self._last_t:
@@ -129,22 +199,28 @@ class Recorder(Observer):
 
     # -- data
     def sample(self, t: float) -> None:
-        row = self._chunk[self._i]
-        row[0] = t
-        for get, vrs, n, buf, view, cols in self._reads:
-            get(vrs, n, buf, t)
-            row[cols] = view
-        self.last_row = row
+        """Read every recorded value now and append the row."""
+        self._row(t, self._full)
+
+    def _row(self, t: float, read) -> None:
+        read(t, 0.0, 0)  # into the stage
+        ctypes.memmove(self._base + self._i * self._rb, self._saddr, self._rb)
         self._last_t = t
+        self._last = self._i
         self._i += 1
         self.rows += 1
         if self._i == self.flush_every:
             self.flush()
 
+    @property
+    def last_row(self) -> np.ndarray:
+        """The last sampled row [t, values...] in the order of ``names``."""
+        return self._chunk[self._last][self._perm]
+
     def flush(self) -> None:
         if self._fh is not None and self._i:
-            self._fh.write(self._chunk[:self._i].tobytes())
-            self._i = 0
+            self._fh.write(self._chunk[:self._i][:, self._perm].tobytes())
+            self._i = 0  # the rows stay in the chunk until overwritten (last_row)
 
     def close(self) -> None:
         self.flush()
@@ -200,7 +276,15 @@ def read_stream(path: Path | str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 # ----------------------------------------------------------------------------- divergence
 class DivergenceGuard(Observer):
     """Fails the run when a connected Real value (or a recorded one) is non-finite or
-    outside the [min, max] its FMU declares.  ``check_every``: steps between checks."""
+    outside the [min, max] its FMU declares.  ``check_every``: steps between checks.
+
+    Fast path: one pair of comparisons per array against bounds clamped to the finite
+    doubles (so NaN and +-inf fail them too).  A connected value that the recorder reads in
+    every step is not checked a second time when the algorithm is ``ordered`` (Gauss-Seidel:
+    a route reads its source after the source stepped, or before its inputs are set in this
+    step, so the buffer holds a value the recorder checks at the same or an earlier step).
+    When anything fails, the message comes from the full check in the original order
+    (connected values first, then the recorded ones in their recorded order)."""
 
     def __init__(self, recorder: Recorder | None = None, *, check_every: int = 1,
                  bounds: dict[str, tuple[float, float]] | None = None):
@@ -209,6 +293,10 @@ class DivergenceGuard(Observer):
         self.recorder = recorder
         self.check_every = max(1, int(check_every))
         self.extra = dict(bounds or {})
+        self.algorithm = None
+
+    def follow(self, algorithm) -> None:
+        self.algorithm = algorithm
 
     def _bounds(self, ex, names):
         lo, hi = ex.bounds(names)
@@ -216,33 +304,59 @@ class DivergenceGuard(Observer):
             if n in self.extra:
                 a, b = self.extra[n]
                 lo[i], hi[i] = max(lo[i], a), min(hi[i], b)
-        return np.array(lo), np.array(hi)
+        return np.array(lo, dtype=float), np.array(hi, dtype=float)
 
     def start(self, ex, t0: float) -> None:
         self._view = np.frombuffer(ex.real_buffer, dtype=np.float64)[:len(ex.real_names)]
         self._names = list(ex.real_names)
         self._lo, self._hi = self._bounds(ex, self._names)
         self._rec = None
-        if self.recorder is not None:
-            real = [(i + 1, n) for i, n in enumerate(self.recorder.names)
+        rec = self.recorder
+        if rec is not None:
+            real = [(i + 1, n) for i, n in enumerate(rec.names)
                     if ex.slaves[n.split(".", 1)[0]].var(n.split(".", 1)[1]).type == "Real"]
             if real:
                 cols = np.array([c for c, _ in real], dtype=np.intp)
                 rlo, rhi = self._bounds(ex, [n for _, n in real])
                 self._rec = (cols, [n for _, n in real], rlo, rhi)
         self._rows_seen = 0
+        self._first = True
+        # fast path
+        covered = set()
+        alg = self.algorithm
+        if rec is not None and rec.every == 1 and getattr(alg, "ordered", False):
+            covered = set(rec.real_names)
+        keep = [i for i, n in enumerate(self._names) if n not in covered]
+        self._ok_connected = _in_range(ex.real_buffer, keep, self._lo[keep], self._hi[keep])
+        self._ok_recorded = None
+        if rec is not None and rec.n_real:
+            rlo, rhi = self._bounds(ex, rec.real_names)
+            self._ok_recorded = _in_range(rec.stage, range(1, 1 + rec.n_real), rlo, rhi)
 
     def step_done(self, t: float, k: int) -> None:
         if k % self.check_every:
             return
+        if self._first:  # the initial values in the route buffers were checked by no sample
+            self._first = False
+            if self.recorder is not None:
+                self._rows_seen = self.recorder.rows
+            return self._check(t)
+        if not self._ok_connected():
+            return self._check(t)
+        rec = self.recorder
+        if self._ok_recorded is not None and rec.rows != self._rows_seen:
+            self._rows_seen = rec.rows
+            if not self._ok_recorded():
+                return self._check(t)
+
+    def _check(self, t: float) -> None:
+        """The full check, in the original order; raises with the first value out of range."""
         v = self._view
         if not (np.isfinite(v).all() and (v >= self._lo).all() and (v <= self._hi).all()):
             self._fail(t, v, self._names, self._lo, self._hi)
-        rec = self.recorder
-        if self._rec is not None and rec.rows != self._rows_seen:
-            self._rows_seen = rec.rows
+        if self._rec is not None:
             cols, names, lo, hi = self._rec
-            rv = rec.last_row[cols]
+            rv = self.recorder.last_row[cols]
             if not (np.isfinite(rv).all() and (rv >= lo).all() and (rv <= hi).all()):
                 self._fail(t, rv, names, lo, hi)
 
@@ -259,6 +373,32 @@ class DivergenceGuard(Observer):
         extra = f" (and {more} more value(s))" if more > 0 else ""
         raise DivergenceError(f"diverged at t = {t:.6g} s: {names[i]} = {val:.6g} {why}{extra}",
                               time=t, variable=names[i], value=val)
+
+
+#: more values than this are checked with numpy, fewer by a generated comparison chain
+_CHAIN_MAX = 48
+
+
+def _in_range(buf, index, lo, hi):
+    """A function () -> bool: ``lo[j] <= buf[index[j]] <= hi[j]`` for every j, False for NaN and
+    +-inf (the bounds are clamped to the finite doubles)."""
+    index = list(index)
+    big = np.finfo(np.float64).max
+    lo = np.maximum(np.asarray(lo, dtype=float), -big)
+    hi = np.minimum(np.asarray(hi, dtype=float), big)
+    if not index:
+        return lambda: True
+    if len(index) > _CHAIN_MAX:
+        view = np.frombuffer(buf, dtype=np.float64)
+        idx = np.array(index, dtype=np.intp)
+        if np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+            view, idx = view[idx[0]:idx[0] + len(idx)], None
+        return (lambda: bool((lo <= view).all() and (view <= hi).all())) if idx is None else \
+            (lambda: bool((lo <= view[idx]).all() and (view[idx] <= hi).all()))
+    terms = " and ".join(f"{float(a)!r} <= B[{i}] <= {float(b)!r}" for i, a, b in zip(index, lo, hi))
+    env = {"B": buf}
+    exec(compile(f"def ok():\n    return {terms}\n", "<cosim range check>", "exec"), env)  # noqa: S102
+    return env["ok"]
 
 
 # ----------------------------------------------------------------------------- progress, callbacks

@@ -144,7 +144,8 @@ def _swap_controller(system: System, controller, params, fmu_dir=DEFAULT_FMU_DIR
         cparams, vnotes = vendor_controller(fmu, wanted)
         if notes is not None:
             notes.extend(vnotes)
-        comps = tuple(Component(c.name, fmu, cparams) if c.name == "controller" else c for c in system.components)
+        comps = tuple(Component(c.name, fmu, cparams, c.step) if c.name == "controller" else c
+                      for c in system.components)
         return System(system.name, comps, system.connections, system.step_size, system.stop_time,
                       system.init_bindings)
     return system.with_component("controller", fmu, **(params or {}))

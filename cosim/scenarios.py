@@ -171,10 +171,17 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
                  controller_params: dict | None = None, notes: list[str] | None = None,
-                 jacobian: bool = False) -> System:
+                 jacobian: bool = False, multirate: bool = True) -> System:
     """``controller``: a kind or a vendor's FMU path; a vendor's FMU is checked against the contract
     (ContractError) and gets only the parameters it declares (``notes`` receives a line for each
-    contract parameter it lacks: cosim.gate.contract)."""
+    contract parameter it lacks: cosim.gate.contract).
+
+    ``multirate``: the controller steps at its own ``sample_time`` (``Component.step =
+    "sample_time"``: the value the scenario or ``controller_params`` set, else the FMU's
+    default; at the system step when that is not a multiple of it).  A sampled controller
+    gives the same results either way (cosim.algorithms, tests/test_cosim_multirate.py), in
+    a tenth of its FMU calls at 1 ms / 10 ms.  False: every component at the system step
+    (``simulate(..., multirate=False)`` and ``--single-rate`` do the same for any system)."""
     fmu_dir = Path(fmu_dir)
     ctrl_path = controller_fmu(controller or sc.controller, fmu_dir)
     cparams = {"machine": sc.machine, **sc.controller_params, **(controller_params or {})}
@@ -191,7 +198,7 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
                                      f"(RigidMass); the FlexibleBeam takes no dF_dx/dF_dv inputs yet")
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
-        Component("controller", ctrl_path, cparams),
+        Component("controller", ctrl_path, cparams, "sample_time" if multirate else None),
         Component("actuator", fmu_dir / "Actuator.fmu",
                   {"machine": sc.machine, **sc.actuator_params,
                    **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)})}),

@@ -70,6 +70,7 @@ def test_mass_normalisation_and_rigid_mode_orthogonality():
     assert np.all(Phi[0, :] == 0.0)                                           # hinge
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_nonuniform_beam_constant_callables_equal_uniform_and_tapered_converges():
     u = natural_frequencies(EI, M, L, 200.0, 3)
     p = BeamParameters(L, lambda s: EI + 0 * s, lambda s: M + 0 * s, 200.0)

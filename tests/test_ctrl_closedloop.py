@@ -83,6 +83,7 @@ def test_return_request_loop_gain(load_tau):
     assert o1.p_r_cmd - o0.p_r_cmd == pytest.approx(gain * dpr, rel=1e-6)
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_unfiltered_plsre_return_loop_oscillates_with_growing_amplitude():
     """The defect the filter removes (the same run passes with the default parameters,
     tests/test_ctrl_steady.py::test_closed_loop_dynamic_reaches_command[ch9_4-...]):
@@ -116,6 +117,7 @@ def test_slow_load_ramp_mode_changes_bounded(kind, max_changes):
     assert abs(np.mean(v[-300:]) - V9) < 0.02 * V9
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_slow_load_ramp_unfiltered_chatters():
     ctrl = make_controller("ch9_2", CROWD, **UNFILTERED)
     _, mode = run_crowd(ctrl, V9, ramp, 4500, lsre_hold_actuator(8e3))
@@ -147,6 +149,7 @@ def run_boom(T=3.0, v_cmd=0.06, **params):
     return x, v, ps_cmd, ctrl
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_boom_pe_on_flexible_beam_no_stall_no_surge():
     """Before the fix (test_boom_pe_unfiltered_stalls) the boom stalled and surged:
     v between -0.006 and 0.09 m/s, 54 % standard deviation in the last second,
@@ -165,6 +168,7 @@ def test_boom_pe_on_flexible_beam_no_stall_no_surge():
     assert x[-1] - x[0] > 0.15  # commanded: 0.06 m/s x (3 s - ~0.25 s pump rise)
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_boom_pe_unfiltered_stalls():
     x, v, ps_cmd, _ = run_boom(**{k: UNFILTERED[k] for k in ("load_tau", "open_omega")})
     t = np.arange(len(v)) * 1e-3
@@ -240,6 +244,7 @@ def hf_rms(t, v, t0, t1, f_c=5.0):
     return float(np.sqrt(np.mean(hp[sel] ** 2)))
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_boom_pe_at_flow_limit_no_valve_chatter():
     """PE raising the boom at the pump's flow limit (v_ref = q_max / A_a = 0.162 m/s):
     p_s rides on p_a, which swings with the boom; with the lagging F_open the
@@ -254,6 +259,7 @@ def test_boom_pe_at_flow_limit_no_valve_chatter():
     assert np.max(v) < 1.1 * BOOM.pump.q_max / BOOM.cylinder.A_a
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_boom_phsre_no_valve_chatter():
     """The same for PHSRE (common scale closed when the steady state with F_open did not
     move): before the fix > 5 Hz content 13 mm/s RMS over 0.5-1.0 s (valves shut at

@@ -1,7 +1,7 @@
 """FMU compliance tests, generic over every FMU of the registry (fmu_src/imhyd_*.py).
 
 A new FMU is covered as soon as its module exists.  The FMUs are built once
-per test session (build_fmu.build_cached), with the test fixture FMU
+per test session (the ``built_fmus`` / ``fmu_build`` fixtures of tests/conftest.py), with the test fixture FMU
 tests/imhyd_test_accumulator.py (a slave with hidden model memory and an input)
 built beside them.
 """
@@ -24,17 +24,6 @@ HERE = Path(__file__).resolve().parent
 FIXTURE = HERE / "imhyd_test_accumulator.py"
 NAMES = [e.name for e in discover()]
 ALL = NAMES + ["Accumulator"]
-
-
-@pytest.fixture(scope="session")
-def fmus():
-    res = build_fmu.build_cached(extra=[FIXTURE])
-    return {name: path for name, (path, _) in res.items()}
-
-
-@pytest.fixture(scope="session")
-def problems():
-    return {name: p for name, (_, p) in build_fmu.build_cached(extra=[FIXTURE]).items()}
 
 
 def _md(path):
@@ -128,31 +117,31 @@ def _run(s, outs, t0, n, dt, md=None):
 
 # ---------------------------------------------------------------- the build
 @pytest.mark.parametrize("name", ALL)
-def test_fmpy_validate_reports_no_problem(fmus, problems, name):
+def test_fmpy_validate_reports_no_problem(built_fmus, fmu_build, name):
     from fmpy.validation import validate_fmu
-    assert problems[name] == []
-    assert validate_fmu(str(fmus[name])) == []
+    assert fmu_build[name][1] == []  # build_fmu's own validation
+    assert validate_fmu(str(built_fmus[name])) == []
 
 
-def test_fmpy_validate_command_line(fmus):
+def test_fmpy_validate_command_line(built_fmus):
     """`fmpy validate` (the CLI an importer runs) exits 0 on every FMU."""
     for name in NAMES:
-        res = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmus[name])],
+        res = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(built_fmus[name])],
                              capture_output=True, text=True)
         assert res.returncode == 0, res.stdout + res.stderr
         assert "problem" not in (res.stdout + res.stderr).lower() or "no problems" in res.stdout.lower()
 
 
-def test_build_twice_gives_identical_bytes(fmus, tmp_path):
+def test_build_twice_gives_identical_bytes(built_fmus, tmp_path):
     again = build_fmu.build(out=tmp_path, quiet=True, do_validate=False, extra=[FIXTURE])
     for name in ALL:
-        assert again[name][0].read_bytes() == fmus[name].read_bytes(), name
+        assert again[name][0].read_bytes() == built_fmus[name].read_bytes(), name
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_model_description_is_complete(fmus, name):
+def test_model_description_is_complete(built_fmus, name):
     """Units defined, outputs and initial unknowns listed, GUID/date fixed, self-contained."""
-    md = _md(fmus[name])
+    md = _md(built_fmus[name])
     assert md.generationDateAndTime == build_fmu.GENERATION_DATE
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     defined = {u.name for u in md.unitDefinitions}
@@ -161,7 +150,7 @@ def test_model_description_is_complete(fmus, name):
         if v.type == "Real" and v.causality != "local":
             assert v.unit in defined, f"{v.name}: unit {v.unit!r} not defined"
     assert {u.variable.name for u in md.outputs} == {v.name for v in _outputs(md)}
-    with zipfile.ZipFile(fmus[name]) as zf:
+    with zipfile.ZipFile(built_fmus[name]) as zf:
         names = zf.namelist()
         assert names[0] == "modelDescription.xml" and names[1:] == sorted(names[1:])
         assert all(i.date_time == build_fmu.ZIP_DATE for i in zf.infolist())
@@ -172,31 +161,31 @@ def test_model_description_is_complete(fmus, name):
         assert "numpy" in zf.read("documentation/requirements.txt").decode()
 
 
-def test_guid_depends_on_the_sources(fmus, tmp_path):
+def test_guid_depends_on_the_sources(built_fmus, tmp_path):
     """Changing one byte of a shipped source changes the GUID (it is a content hash)."""
     src = HERE / "imhyd_test_accumulator.py"
     changed = tmp_path / "src" / "imhyd_test_accumulator.py"
     changed.parent.mkdir()
     changed.write_text(src.read_text() + "\n# changed\n")
     res = build_fmu.build(names=[], out=tmp_path / "out", quiet=True, do_validate=False, extra=[changed])
-    assert _md(res["Accumulator"][0]).guid != _md(fmus["Accumulator"]).guid
+    assert _md(res["Accumulator"][0]).guid != _md(built_fmus["Accumulator"]).guid
 
 
 # ------------------------------------------------------------- simulation
 @pytest.mark.parametrize("name", ALL)
-def test_simulates_alone_with_fmpy(fmus, name):
+def test_simulates_alone_with_fmpy(built_fmus, name):
     from fmpy import simulate_fmu
-    res = simulate_fmu(str(fmus[name]), stop_time=1.0, output_interval=0.01)
+    res = simulate_fmu(str(built_fmus[name]), stop_time=1.0, output_interval=0.01)
     assert len(res) == 101
     for col in res.dtype.names:
         assert np.all(np.isfinite(res[col].astype(float))), col
 
 
-def test_dutycycle_fmu_equals_models_code(fmus):
+def test_dutycycle_fmu_equals_models_code(built_fmus):
     from fmpy import simulate_fmu
     from models.dutycycle import DutyCycle
     table = "0 0 0 0; 0.3 0.05 100 -2; 0.5 -0.08 250 3; 0.9 0 -40 0"
-    res = simulate_fmu(str(fmus["DutyCycle"]), stop_time=1.2, output_interval=0.01,
+    res = simulate_fmu(str(built_fmus["DutyCycle"]), stop_time=1.2, output_interval=0.01,
                        start_values={"table": table})
     ref = DutyCycle.from_text(table)
     for row in res:
@@ -205,29 +194,29 @@ def test_dutycycle_fmu_equals_models_code(fmus):
                                    rtol=1e-9, atol=1e-12)
 
 
-def test_accumulator_fmu_with_input(fmus):
+def test_accumulator_fmu_with_input(built_fmus):
     """simulate_fmu with an input signal; the fixture's exact discrete answer."""
     from fmpy import simulate_fmu
     dt = 0.01
     sig = np.array([(0.0, 0.5), (2.0, 0.5)], dtype=[("time", float), ("u", float)])
-    res = simulate_fmu(str(fmus["Accumulator"]), stop_time=1.0, output_interval=dt, input=sig,
+    res = simulate_fmu(str(built_fmus["Accumulator"]), stop_time=1.0, output_interval=dt, input=sig,
                        start_values={"gain": 3.0})
     k = np.arange(len(res))
     np.testing.assert_allclose(res["y"], 3.0 * 0.5 * dt * k + 1e-3 * k, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_two_instances_are_independent(fmus, name):
+def test_two_instances_are_independent(built_fmus, name):
     """Instance B, stepped in between with another step size, does not disturb instance A."""
-    md, a, d = _slave(fmus[name], "A")
+    md, a, d = _slave(built_fmus[name], "A")
     outs = _outputs(md)
     _init(a, md=md)
     alone = _run(a, outs, 0.0, 40, 0.025, md)
     a.terminate(); a.freeInstance()
     assert _moving(alone) >= 2, f"{name}: outputs must move in this window"
 
-    _, a, _ = _slave(fmus[name], "A", d)
-    _, b, _ = _slave(fmus[name], "B", d)
+    _, a, _ = _slave(built_fmus[name], "A", d)
+    _, b, _ = _slave(built_fmus[name], "B", d)
     _init(a, md=md); _init(b)  # B at its default inputs: a different trajectory
     t, rows = 0.0, []
     for _ in range(40):
@@ -241,16 +230,16 @@ def test_two_instances_are_independent(fmus, name):
     np.testing.assert_array_equal(np.array(rows), alone)
 
 
-def test_all_fmus_together_in_one_process(fmus):
+def test_all_fmus_together_in_one_process(built_fmus):
     """Every FMU instantiated in one process gives the same results as alone."""
     alone, slaves = {}, {}
     for name in ALL:
-        md, s, d = _slave(fmus[name], name)
+        md, s, d = _slave(built_fmus[name], name)
         _init(s, md=md)
         alone[name] = _run(s, _outputs(md), 0.0, 20, 0.05, md)
         s.terminate(); s.freeInstance()
         assert _moving(alone[name]) >= 2, name
-        _, s2, _ = _slave(fmus[name], name + "_2", d)
+        _, s2, _ = _slave(built_fmus[name], name + "_2", d)
         slaves[name] = (md, s2)
     for md, s in slaves.values():
         _init(s, md=md)
@@ -268,9 +257,9 @@ def test_all_fmus_together_in_one_process(fmus):
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_fmu_state_round_trip(fmus, name):
+def test_fmu_state_round_trip(built_fmus, name):
     """run to t1, save, run to t2, restore, run to t2 again: identical; also serialized."""
-    md, s, _ = _slave(fmus[name])
+    md, s, _ = _slave(built_fmus[name])
     outs = _outputs(md)
     _init(s, md=md)
     _run(s, outs, 0.0, 10, 0.03, md)
@@ -291,9 +280,9 @@ def test_fmu_state_round_trip(fmus, name):
     s.terminate(); s.freeInstance()
 
 
-def test_fmu_state_includes_hidden_model_memory(fmus):
+def test_fmu_state_includes_hidden_model_memory(built_fmus):
     """The Accumulator's integral lives only in its model's state array: restoring it matters."""
-    md, s, _ = _slave(fmus["Accumulator"])
+    md, s, _ = _slave(built_fmus["Accumulator"])
     outs = _outputs(md)
     _init(s)
     _run(s, outs, 0.0, 5, 0.1)
@@ -309,8 +298,8 @@ def test_fmu_state_includes_hidden_model_memory(fmus):
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_reset_restores_everything(fmus, name):
-    md, s, _ = _slave(fmus[name])
+def test_reset_restores_everything(built_fmus, name):
+    md, s, _ = _slave(built_fmus[name])
     outs = _outputs(md)
     _init(s, md=md)
     first = _run(s, outs, 0.0, 12, 0.05, md)
@@ -335,9 +324,9 @@ def _vr(md, name):
     return next(v.valueReference for v in md.modelVariables if v.name == name)
 
 
-def test_parameter_error_gives_fmi2error_naming_the_parameter(fmus):
+def test_parameter_error_gives_fmi2error_naming_the_parameter(built_fmus):
     from fmpy.fmi1 import FMICallException
-    md, s, messages = _instantiate_with_logger(fmus["DutyCycle"])
+    md, s, messages = _instantiate_with_logger(built_fmus["DutyCycle"])
     s.setString([_vr(md, "table")], ["0 0 0; 0 1 2"])
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -347,7 +336,7 @@ def test_parameter_error_gives_fmi2error_naming_the_parameter(fmus):
     assert any(st == 3 and "table" in m for st, m in messages), messages
     s.freeInstance()
 
-    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    md, s, messages = _instantiate_with_logger(built_fmus["Accumulator"])
     s.setReal([_vr(md, "gain")], [-1.0])
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
@@ -358,9 +347,9 @@ def test_parameter_error_gives_fmi2error_naming_the_parameter(fmus):
     s.freeInstance()
 
 
-def test_nan_input_discards_the_step_with_a_message(fmus):
+def test_nan_input_discards_the_step_with_a_message(built_fmus):
     from fmpy.fmi1 import FMICallException
-    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    md, s, messages = _instantiate_with_logger(built_fmus["Accumulator"])
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     s.exitInitializationMode()
@@ -379,9 +368,9 @@ def test_nan_input_discards_the_step_with_a_message(fmus):
     s.freeInstance()
 
 
-def test_bad_value_reference_is_an_error_not_a_crash(fmus):
+def test_bad_value_reference_is_an_error_not_a_crash(built_fmus):
     from fmpy.fmi1 import FMICallException
-    md, s, messages = _instantiate_with_logger(fmus["Accumulator"])
+    md, s, messages = _instantiate_with_logger(built_fmus["Accumulator"])
     with pytest.raises(FMICallException) as exc:
         s.getReal([999])
     assert exc.value.status == 3
@@ -424,10 +413,10 @@ print("RSS_MB", rss[100], rss[1000])
 
 
 @pytest.mark.slow
-def test_1000_instantiate_free_cycles(fmus, tmp_path):
+def test_1000_instantiate_free_cycles(built_fmus, tmp_path):
     script = tmp_path / "cycles.py"
     script.write_text(CYCLES)
-    res = subprocess.run([sys.executable, str(script), str(fmus["Accumulator"])],
+    res = subprocess.run([sys.executable, str(script), str(built_fmus["Accumulator"])],
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     line = next(ln for ln in res.stdout.splitlines() if ln.startswith("RSS_MB"))

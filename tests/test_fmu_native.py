@@ -20,18 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import build_fmu
 from fmu_src.registry import discover
 
-HERE = Path(__file__).resolve().parent
-FIXTURE = HERE / "imhyd_test_accumulator.py"
 ALL = [e.name for e in discover()] + ["Accumulator"]
 DT, STOP = 0.01, 1.0
-
-
-@pytest.fixture(scope="session")
-def fmus():
-    return {n: p for n, (p, _) in build_fmu.build_cached(extra=[FIXTURE]).items()}
 
 
 def _unavailable(reason: str):
@@ -98,14 +90,14 @@ def _close(a, b):
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_native_ecos_runs_fmu_like_fmpy(ecos, fmus, tmp_path, name):
+def test_native_ecos_runs_fmu_like_fmpy(ecos, built_fmus, tmp_path, name):
     from fmpy import read_model_description, simulate_fmu
-    _run_ecos(ecos, fmus[name], tmp_path)
+    _run_ecos(ecos, built_fmus[name], tmp_path)
     csvs = list(tmp_path.glob("*.csv"))
     assert len(csvs) == 1, csvs
     got = _read_csv(csvs[0])
-    ref = simulate_fmu(str(fmus[name]), stop_time=STOP, step_size=DT, output_interval=DT)
-    md = read_model_description(str(fmus[name]))
+    ref = simulate_fmu(str(built_fmus[name]), stop_time=STOP, step_size=DT, output_interval=DT)
+    md = read_model_description(str(built_fmus[name]))
     outs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     t = got[("", "time")]
     # ecos may stop one step short of stopTime (it accumulates t += dt)
@@ -142,14 +134,14 @@ SSD = """<?xml version="1.0" encoding="UTF-8"?>
 """
 
 
-def test_native_ecos_runs_an_ssp_system_like_fmpy(ecos, fmus, tmp_path):
+def test_native_ecos_runs_an_ssp_system_like_fmpy(ecos, built_fmus, tmp_path):
     """Two of our FMUs in one native process, connected by an SSP; fmpy master for reference."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     ssp = tmp_path / "ssp"
     (ssp / "resources").mkdir(parents=True)
     for n in ("DutyCycle", "Accumulator"):
-        shutil.copyfile(fmus[n], ssp / "resources" / f"{n}.fmu")
+        shutil.copyfile(built_fmus[n], ssp / "resources" / f"{n}.fmu")
     (ssp / "SystemStructure.ssd").write_text(SSD)
     out = tmp_path / "out"
     out.mkdir()
@@ -159,8 +151,8 @@ def test_native_ecos_runs_an_ssp_system_like_fmpy(ecos, fmus, tmp_path):
     # reference: the same fixed-step scheme with fmpy (outputs at t_k feed the step t_k -> t_k+1)
     slaves = {}
     for n in ("DutyCycle", "Accumulator"):
-        md = read_model_description(str(fmus[n]))
-        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[n])),
+        md = read_model_description(str(built_fmus[n]))
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(built_fmus[n])),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=n)
         s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
         slaves[n] = (s, {v.name: v.valueReference for v in md.modelVariables})
@@ -186,10 +178,10 @@ def test_native_ecos_runs_an_ssp_system_like_fmpy(ecos, fmus, tmp_path):
     assert ok.all(), f"first mismatch at step {np.argmin(ok)}: ecos {y[~ok][0]} fmpy {np.array(ys)[~ok][0]}"
 
 
-def test_native_host_without_shim_fails_as_reported(ecos, fmus, tmp_path):
+def test_native_host_without_shim_fails_as_reported(ecos, built_fmus, tmp_path):
     """The cause, shown: pythonfmu's own binary as the FMU binary cannot run in ecos."""
     import zipfile
-    src = fmus["DutyCycle"]
+    src = built_fmus["DutyCycle"]
     raw = tmp_path / "DutyCycle.fmu"
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(raw, "w") as zout:
         for i in zin.infolist():
@@ -203,7 +195,7 @@ def test_native_host_without_shim_fails_as_reported(ecos, fmus, tmp_path):
     assert res.returncode != 0
 
 
-def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_master(ecos, fmus, tmp_path):
+def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_master(ecos, built_fmus, tmp_path):
     """The whole crowd system (duty cycle, PE controller, actuator, rigid load) exported by
     cosim.system.ssp and run natively by ecos equals cosim.master on fmpy with the same (Jacobi)
     coupling to the 6 decimals ecos writes (1e-6 relative).  Measured: worst 5.0e-7
@@ -212,7 +204,7 @@ def test_native_ecos_runs_the_closed_loop_plant_and_controller_like_the_fmpy_mas
     from cosim.master import simulate
     from cosim.scenarios import build_system, scenario
 
-    fmu_dir = Path(fmus["Actuator"]).parent
+    fmu_dir = Path(built_fmus["Actuator"]).parent
     system = build_system(scenario("crowd_air"), "pe", fmu_dir)
     archive = ssp.write_ssp(system, tmp_path / "crowd.ssp")
     out = tmp_path / "out"
@@ -265,11 +257,11 @@ def libcosim():
     return True
 
 
-def _exported(fmus, tmp_path, name):
+def _exported(built_fmus, tmp_path, name):
     from cosim.scenarios import build_system, scenario
     from cosim.system import ssp
 
-    system = build_system(scenario(name), fmu_dir=Path(fmus["Actuator"]).parent)
+    system = build_system(scenario(name), fmu_dir=Path(built_fmus["Actuator"]).parent)
     return system, ssp.write_ssp(system, tmp_path / f"{name}.ssp")
 
 
@@ -283,10 +275,10 @@ def _jacobi(system, name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["crowd_air", "boom_switch"])
-def test_exported_ssp_runs_in_ecos_like_the_jacobi_master(ecos, fmus, tmp_path, name):
+def test_exported_ssp_runs_in_ecos_like_the_jacobi_master(ecos, built_fmus, tmp_path, name):
     from cosim.system import engines
 
-    system, archive = _exported(fmus, tmp_path, name)
+    system, archive = _exported(built_fmus, tmp_path, name)
     start, stop, step = engines.experiment(archive)
     assert (start, stop, step) == (0.0, system.stop_time, system.step_size)
     cmd = engines.ecos_command(archive, executable=ecos)
@@ -307,12 +299,12 @@ def test_exported_ssp_runs_in_ecos_like_the_jacobi_master(ecos, fmus, tmp_path, 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["crowd_air", "boom_switch"])
-def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, fmus, tmp_path, name, monkeypatch):
+def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, built_fmus, tmp_path, name, monkeypatch):
     from cosim import execution
     from cosim.master import simulate
     from cosim.system import engines
 
-    system, archive = _exported(fmus, tmp_path, name)
+    system, archive = _exported(built_fmus, tmp_path, name)
     _, stop, step = engines.experiment(archive)
     got = engines.run_libcosim(archive, EXPORT_KEYS)  # the values after each step: t = h, 2h, ...
     m = len(got["time"])
@@ -334,6 +326,19 @@ def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, fmus, tm
         return do_step(self, a / 1e9, b / 1e9 - a / 1e9)
 
     monkeypatch.setattr(execution.FmuSlave, "do_step", ns_time)
+    raw = execution.raw  # the compiled step code calls fmi2DoStep through raw()
+
+    def ns_raw(slave, fn):
+        f, c = raw(slave, fn)
+        if fn != "fmi2DoStep":
+            return f, c
+
+        def ns_step(c_, t, h, flag):
+            a, b = round(t * 1e9), round((t + h) * 1e9)
+            return f(c_, a / 1e9, b / 1e9 - a / 1e9, flag)
+        return ns_step, c
+
+    monkeypatch.setattr(execution, "raw", ns_raw)
     same = simulate(system, EXPORT_KEYS, progress=False, scheme="jacobi")
     for k in EXPORT_KEYS:
         np.testing.assert_array_equal(np.array(got[k]), same[k][1:m + 1], err_msg=k)

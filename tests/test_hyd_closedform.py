@@ -315,11 +315,13 @@ def test_pump_lag_with_closed_valves_is_the_exponential(name):
         ref = p_set - (p_set - p0) * math.exp(-k * dt / tau)
         worst = max(worst, abs(o["p_s"] - ref) / (p_set - p0))
         assert o["Q_s"] == 0.0 and o["Q_relief"] == 0.0
-        if k * dt == pytest.approx(0.2):
-            assert o["p_s"] == pytest.approx(ref, abs=0.005 * (p_set - p0))
+        if k == 100:  # t = 0.2 s = 4 tau: the model's p_s, 57 Pa (backhoe) / 62 Pa (extender) off the
+            # exponential (measured 2026-12-15; the 1/t tail before the fix was 0.18 MPa)
+            assert o["t"] == pytest.approx(0.2)
+            assert o["p_s"] == pytest.approx(ref, abs=200.0)
+            if name == "backhoe_crowd":  # the number of the docstring: 14.78 MPa (3 -> 15 MPa request)
+                assert o["p_s"] == pytest.approx(14.78e6, abs=0.005e6)
     assert worst <= 0.005
-    # and, numbers of the brief: exponential 0.2 s after the backhoe's 3 -> 15 MPa request
-    assert 15e6 - 12e6 * math.exp(-4.0) == pytest.approx(14.78e6, abs=0.005e6)
 
 
 def test_pump_cannot_lower_pressure_with_closed_valves():

@@ -44,7 +44,12 @@ def test_stepper_vs_radau(machine, mode):
 
 
 def test_mass_balance_each_chamber():
-    """int net inflow = dV + int V/B dp (quadrature of the recorded trajectory), within 0.1 %."""
+    """int net inflow = dV + int V/B dp (quadrature of the recorded trajectory), within 0.1 %.
+
+    Uses the model's own chamber_volumes, node states and Vin accumulators: it checks the
+    integration, not the volumes (a wrong V0_b in chamber_volumes still balances here).  The
+    independent balance, V from the geometry: tests/test_hyd_mass_balance.py.
+    """
     m = load_machine("backhoe_crowd")
     a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     _, Y, _ = simulate_stepper(a, schedule(m, "PE"), 1.2, 1e-3)

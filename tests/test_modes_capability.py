@@ -148,6 +148,7 @@ def test_capability_bad_input():
         capability_curve(Mode.PE, EXT, 10, p_s=-1.0)
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 @pytest.mark.parametrize("machine", ["telehandler_extender", "backhoe_crowd"])
 def test_plot_command_writes_pngs(tmp_path, machine):
     out = tmp_path / machine

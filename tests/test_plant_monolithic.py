@@ -106,6 +106,7 @@ def boom_run(request):
     return request.param, p, s0, out, ref, Y
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_beam_plant_energy_balance_closes(boom_run):
     mode, p, s0, out, _, _ = boom_run
     eb = p.energy_balance(s0, p.get_state())
@@ -117,6 +118,7 @@ def test_beam_plant_energy_balance_closes(boom_run):
     assert abs(eb["load_residual"]) < 0.005 * max(abs(eb["W_useful"]), 1.0)
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_beam_plant_matches_radau_on_the_combined_ode(boom_run):
     mode, p, _, out, ref, Y = boom_run
     v = np.array([o["v"] for o in out])
@@ -153,6 +155,7 @@ def test_beam_outputs_and_static_hold():
     assert abs(o["x"] - o0["x"]) < 1e-5 and abs(o["v"]) < 1e-4
 
 
+@pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_beam_plant_state_restore_bit_for_bit():
     m = load_machine("telehandler_boom")
     sch = boom_schedule(m, "PE")

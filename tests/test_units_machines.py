@@ -15,8 +15,15 @@ from models.machines import (
 )
 
 
+# Golden values and where they come from.  "seed X" is a section, table, figure or equation of
+# the thesis text (/work/shared/seed/000_056286545e2f68a8.txt, guide: shared/seed/README.md);
+# values that are not in the text say how they were obtained.
+
+
 def test_conductance_conversion_golden():
-    # 8000 LPH/sqrt(MPa) (fig 2.8 maximum opening) at 1 MPa passes 8000 L/h.
+    # 8000 LPH/sqrt(MPa): seed chapter 8 at fig 8.13/8.14 ("8000 LpH MPa, which is the maximum
+    # physical value"; also the axis range of fig 2.8 in 2.4); K = Q / sqrt(dp) (eq 5.12), so at
+    # 1 MPa it passes 8000 L/h.
     k = units.k_thesis_to_si(8000.0)
     q = k * math.sqrt(1.0e6)
     assert q == pytest.approx(8000.0 / 3600.0 / 1000.0, rel=1e-12)
@@ -25,11 +32,16 @@ def test_conductance_conversion_golden():
 
 
 def test_golden_machine_conversions():
-    # 5520 L/h over A_a = 3848 mm^2 is the 0.4 m/s PE speed of section 6.3
+    # 5520 L/h: seed 6.3.1 ("The maximum pump flow is 5520 L/h", before eq 6.26); A_a = 3848 mm^2:
+    # seed Table 5.1 (extender head area); the quotient is the PE speed limit "0.4 m/s" of seed 6.3
+    # ("Remarks on Mode Capability", fig 6.4), which the thesis rounds: 0.3985 m/s is computed here.
     v = units.lph_to_m3s(5520) / units.mm2_to_m2(3848)
     assert v == pytest.approx(0.3985, abs=1e-4)
-    assert units.to_si(25, "MPa") == 25e6
+    assert units.to_si(25, "MPa") == 25e6  # seed 9.2: the crowd's pump "between 3 MPa and 25 MPa"
+    # seed 9.2: speed command "0.5 Kph" (km/h); 0.5 / 3.6 = 0.13889 m/s by hand
     assert units.to_si(0.5, "km/h") == pytest.approx(0.13889, rel=1e-4)
+    # seed 9.2: "40 GPM capacity EHPVs" (extracted as "a40GP M"); the US gallon 3.785411784 L is
+    # exact by definition (231 in^3; NIST SP 811), not from the thesis
     assert units.to_si(40, "GPM") == pytest.approx(40 * 3.785411784e-3 / 60)
 
 
@@ -59,15 +71,25 @@ def test_all_four_machines_load():
 
 def test_seed_values():
     crowd = load_machine("backhoe_crowd")
+    # seed 9.2 (test setup of the chapter 9 crowd): "A a = 7854 mm 2", "A b = 4737 mm 2"
     assert crowd.cylinder.A_a == pytest.approx(7854e-6)
     assert crowd.cylinder.A_b == pytest.approx(4737e-6)
-    assert crowd.R == pytest.approx(1.658, abs=5e-4)  # 9.2 / 3.2
-    assert crowd.cylinder.stroke == pytest.approx(0.810)
-    assert crowd.pump.q_max == pytest.approx(8316 / 3.6e6)
+    # 7854 / 4737 = 1.6580; printed as "R =1.6580" in seed 3.2 (fig 3.2 example, again 3.3-3.6)
+    assert crowd.R == pytest.approx(1.658, abs=5e-4)
+    assert crowd.cylinder.stroke == pytest.approx(0.810)  # seed 9.2: "stroke ... is 810 mm"
+    assert crowd.pump.q_max == pytest.approx(8316 / 3.6e6)  # seed 9.2: "maximum pump flow is 8316 lph"
+    # seed 9.2: "The pump can supply a pressure between 3 MPa and 25 MPa"
     assert crowd.pump.p_min == pytest.approx(3e6) and crowd.pump.p_max == pytest.approx(25e6)
     ext = load_machine("telehandler_extender")
+    # not in the seed as such: Table 5.1 prints the extender's rod area as "9444" mm^2 (> A_a,
+    # impossible); A_b = 1924.4 mm^2 (R = 2.0) is reconstructed from seed 6.3's PE 0.4 m/s and
+    # HSRE 0.8 m/s at 5520 L/h (Q/A_a and Q/(A_a - A_b)); telehandler_extender.toml says so
     assert ext.R == pytest.approx(2.0, abs=1e-3)
+    # seed 5.3, the text right after eq 5.11: "omega n =72.05 rad/sec and damping ratio ... zeta =1.25"
     assert ext.valves.sa.omega_n == pytest.approx(72.05) and ext.valves.sa.zeta == pytest.approx(1.25)
+    # seed 3.2 (fig 3.2 example, again 3.3-3.6): "P r =0.7 MPa", the return pressure; the thesis gives
+    # no cracking pressure as such (2.4: "through check valve with a small cracking pressure"): the
+    # machine files read 0.7 MPa as the back-pressure check's cracking pressure (assumption)
     assert ext.return_line.p_crack == pytest.approx(0.7e6)
 
 

@@ -22,10 +22,20 @@ parameters - and the destination leaves it.  A cycle of bindings has no such
 order (:func:`cosim.execution.initialization_order` raises).  In the SSD they are
 connections with an ``org.imhydraulics.initialization`` annotation
 (:mod:`cosim.system.ssp`).
+
+Multirate: a component's own communication step (``Component.step``) is a
+positive multiple of the system step (the master then steps it only at every
+m-th communication point, from there to its next one: :mod:`cosim.algorithms`),
+or the name of one of its parameters (``"sample_time"``: the step is that
+parameter's value in the run, as set or as the FMU declares it; when that value
+is not a multiple of the run's step the component runs at the system step).
+``None`` (default): the system step.  In the SSD it is our annotation
+``org.imhydraulics.rate`` on the component; SSP has no field for it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Union
 
@@ -44,11 +54,34 @@ class Component:
     name: str
     fmu: Path
     parameters: dict[str, ParamValue] = field(default_factory=dict)
+    #: own communication step [s] (a multiple of the system step), the name of the parameter that
+    #: holds it (e.g. "sample_time"), or None: the system step (module docstring)
+    step: float | str | None = None
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").isalnum():
             raise SystemDescriptionError(f"component name must be alphanumeric/underscore, got {self.name!r}")
         object.__setattr__(self, "fmu", Path(self.fmu))
+        st = self.step
+        if st is None:
+            return
+        if isinstance(st, str):
+            if not st.isidentifier():
+                raise SystemDescriptionError(f"component {self.name!r}: step must be a number of seconds or the name "
+                                             f"of a parameter, got {st!r}")
+            return
+        if isinstance(st, bool) or not isinstance(st, (int, float)) or not (math.isfinite(st) and st > 0):
+            raise SystemDescriptionError(f"component {self.name!r}: step must be a finite number of seconds > 0 "
+                                         f"(a multiple of the system step), got {st!r}")
+        object.__setattr__(self, "step", float(st))
+
+
+def rate_of(step: float, system_step: float) -> int | None:
+    """m when ``step`` is m >= 1 times ``system_step`` (within 1e-9 relative), else None."""
+    m = round(step / system_step)
+    if m >= 1 and abs(step - m * system_step) <= 1e-9 * step:
+        return int(m)
+    return None
 
 
 @dataclass(frozen=True)
@@ -134,6 +167,10 @@ class System:
                 raise SystemDescriptionError(f"parameter {b.dst} has a value in the component's parameters and an "
                                    f"init binding; give it one or the other")
             bound.add(b.dst)
+        for c in self.components:
+            if isinstance(c.step, float) and rate_of(c.step, self.step_size) is None:
+                raise SystemDescriptionError(f"component {c.name!r}: step {c.step!r} s is not a positive multiple of "
+                                             f"the system step {self.step_size!r} s")
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -150,9 +187,20 @@ class System:
                 found = True
                 params = dict(c.parameters)
                 params.update(parameters)
-                c = Component(c.name, Path(fmu) if fmu is not None else c.fmu, params)
+                c = Component(c.name, Path(fmu) if fmu is not None else c.fmu, params, c.step)
             comps.append(c)
         if not found:
             raise SystemDescriptionError(f"no component {name!r} in system {self.name!r}")
         return System(self.name, tuple(comps), self.connections, self.step_size, self.stop_time,
                       self.init_bindings)
+
+    def with_steps(self, **steps: float | str | None) -> "System":
+        """A copy with the given components' own steps (``Component.step``; None: the system step)."""
+        for n in steps:
+            self.component(n)
+        comps = tuple(replace(c, step=steps[c.name]) if c.name in steps else c for c in self.components)
+        return replace(self, components=comps)
+
+    def single_rate(self) -> "System":
+        """A copy in which every component steps at the system step."""
+        return replace(self, components=tuple(replace(c, step=None) for c in self.components))

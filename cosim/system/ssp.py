@@ -27,6 +27,12 @@ other SSP engines read unchanged (checked with ``ecos`` and ``libcosim``):
   written: ecos reads a missing one as 0), with ``suppressUnitConversion="true"``
   where the two connectors' units differ (the transformation is the whole
   conversion);
+* a component's own communication step (``Component.step``, multirate) as our
+  annotation ``org.imhydraulics.rate`` on the ``ssd:Component``
+  (``imhyd:Rate step="0.01"`` or ``imhyd:Rate parameter="sample_time"``); SSP 1.0 has no
+  field for it.  Other engines ignore it and step every component at the system step
+  (for our sampled controllers the results are the same); a foreign SSD without it
+  runs single-rate here too;
 * elements in the order of the SSP 1.0 XSD; the files validate against it.
 
 Initial value bindings (``System.init_bindings``: an FMU *output* computed
@@ -117,7 +123,8 @@ from cosim.system.model import Component, Connection, System, SystemDescriptionE
 from cosim.system.ssv import IMHYD_NS, INIT_BINDING_ANNOTATION
 from cosim.system.xmlsafe import NS
 
-__all__ = ["NS", "PARAMETER_SET", "INIT_BINDING_ANNOTATION", "MASTER_ANNOTATION", "SSPWarning", "to_xml",
+__all__ = ["NS", "PARAMETER_SET", "INIT_BINDING_ANNOTATION", "MASTER_ANNOTATION", "RATE_ANNOTATION", "SSPWarning",
+           "to_xml",
            "from_xml", "write_ssd", "write_ssp", "read_ssd", "read_ssp", "validate_file"]
 
 #: every component's parameter values belong to one named set, so that a native engine applies
@@ -125,6 +132,8 @@ __all__ = ["NS", "PARAMETER_SET", "INIT_BINDING_ANNOTATION", "MASTER_ANNOTATION"
 PARAMETER_SET = "initialValues"
 #: annotation type of the master's settings (step size) on ssd:DefaultExperiment
 MASTER_ANNOTATION = "org.imhydraulics.master"
+#: annotation type of a component's own communication step (multirate) on ssd:Component
+RATE_ANNOTATION = "org.imhydraulics.rate"
 #: the annotation libcosim reads its fixed step from (OSP: Open Simulation Platform)
 OSP_ANNOTATION = "com.opensimulationplatform"
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
@@ -364,6 +373,13 @@ def to_xml(system: System, fmu_sources: dict[str, str] | None = None, *,
                 for r in rows:
                     if r[1] == "Enumeration" and r[4]:
                         enums_used[r[4]] = dict(infos[comp.name].vars[r[0]].items)
+        if comp.step is not None:
+            a = etree.SubElement(etree.SubElement(el, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                                 type=RATE_ANNOTATION)
+            if isinstance(comp.step, str):
+                etree.SubElement(a, _q("imhyd", "Rate"), parameter=comp.step)
+            else:
+                etree.SubElement(a, _q("imhyd", "Rate"), step=repr(float(comp.step)))
     conns_el = etree.SubElement(sys_el, _q("ssd", "Connections")) if system.connections else None
     for c in system.connections:
         el = etree.SubElement(conns_el, _q("ssd", "Connection"), startElement=c.src_component,
@@ -787,6 +803,22 @@ def _step_size(root, legacy: float | None, ctx: _Ctx) -> float:
     return osp if osp is not None else 1e-3
 
 
+def _rate(comp_el, ctx: _Ctx) -> float | str | None:
+    """A component's own step from our annotation (None: none, the system step)."""
+    for a in comp_el.iterfind("ssd:Annotations/ssc:Annotation", NS):
+        if a.get("type") != RATE_ANNOTATION:
+            continue
+        r = a.find("imhyd:Rate", {"imhyd": IMHYD_NS})
+        if r is None or (r.get("step") is None) == (r.get("parameter") is None):
+            raise SystemDescriptionError(f"{ctx.file} (line {a.sourceline}): component {comp_el.get('name')!r}: the "
+                                         f"{RATE_ANNOTATION} annotation needs one imhyd:Rate with either step or "
+                                         f"parameter")
+        if r.get("parameter") is not None:
+            return r.get("parameter")
+        return _positive(r.get("step"), ctx, f"component {comp_el.get('name')!r}: step", r)
+    return None
+
+
 def _positive(text: str, ctx: _Ctx, what: str, el) -> float:
     try:
         v = float(text)
@@ -843,7 +875,7 @@ def _from_xml(data, base, parameter_set, file) -> System:
 
     # components, their FMUs and connectors
     comp_els = sys_el.findall("ssd:Elements/ssd:Component", NS)
-    order, connectors = [], {}
+    order, connectors, steps = [], {}, {}
     for el in comp_els:
         name = el.get("name")
         if name in ctx.fmus:
@@ -852,6 +884,7 @@ def _from_xml(data, base, parameter_set, file) -> System:
         ctx.fmus[name] = fmu
         ctx.infos[name] = fmu_info(fmu)
         order.append(name)
+        steps[name] = _rate(el, ctx)
         for cn in el.iterfind("ssd:Connectors/ssd:Connector", NS):
             c = _connector(cn, name, ctx.infos[name], ctx)
             if (name, c.name) in connectors:
@@ -958,7 +991,7 @@ def _from_xml(data, base, parameter_set, file) -> System:
         if de.get("stopTime") is not None:
             stop = float(de.get("stopTime"))
     step = _step_size(root, legacy, ctx)
-    components = tuple(_model(file, Component, n, ctx.fmus[n], params.get(n, {})) for n in order)
+    components = tuple(_model(file, Component, n, ctx.fmus[n], params.get(n, {}), steps[n]) for n in order)
     return _model(file, System, root.get("name", "system"), components, tuple(conns), step, stop, tuple(binds))
 
 
