@@ -14,6 +14,8 @@
     python -m cosim table61 --out DIR [--calibrate]      thesis Table 6.1 (extender, PE/HSRE switch)
     python -m cosim boom --out DIR                       boom PE -> HSRE at 400 mm: abrupt vs PHSRE
     python -m cosim multi --out DIR [--controller pe] [--boom-load rigid|beam] [--stop-time 3]
+    python -m cosim machine new [FILE]                   the documented machine-file template
+    python -m cosim machine check FILE                   problems, or R, omega_h, mode capability (docs/machines.md)
 
 Exit codes (the same for every command; cosim/errors.py):
     0    success; every rule passed
@@ -405,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--no-plots", action="store_true")
     m.add_argument("--force", action="store_true", help="replace --out even if it is not one of our results")
     m.set_defaults(fn=cmd_multi)
+
+    from cosim.machine_cmd import add_parser as add_machine_parser
+
+    add_machine_parser(sub, common)  # machine new [FILE], machine check FILE
     return p
 
 

@@ -9,6 +9,12 @@ follow it so that values can be checked against the text) uses:
 * L/h ("LPH") for flow,
 * LPH/sqrt(MPa) for the valve flow conductance K of eq. 5.12 (Q = K sqrt(dp)).
 
+Datasheets add L/min, bar, rpm and cm^3/rev (pump displacement; docs/machines.md).  A
+displacement is stored in SI as m^3/rad so that displacement x shaft speed (rad/s) is a
+flow in m^3/s: ``1 cm^3/rev = 1e-6 / (2 pi) m^3/rad``, ``1 rpm = 2 pi / 60 rad/s``.
+US units: ``in`` = 0.0254 m and ``psi`` = 0.45359237 kg x 9.80665 m/s^2 / (0.0254 m)^2
+(both exact by definition, NIST SP 811).
+
 The conductance conversion follows from Q = K sqrt(dp):
 ``1 LPH/sqrt(MPa) = (1e-3/3600 m^3/s) / sqrt(1e6 Pa) = 2.7778e-10 m^3/(s sqrt(Pa))``.
 """
@@ -26,6 +32,10 @@ LPH = LITRE / 3600.0  #: m^3/s per L/h
 LPM = LITRE / 60.0  #: m^3/s per L/min
 GPM = 3.785411784e-3 / 60.0  #: m^3/s per US gallon per minute
 KPH = 1000.0 / 3600.0  #: m/s per km/h
+INCH = 0.0254  #: m per inch (exact)
+PSI = 0.45359237 * 9.80665 / INCH**2  #: Pa per psi (pound-force per square inch, exact)
+RPM = 2.0 * math.pi / 60.0  #: rad/s per revolution per minute
+CM3_PER_REV = 1.0e-6 / (2.0 * math.pi)  #: m^3/rad per cm^3/rev (pump displacement)
 #: m^3/(s sqrt(Pa)) per LPH/sqrt(MPa)
 LPH_PER_SQRT_MPA = LPH / math.sqrt(MPA)
 
@@ -74,8 +84,10 @@ _TO_SI: dict[str, float] = {
     "bar": BAR,
     "MPa": MPA,
     "GPa": 1.0e9,
+    "psi": PSI,
     "m": 1.0,
     "mm": MM,
+    "in": INCH,
     "m^2": 1.0,
     "mm^2": MM2,
     "m^3": 1.0,
@@ -86,6 +98,9 @@ _TO_SI: dict[str, float] = {
     "L/h": LPH,
     "L/min": LPM,
     "GPM": GPM,
+    "cm^3/rev": CM3_PER_REV,
+    "in^3/rev": INCH**3 / (2.0 * math.pi),
+    "m^3/rad": 1.0,
     "LPH/sqrt(MPa)": LPH_PER_SQRT_MPA,
     "m^3/(s*sqrt(Pa))": 1.0,
     "kg": 1.0,
@@ -101,6 +116,7 @@ _TO_SI: dict[str, float] = {
     "mm/s": MM,
     "km/h": KPH,
     "rad/s": 1.0,
+    "rpm": RPM,
     "rad": 1.0,
     "deg": math.pi / 180.0,
     "A": 1.0,
@@ -139,15 +155,18 @@ def known_units() -> list[str]:
 DIMENSION: dict[str, str] = {
     "1": "dimensionless", "-": "dimensionless",
     "Pa": "pressure", "kPa": "pressure", "bar": "pressure", "MPa": "pressure", "GPa": "pressure",
-    "m": "length", "mm": "length",
+    "psi": "pressure",
+    "m": "length", "mm": "length", "in": "length",
     "m^2": "area", "mm^2": "area",
     "m^3": "volume", "mm^3": "volume", "L": "volume", "cm^3": "volume",
     "m^3/s": "flow", "L/h": "flow", "L/min": "flow", "GPM": "flow",
+    "cm^3/rev": "displacement", "in^3/rev": "displacement", "m^3/rad": "displacement",
     "LPH/sqrt(MPa)": "conductance", "m^3/(s*sqrt(Pa))": "conductance",
     "kg": "mass", "N": "force", "kN": "force", "N*s/m": "damping", "N/m": "stiffness",
     "N*m": "moment", "kN*m": "moment", "s": "time", "ms": "time",
     "m/s": "velocity", "mm/s": "velocity", "km/h": "velocity",
-    "rad/s": "angular_velocity", "rad": "angle", "deg": "angle", "A": "current", "mA": "current",
+    "rad/s": "angular_velocity", "rpm": "angular_velocity", "rad": "angle", "deg": "angle",
+    "A": "current", "mA": "current",
     "kg/m^3": "density", "kg/m": "mass_per_length", "Pa*s": "viscosity", "N*m^2": "bending_stiffness",
     "kg*m^2": "inertia",
 }

@@ -5,9 +5,11 @@ import tomllib
 import pytest
 from hypothesis import given, strategies as st
 
+from machine_toml import dump_machine_toml as _dump
 from models import units
 from models.machines import (
     MACHINE_DIR,
+    SOURCES,
     ParameterError,
     available,
     load_machine,
@@ -106,10 +108,12 @@ def test_every_value_has_a_source():
                     c += 1 if "value" in v else count(v)
             return c
 
-        assert len(m.sources) == count(data)
+        # one source per entry of the file; values derived from datasheet forms (bore/rod -> areas,
+        # Q_nom/dp_nom -> K_max) add theirs, marked derived_from
+        assert len([s for s in m.sources.values() if not s.derived_from]) == count(data)
         for key, src in m.sources.items():
-            assert src.kind in ("seed", "reconstructed", "assumed"), key
-            if src.kind == "seed":
+            assert src.kind in SOURCES, key
+            if src.kind in ("seed", "datasheet", "measured"):
                 assert src.ref, key
             else:
                 assert src.note, key
@@ -179,34 +183,6 @@ def _load_text(tmp_path, mutate):
     return load_machine(p)
 
 
-def _dump(d: dict) -> str:
-    """Minimal TOML writer for machine data (tables of inline tables)."""
-    def val(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace('\\\\', '\\\\\\\\').replace('"', '\\\\"') + '"'
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-
-    lines = []
-
-    def table(prefix, t):
-        scalars = {k: v for k, v in t.items() if not (isinstance(v, dict) and "value" not in v)}
-        lines.append(f"[{prefix}]")
-        for k, v in scalars.items():
-            if isinstance(v, dict):
-                lines.append(f"{k} = {{ " + ", ".join(f"{a} = {val(b)}" for a, b in v.items()) + " }")
-            else:
-                lines.append(f"{k} = {val(v)}")
-        for k, v in t.items():
-            if isinstance(v, dict) and "value" not in v:
-                table(f"{prefix}.{k}", v)
-
-    for k, v in d.items():
-        table(k, v)
-    return "\n".join(lines) + "\n"
 
 
 @pytest.mark.parametrize("mutate, words", [
@@ -220,8 +196,8 @@ def _dump(d: dict) -> str:
     (lambda d: d["cylinder"]["A_a"].update(value=True), "value must be a number, got True"),
     (lambda d: d["cylinder"]["A_a"].update(value=1e300), "outside the plausible range [1, 1e+06] mm^2"),
     (lambda d: d["fluid"]["bulk_modulus"].update(value=1.4e9), "outside the plausible range"),  # Pa written as MPa
-    (lambda d: d["cylinder"].update(bore={"value": 100, "unit": "mm", "source": "assumed", "note": "x"}),
-     "cylinder.bore: unknown entry"),
+    (lambda d: d["cylinder"].update(bores={"value": 100, "unit": "mm", "source": "assumed", "note": "x"}),
+     "cylinder.bores: unknown entry"),
     (lambda d: d.update(beem={"EI": {"value": 1.0, "unit": "N*m^2", "source": "assumed", "note": "x"}}),
      "unknown section [beem]"),
     (lambda d: d["cylinder"]["A_a"].update(colour="red"), "unknown field(s) ['colour']"),

@@ -19,6 +19,18 @@ Values are converted to SI through :mod:`models.units`; the dataclasses hold SI
 only.  ``Machine.sources`` keeps the provenance of every value so that reports
 can show it.
 
+Datasheet forms (docs/machines.md): ``[cylinder]`` may give ``bore`` and ``rod``
+instead of ``A_a`` and ``A_b``; ``[pump]`` ``displacement`` and ``speed`` (and
+optionally ``volumetric_efficiency``) instead of ``q_max``; ``[valve.Q_nom]``
+(a valve's nominal flow at the pressure drop ``valve.dp_nom``) instead of
+``[valve.K_max]``, valve by valve.  The loader derives the model's value
+(``A_a = pi bore^2/4``, ``A_b = pi (bore^2 - rod^2)/4``, ``q_max = displacement x speed``,
+``K_max = Q_nom / sqrt(dp_nom)``, eq. 5.12) and records it in ``Machine.sources``
+as ``reconstructed`` with a note naming the entries it came from; the datasheet
+entries keep their own provenance there too.  Giving both forms of one value is an
+error naming both.  :func:`machine_problems` lists every problem of a file at once
+(``python -m cosim machine check``).
+
 Sections that belong to one sub-model only (``[beam]``, ``[linkage]``) are kept
 as plain SI dicts in ``Machine.extra``; the sub-model builds its own parameter
 dataclass from them (see :mod:`models.beam`).
@@ -232,6 +244,11 @@ class Valves:
 
 
 VALVE_NAMES = ("sa", "sb", "at", "bt")
+#: sub-tables of [valve]: the steady map, the size as K_max or as nominal flow (datasheet form)
+VALVE_TABLES = ("map", "K_max", "Q_nom")
+#: the sections every machine file has (plus [beam], [linkage]: schema.EXTRA_SECTIONS)
+SECTIONS = ("machine", "cylinder", "fluid", "friction", "end_stop", "valve", "pump", "return_line", "load",
+            "control")
 
 
 @dataclass(frozen=True)
@@ -307,11 +324,13 @@ class ControlLimits:
 
 @dataclass(frozen=True)
 class Source:
-    kind: str  #: seed | reconstructed | assumed
+    kind: str  #: one of SOURCES: seed | datasheet | measured | reconstructed | assumed
     ref: str  #: section/table/figure in the seed, or ""
     note: str  #: how reconstructed / why assumed
     unit: str  #: unit as written in the file
-    raw: Any  #: value as written in the file
+    raw: Any  #: value as written in the file (a derived value: the value in ``unit``)
+    #: the entries a value was derived from (datasheet forms: cylinder.bore, ...); () if written
+    derived_from: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -387,7 +406,9 @@ def _parse_entry(key: str, entry: Any, sources: dict[str, Source]) -> Any:
                              + ("; dimensionless values write unit = \"1\"" if dim == "dimensionless" else ""))
     unit = str(entry["unit"])
     if units.DIMENSION.get(unit) != dim:
-        raise ParameterError(f"{key}: unit {unit!r} is not a unit of {dim} (one of {units.units_of(dim)})")
+        what = "is not a unit of" if unit in units.DIMENSION else "is an unknown unit; expected a unit of"
+        raise ParameterError(f"{key}: unit {unit!r} {what} {dim} (one of {units.units_of(dim)}), "
+                             f"in {key} = {raw!r} {unit}")
     sources[key] = Source(kind, ref, note, unit, raw)
     vals = [_number(key, v, unit) for v in raw] if isinstance(raw, list) else [_number(key, raw, unit)]
     for v, r in zip(vals, raw if isinstance(raw, list) else [raw]):
@@ -398,28 +419,76 @@ def _parse_entry(key: str, entry: Any, sources: dict[str, Source]) -> Any:
     return tuple(vals) if isinstance(raw, list) else vals[0]
 
 
-def _section(data: dict, name: str, prefix: str, sources: dict[str, Source]) -> dict[str, Any]:
+class _Raise:
+    """How :func:`machine_from_dict` treats a problem: raise it (the default)."""
+
+    failed: frozenset = frozenset()
+
+    def entry(self, key: str, exc: ParameterError) -> None:
+        raise exc
+
+    def attempt(self, fn, *args):
+        return fn(*args)
+
+
+class _Collect:
+    """... or collect it and go on (:func:`machine_problems`): every message once, and the
+    keys of the entries that failed (or could not be derived), so that no later check
+    reports them again as missing."""
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+        self.failed: set[str] = set()
+
+    def _add(self, exc: ParameterError) -> None:
+        if str(exc) not in self.messages:
+            self.messages.append(str(exc))
+
+    def entry(self, key: str, exc: ParameterError) -> None:
+        self.failed.add(key)
+        self._add(exc)
+
+    def attempt(self, fn, *args):
+        try:
+            return fn(*args)
+        except ParameterError as exc:
+            self._add(exc)
+            return None
+
+
+_RAISE = _Raise()
+
+
+def _section(data: dict, name: str, prefix: str, sources: dict[str, Source], col=_RAISE) -> dict[str, Any]:
     try:
         sec = data[name]
     except KeyError:
         raise ParameterError(f"machine file lacks section [{prefix}]") from None
+    if not isinstance(sec, dict):
+        raise ParameterError(f"[{prefix}] must be a section (a table of entries), got {sec!r}")
     out: dict[str, Any] = {}
     for k, v in sec.items():
         key = f"{prefix}.{k}"
         if isinstance(v, dict) and "value" not in v:
             continue  # a sub-table, handled by the caller
-        out[k] = _parse_entry(key, v, sources)
+        try:
+            out[k] = _parse_entry(key, v, sources)
+        except ParameterError as exc:
+            col.entry(key, exc)
     return out
 
 
-def _build(cls, values: dict[str, Any], prefix: str, sources: dict[str, Source] | None = None):
+def _build(cls, values: dict[str, Any], prefix: str, sources: dict[str, Source] | None = None, col=_RAISE):
     names = {f.name for f in fields(cls)}
-    missing = names - set(values)
+    failed = {k for k in names if f"{prefix}.{k}" in col.failed}
+    missing = names - set(values) - failed
     unknown = set(values) - names
     if missing:
         raise ParameterError(f"[{prefix}] lacks {sorted(missing)}")
     if unknown:
         raise ParameterError(f"[{prefix}] has unknown entries {sorted(unknown)}")
+    if failed:
+        return None  # collecting: the entry's own problem is reported already
     try:
         return cls(**values)
     except ParameterError as exc:
@@ -431,43 +500,185 @@ def _build(cls, values: dict[str, Any], prefix: str, sources: dict[str, Source] 
         raise
 
 
-def machine_from_dict(data: dict, name: str = "machine") -> Machine:
-    """Build a :class:`Machine` from parsed TOML data (see the module docstring)."""
+# ------------------------------------------------------------ datasheet forms
+
+
+def _written(sources: dict[str, Source], key: str) -> str:
+    """``key = value unit`` as written in the file (for messages and notes)."""
+    src = sources[key]
+    return f"{key} = {src.raw!r}" + ("" if src.unit in ("", "1", "-") else f" {src.unit}")
+
+
+def _derived(key: str, si: float, unit: str, note: str, sources: dict[str, Source],
+             inputs: tuple[str, ...]) -> float:
+    """Record a value the loader derived from datasheet entries (``reconstructed``, the note
+    says from what; ``raw`` is the value in ``unit``) after checking it against the schema."""
+    from models.machines.schema import SCHEMA
+
+    _, lo, hi = SCHEMA[key]
+    shown = units.from_si(si, unit)
+    if not (math.isfinite(si) and lo <= si <= hi):
+        raise ParameterError(f"{key} = {shown:.6g} {unit}, derived {note}, is outside the plausible range "
+                             f"[{units.from_si(lo, unit):.6g}, {units.from_si(hi, unit):.6g}] {unit} "
+                             f"(a wrong unit or a typo?)")
+    sources[key] = Source("reconstructed", "", f"derived {note}", unit, shown, inputs)
+    return si
+
+
+def _one_form(section: str, given: dict, model: tuple[str, ...], sheet: tuple[str, ...],
+              sources: dict[str, Source], optional: tuple[str, ...] = ()) -> bool:
+    """True if ``section`` gives the datasheet form ``sheet`` (complete, and not together with
+    the model's form ``model``); False if it gives neither datasheet entry."""
+    have_sheet = [k for k in sheet + optional if k in given]
+    if not have_sheet:
+        return False
+    have_model = [k for k in model if k in given]
+    if have_model:
+        raise ParameterError(
+            f"[{section}] gives both forms: {', '.join(_written(sources, f'{section}.{k}') for k in have_model)} "
+            f"and {', '.join(_written(sources, f'{section}.{k}') for k in have_sheet)}; give "
+            f"{' and '.join(model)} or {' and '.join(sheet)}, not both")
+    missing = [k for k in sheet if k not in given]
+    if missing:
+        raise ParameterError(
+            f"{', '.join(_written(sources, f'{section}.{k}') for k in have_sheet)} needs "
+            f"{' and '.join(f'{section}.{k}' for k in missing)} as well (or give {' and '.join(model)})")
+    return True
+
+
+def _skip_failed(col, section: str, vals: dict, keys: tuple[str, ...], sheet: tuple[str, ...],
+                 model: tuple[str, ...]) -> bool:
+    """Collecting: an entry of either form failed, so the model's value cannot be derived:
+    drop the datasheet entries, mark the model's entries failed (not "missing")."""
+    if not any(f"{section}.{k}" in col.failed for k in keys):
+        return False
+    for k in sheet:
+        vals.pop(k, None)
+    col.failed.update(f"{section}.{k}" for k in model)
+    return True
+
+
+def _cylinder_form(vals: dict, sources: dict[str, Source], col=_RAISE) -> dict:
+    """bore and rod diameters -> A_a = pi bore^2/4, A_b = pi (bore^2 - rod^2)/4."""
+    if _skip_failed(col, "cylinder", vals, ("A_a", "A_b", "bore", "rod"), ("bore", "rod"), ("A_a", "A_b")):
+        return vals
+    if not _one_form("cylinder", vals, ("A_a", "A_b"), ("bore", "rod"), sources):
+        return vals
+    bore, rod = vals.pop("bore"), vals.pop("rod")
+    wb, wr = _written(sources, "cylinder.bore"), _written(sources, "cylinder.rod")
+    if not rod < bore:
+        raise ParameterError(f"cylinder.rod must be smaller than cylinder.bore (a single-rod cylinder), "
+                             f"got {wr} >= {wb}")
+    vals["A_a"] = _derived("cylinder.A_a", math.pi * bore ** 2 / 4.0, "mm^2",
+                           f"from {wb}: A_a = pi bore^2/4", sources, ("cylinder.bore",))
+    vals["A_b"] = _derived("cylinder.A_b", math.pi * (bore ** 2 - rod ** 2) / 4.0, "mm^2",
+                           f"from {wb}, {wr}: A_b = pi (bore^2 - rod^2)/4", sources,
+                           ("cylinder.bore", "cylinder.rod"))
+    return vals
+
+
+def _pump_form(vals: dict, sources: dict[str, Source], col=_RAISE) -> dict:
+    """displacement x speed (x volumetric efficiency) -> q_max."""
+    sheet = ("displacement", "speed", "volumetric_efficiency")
+    if _skip_failed(col, "pump", vals, ("q_max",) + sheet, sheet, ("q_max",)):
+        return vals
+    if not _one_form("pump", vals, ("q_max",), ("displacement", "speed"), sources,
+                     optional=("volumetric_efficiency",)):
+        return vals
+    D, n = vals.pop("displacement"), vals.pop("speed")
+    eta = vals.pop("volumetric_efficiency", None)
+    inputs = ("pump.displacement", "pump.speed") + (() if eta is None else ("pump.volumetric_efficiency",))
+    what = f"from {_written(sources, 'pump.displacement')}, {_written(sources, 'pump.speed')}"
+    if eta is None:
+        note = f"{what}: q_max = displacement x speed (no pump.volumetric_efficiency given: the geometric flow)"
+        q = D * n
+    else:
+        note = f"{what}, {_written(sources, 'pump.volumetric_efficiency')}: q_max = displacement x speed x efficiency"
+        q = D * n * eta
+    vals["q_max"] = _derived("pump.q_max", q, "L/min", note, sources, inputs)
+    return vals
+
+
+def _valve_sizes(vsec: dict, common: dict, sources: dict[str, Source], col=_RAISE) -> dict[str, float]:
+    """K_max of each valve: from [valve.K_max] or from [valve.Q_nom] at valve.dp_nom,
+    K_max = Q_nom / sqrt(dp_nom) (eq. 5.12 at the nominal point)."""
+    kmax = _section(vsec, "K_max", "valve.K_max", sources, col) if "K_max" in vsec else {}
+    qnom = _section(vsec, "Q_nom", "valve.Q_nom", sources, col) if "Q_nom" in vsec else {}
+    dp = common.pop("dp_nom", None)
+    if "K_max" not in vsec and "Q_nom" not in vsec:
+        raise ParameterError("machine file lacks section [valve.K_max] (or [valve.Q_nom] with valve.dp_nom)")
+    bad = [vn for vn in VALVE_NAMES if {f"valve.K_max.{vn}", f"valve.Q_nom.{vn}"} & col.failed
+           or (vn in qnom and "valve.dp_nom" in col.failed)]
+    if bad:  # collecting: these valves' sizes cannot be known
+        col.failed.update(f"valve.K_max.{vn}" for vn in bad)
+        kmax = {k: v for k, v in kmax.items() if k not in bad}
+        qnom = {k: v for k, v in qnom.items() if k not in bad}
+    if qnom and dp is None:
+        raise ParameterError(f"{_written(sources, 'valve.Q_nom.' + next(iter(qnom)))} needs valve.dp_nom in "
+                             f"[valve], the pressure drop at which the nominal flow is rated")
+    if dp is not None and not qnom and not bad:
+        raise ParameterError(f"{_written(sources, 'valve.dp_nom')} is given but no [valve.Q_nom] uses it")
+    out = {}
+    for vn in VALVE_NAMES:
+        kk, qk = f"valve.K_max.{vn}", f"valve.Q_nom.{vn}"
+        if vn in bad:
+            continue
+        if vn in kmax and vn in qnom:
+            raise ParameterError(f"valve {vn} gives both forms: {_written(sources, kk)} and "
+                                 f"{_written(sources, qk)}; give {kk} or {qk}, not both")
+        if vn in qnom:
+            out[vn] = _derived(kk, qnom[vn] / math.sqrt(dp), "LPH/sqrt(MPa)",
+                               f"from {_written(sources, qk)} at {_written(sources, 'valve.dp_nom')}: "
+                               f"K_max = Q_nom / sqrt(dp_nom)", sources, (qk, "valve.dp_nom"))
+        elif vn in kmax:
+            out[vn] = kmax[vn]
+        else:
+            raise ParameterError(f"[valve.K_max] lacks {vn} (give {kk}, or {qk} with valve.dp_nom)")
+    return out
+
+
+def machine_from_dict(data: dict, name: str = "machine", _col=_RAISE) -> Machine | None:
+    """Build a :class:`Machine` from parsed TOML data (see the module docstring).
+
+    Raises :class:`ParameterError` at the first problem; :func:`machine_problems` lists them all.
+    """
+    col = _col
     sources: dict[str, Source] = {}
     meta = data.get("machine", {})
-    cyl = _build(Cylinder, _section(data, "cylinder", "cylinder", sources), "cylinder", sources)
-    fluid = _build(Fluid, _section(data, "fluid", "fluid", sources), "fluid", sources)
-    fric = _build(Friction, _section(data, "friction", "friction", sources), "friction", sources)
-    stop = _build(EndStop, _section(data, "end_stop", "end_stop", sources), "end_stop", sources)
 
-    vsec = data.get("valve")
-    if vsec is None:
-        raise ParameterError("machine file lacks section [valve]")
-    common = _section(data, "valve", "valve", sources)
-    vmap = _build(ValveMap, _section(vsec, "map", "valve.map", sources), "valve.map", sources)
-    kmax = _section(vsec, "K_max", "valve.K_max", sources)
-    valves = {}
-    for vn in VALVE_NAMES:
-        if vn not in kmax:
-            raise ParameterError(f"[valve.K_max] lacks {vn}")
-        valves[vn] = Valve(K_max=kmax[vn], map=vmap, **common)
-    valveset = Valves(**valves)
+    def part(cls, sec: str, form=None):
+        def build():
+            vals = _section(data, sec, sec, sources, col)
+            if form is not None:
+                vals = form(vals, sources, col)
+            return _build(cls, vals, sec, sources, col)
 
-    pump = _build(Pump, _section(data, "pump", "pump", sources), "pump", sources)
-    ret = _build(ReturnLine, _section(data, "return_line", "return_line", sources), "return_line", sources)
-    load = _build(Load, _section(data, "load", "load", sources), "load", sources)
-    ctrl = _build(ControlLimits, _section(data, "control", "control", sources), "control", sources)
+        return col.attempt(build)
 
-    known = {"machine", "cylinder", "fluid", "friction", "end_stop", "valve", "pump",
-             "return_line", "load", "control"}
+    cyl = part(Cylinder, "cylinder", _cylinder_form)
+    fluid = part(Fluid, "fluid")
+    fric = part(Friction, "friction")
+    stop = part(EndStop, "end_stop")
+    valveset = col.attempt(_valves, data, sources, col)
+    pump = part(Pump, "pump", _pump_form)
+    ret = part(ReturnLine, "return_line")
+    load = part(Load, "load")
+    ctrl = part(ControlLimits, "control")
+
     from models.machines.schema import EXTRA_SECTIONS
 
     extra = {}
     for sec_name in data:
-        if sec_name not in known:
+        if sec_name not in SECTIONS:
             if sec_name not in EXTRA_SECTIONS:
-                raise ParameterError(f"unknown section [{sec_name}]; known: {sorted(known | set(EXTRA_SECTIONS))}")
-            extra[sec_name] = MappingProxyType(_section(data, sec_name, sec_name, sources))
+                known = sorted(set(SECTIONS) | set(EXTRA_SECTIONS))
+                col.attempt(_raise, f"unknown section [{sec_name}]; known: {known}")
+                continue
+            vals = col.attempt(_section, data, sec_name, sec_name, sources, col)
+            extra[sec_name] = MappingProxyType(vals or {})
+    parts = (cyl, fluid, fric, stop, valveset, pump, ret, load, ctrl)
+    if any(p is None for p in parts) or col.failed:
+        return None  # collecting, and there were problems (raising: never reached)
     return Machine(
         name=str(meta.get("name", name)),
         description=str(meta.get("description", "")),
@@ -483,6 +694,35 @@ def machine_from_dict(data: dict, name: str = "machine") -> Machine:
         sources=MappingProxyType(sources),
         extra=MappingProxyType(extra),
     )
+
+
+def _raise(message: str):
+    raise ParameterError(message)
+
+
+def _valves(data: dict, sources: dict[str, Source], col=_RAISE) -> Valves | None:
+    vsec = data.get("valve")
+    if vsec is None:
+        raise ParameterError("machine file lacks section [valve]")
+    if not isinstance(vsec, dict):
+        raise ParameterError(f"[valve] must be a section (a table of entries), got {vsec!r}")
+    subs = sorted(k for k, v in vsec.items() if isinstance(v, dict) and "value" not in v)
+    for k in subs:
+        if k not in VALVE_TABLES:
+            col.attempt(_raise, f"unknown section [valve.{k}]; [valve] has "
+                                f"{', '.join(f'[valve.{t}]' for t in VALVE_TABLES)}")
+    common = _section(data, "valve", "valve", sources, col)
+    vmap = col.attempt(lambda: _build(ValveMap, _section(vsec, "map", "valve.map", sources, col), "valve.map",
+                                      sources, col))
+    kmax = _valve_sizes(vsec, common, sources, col)
+    valves = {}
+    for vn in VALVE_NAMES:
+        if vn not in kmax or vmap is None:
+            return None  # collecting: reported already
+        valves[vn] = _build(Valve, dict(common, K_max=kmax[vn], map=vmap), "valve", sources, col)
+    if any(v is None for v in valves.values()):
+        return None
+    return Valves(**valves)
 
 
 def available() -> list[str]:
@@ -513,14 +753,55 @@ def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...
         raise ParameterError(f"machine file {str(p)!r} not found; available: {available()}")
     if not p.is_file():
         raise ParameterError(f"machine file {str(p)!r} is not a file")
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise ParameterError(f"machine file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"machine file {str(p)!r} is not a machine file (not valid TOML: {exc})") from None
+    data = _read(p)
     try:
         return machine_from_dict(data, name=p.stem)
     except ParameterError as exc:
         raise ParameterError(f"machine file {str(p)!r}: {exc}") from None
+
+
+def _read(p: Path) -> dict:
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except OSError as exc:
+        raise ParameterError(f"machine file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"machine file {str(p)!r} is not a machine file (not valid TOML: {exc})") from None
+
+
+def machine_problems(data: dict, name: str = "machine") -> tuple[Machine | None, list[str]]:
+    """Every problem of parsed machine data at once: ``(machine, [])`` if it loads, else
+    ``(None, messages)``.
+
+    :func:`machine_from_dict` stops at the first problem; here every entry is checked
+    (provenance, unit, number, range: one message per bad entry) and every section is built
+    as far as its good entries allow, which adds the problems between entries (a missing
+    entry, both forms of one value, rod >= bore, A_b >= A_a, an unknown section).
+    """
+    col = _Collect()
+    try:
+        machine = machine_from_dict(data, name=name, _col=col)
+    except ParameterError as exc:  # pragma: no cover - every problem is collected
+        col._add(exc)
+        machine = None
+    if col.messages:
+        return None, list(col.messages)
+    return machine, []
+
+
+def check_machine_file(path: str | Path) -> tuple[Machine | None, list[str]]:
+    """:func:`machine_problems` of a machine file (name or path as :func:`load_machine`); every
+    message starts with the file.  A file that cannot be read or parsed is one problem."""
+    p = Path(str(path))
+    if not p.suffix and p.name == str(path) and not p.is_file() and (MACHINE_DIR / f"{path}.toml").is_file():
+        p = MACHINE_DIR / f"{path}.toml"  # a shipped machine by name
+    try:
+        if not p.is_file():
+            raise ParameterError(f"machine file {str(p)!r} not found" if not p.exists()
+                                 else f"machine file {str(p)!r} is not a file")
+        data = _read(p)
+    except ParameterError as exc:
+        return None, [str(exc)]
+    machine, problems = machine_problems(data, name=p.stem)
+    return machine, [f"machine file {str(p)!r}: {m}" for m in problems]

@@ -8,6 +8,12 @@ a wrong unit or a typo (an area of 1e300 mm^2, a bulk modulus in Pa written as M
 an unusual machine.  Where a bound comes from physics it says so.
 
 A key not in this table is refused (a misspelled entry would otherwise be ignored).
+
+Datasheet forms (docs/machines.md): ``cylinder.bore``/``cylinder.rod`` instead of
+``cylinder.A_a``/``cylinder.A_b``, ``pump.displacement`` x ``pump.speed`` (optionally
+x ``pump.volumetric_efficiency``) instead of ``pump.q_max``, ``valve.Q_nom.<valve>`` at
+``valve.dp_nom`` instead of ``valve.K_max.<valve>``.  The loader derives the second form
+from the first and checks the derived value against this table too.
 """
 from __future__ import annotations
 
@@ -20,6 +26,8 @@ SCHEMA: dict[str, tuple[str, float, float]] = {
     # cylinder: bores from 10 mm to 1.1 m; strokes from 1 mm to 20 m
     "cylinder.A_a": ("area", 1e-6, 1.0),
     "cylinder.A_b": ("area", 1e-6, 1.0),
+    "cylinder.bore": ("length", 1.2e-3, 1.1),  # datasheet form: areas pi bore^2/4 ...
+    "cylinder.rod": ("length", 1e-3, 1.1),  # ... and pi (bore^2 - rod^2)/4
     "cylinder.V0_a": ("volume", 0.0, 1.0),
     "cylinder.V0_b": ("volume", 0.0, 1.0),
     "cylinder.stroke": ("length", 1e-3, 20.0),
@@ -47,6 +55,10 @@ SCHEMA: dict[str, tuple[str, float, float]] = {
     "pump.p_max": ("pressure", 1e5, 1e8),  # 1 bar .. 100 MPa
     "pump.p_min": ("pressure", 0.0, 1e8),
     "pump.q_max": ("flow", 1e-7, 1.0),  # 0.36 L/h .. 60,000 L/min
+    # datasheet form of q_max: displacement x speed (x volumetric efficiency)
+    "pump.displacement": ("displacement", 1e-7 / (2 * math.pi), 1e-2 / (2 * math.pi)),  # 0.1 cm^3 .. 10 L per rev
+    "pump.speed": ("angular_velocity", 1.0, 1500.0),  # about 10 .. 14,000 rpm
+    "pump.volumetric_efficiency": ("dimensionless", 0.5, 1.0),
     "pump.tau": ("time", 0.0, 10.0),
     "return_line.K_check": ("conductance", 1e-12, 1e-2),
     "return_line.V_return": ("volume", 0.0, 1.0),
@@ -57,6 +69,12 @@ SCHEMA: dict[str, tuple[str, float, float]] = {
     "valve.K_max.sb": ("conductance", 1e-12, 1e-2),
     "valve.K_max.at": ("conductance", 1e-12, 1e-2),
     "valve.K_max.bt": ("conductance", 1e-12, 1e-2),
+    # datasheet form of K_max: nominal flow Q_nom at the pressure drop dp_nom, K_max = Q_nom / sqrt(dp_nom)
+    "valve.Q_nom.sa": ("flow", 1e-7, 1.0),
+    "valve.Q_nom.sb": ("flow", 1e-7, 1.0),
+    "valve.Q_nom.at": ("flow", 1e-7, 1.0),
+    "valve.Q_nom.bt": ("flow", 1e-7, 1.0),
+    "valve.dp_nom": ("pressure", 1e3, 1e8),
     "valve.map.current": ("current", 0.0, 100.0),
     "valve.map.forward": ("dimensionless", 0.0, 1.0),  # opening as a fraction of K_max
     "valve.map.reverse": ("dimensionless", 0.0, 1.0),
