@@ -106,7 +106,7 @@ class UsageError(KeyError):
 
 
 #: module names a --source file must not have: they would shadow what travels in the FMU's resources/
-RESERVED_MODULES = frozenset({"models", "fmu_src", "pythonfmu", "numpy", "scipy"})
+RESERVED_MODULES = frozenset({"models", "fmu_src", "pythonfmu", "numpy", "scipy", "numba", "llvmlite"})
 
 
 def source_entry(path):
@@ -169,6 +169,14 @@ def native_cfg() -> str:
             f"libpython={libpython}\n")
 
 
+def _numba_version() -> str:
+    try:
+        import numba
+    except ImportError:
+        return "none: not installed where this FMU was built"
+    return numba.__version__
+
+
 def documentation(entry, cfg: str) -> dict[str, str]:
     import numpy
     import scipy
@@ -188,7 +196,10 @@ def documentation(entry, cfg: str) -> dict[str, str]:
            f"pythonfmu's Python part.  Only these come from the host's Python:\n\n"
            f"  * CPython {sys.version_info.major}.{sys.version_info.minor} as a shared library (libpython)\n"
            f"  * numpy (built with {numpy.__version__})\n"
-           f"  * scipy (built with {scipy.__version__})\n\n"
+           f"  * scipy (built with {scipy.__version__})\n"
+           f"  * numba (built with {_numba_version()}; optional: without it the physics runs as plain\n"
+           f"    Python, about 40x slower; compiled code is cached in IMHYD_CACHE_DIR, default\n"
+           f"    ~/.cache/imhyd, so that only the first process after a change compiles)\n\n"
            f"Python hosts (fmpy, ...) use their own interpreter: it must have numpy and scipy.\n"
            f"Native hosts (ecos, OMSimulator, Simulink, Dymola): binaries/linux64/{entry.name}.so is\n"
            f"the project's shim; it loads libpython and starts the Python named in\n"
@@ -440,6 +451,12 @@ def build(names=None, out: Path = ROOT / "build" / "fmu", do_validate: bool = Tr
                 print(f"{e.name:24s} {path}  {status}")
                 for p in problems:
                     print(f"    {p}")
+    # the FMUs' physics kernels into the on-disk cache: the first simulation does not compile
+    from models import compiled
+
+    secs = compiled.warm()
+    if not quiet:
+        print(f"physics kernels: {compiled.backend()}, ready in {secs:.1f} s (cache {compiled.cache_dir()})")
     return results
 
 

@@ -56,7 +56,7 @@ import numpy as np
 
 from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
 from models.energy import energy_balance as _hyd_energy_balance
-from models.hydraulics.actuator import (CTX_XV, IDX, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES,
+from models.hydraulics.actuator import (C_V, C_X, IDX, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES,
                                        FourValveActuator)
 from models.hydraulics.integrator import IntegrationError, TRBDF2
 from models.hydraulics.reference import radau_zero_order_hold
@@ -197,7 +197,7 @@ class ActuatorLoadPlant:
         u[:_N_HU] = tag[:_N_HU]
         self.act.u = u
         self.ext = float(tag[_N_HU])
-        self._ctx = self.act._context(self.act.u)
+        self._ctx = self.act.context()
 
     def get_state(self) -> np.ndarray:
         """Flat copy: physical state, held inputs, stepper memory (names: :attr:`full_state_names`)."""
@@ -239,9 +239,12 @@ class ActuatorLoadPlant:
         nL = self.nL
         yL = z[:nL]
         x, v = self._load_xv(yL)
-        zh = [x, v] + list(z[nL:])
-        c = ctx[:CTX_XV] + (x, v)
-        f, g, Fcyl = self.act._rhs(zh, c, force=True)
+        zh = np.empty(N_DYN)
+        zh[0], zh[1] = x, v
+        zh[2:] = z[nL:]
+        c = ctx.copy()
+        c[C_X], c[C_V] = x, v
+        f, g, Fcyl = self.act.hydraulic_rhs(zh, c)
         dyL = self.load.derivatives(0.0, yL, Fcyl, ext)
         if self.kind == "rigid":
             extra = [0.0, ext * v]
@@ -251,7 +254,7 @@ class ActuatorLoadPlant:
             e_d = float(self._2zw @ (qd * qd)) if n else 0.0
             rate = om + (float(self._phi_L @ qd) / self._L if self._tip_ext else 0.0)
             extra = [e_d, ext * rate]
-        return np.concatenate([dyL, f[2:]]), np.array(g + extra)
+        return np.concatenate([dyL, f[2:]]), np.concatenate([g, extra])
 
     def _fun(self, z):
         return self._eval(z, self._ctx, self.ext)
@@ -263,7 +266,7 @@ class ActuatorLoadPlant:
         u = np.asarray(inputs, dtype=float)
         u9 = np.zeros(len(INPUT_NAMES))
         u9[:_N_HU] = u[:_N_HU]
-        ctx = self.act._context(u9)
+        ctx = self.act.context(u9)
         dz, g = self._eval(y[:self.nz], ctx, float(u[_N_HU]))
         return np.concatenate([dz, g])
 
@@ -296,7 +299,7 @@ class ActuatorLoadPlant:
             raise ParameterError(f"dt must be > 0, got {dt!r}")
         if inputs:
             self.set_inputs(inputs)
-        self._ctx = self.act._context(self.act.u)
+        self._ctx = self.act.context()
         self._stepper.tag = self._tag()
         z0 = self.y[:self.nz]
         q0 = self.y[self.nz:-1]
@@ -332,9 +335,10 @@ class ActuatorLoadPlant:
     def outputs(self) -> dict:
         """All actuator outputs (see FourValveActuator.outputs) plus the load's."""
         ya = self.actuator_state()
-        ctx = self.act._context(self.act.u)
+        ctx = self.act.context()
         x, v = float(ya[0]), float(ya[1])
-        _, _, out = self.act._rhs([x, v] + list(ya[2:N_DYN]), ctx[:CTX_XV] + (x, v), full=True)
+        ctx[C_X], ctx[C_V] = x, v
+        _, _, out = self.act.hydraulic_rhs(ya[:N_DYN], ctx, full=True)
         res = {"t": self.t, "x": x, "v": v}
         res.update(out)
         idx = {n: i for i, n in enumerate(self.state_names)}

@@ -82,8 +82,9 @@ def geometric_volumes(cyl, x):
     return cyl.V0_a + cyl.A_a * x, cyl.V0_b + cyl.A_b * (cyl.stroke - x)
 
 
-def run_case(m, mode: Mode, dt: float = DT) -> dict[str, np.ndarray]:
-    """Start at rest with held pressures, open the mode's valves, run, close; outputs() as arrays."""
+def run_case(m, mode: Mode, dt: float = DT, compiled: bool | None = None) -> dict[str, np.ndarray]:
+    """Start at rest with held pressures, open the mode's valves, run, close; outputs() as arrays.
+    ``compiled=False``: the plain-Python path (a monkeypatched physics function takes effect)."""
     spec = CASES[mode]
     cyl = m.cylinder
     x0 = spec["x0"] * cyl.stroke
@@ -92,7 +93,7 @@ def run_case(m, mode: Mode, dt: float = DT) -> dict[str, np.ndarray]:
     # static hold at x0: p_a A_a - p_b A_b = F with both chambers at 1.35 MPa or more
     p_b0 = max(1.5e6, (1.35e6 * cyl.A_a - F) / cyl.A_b)
     p_a0 = (F + p_b0 * cyl.A_b) / cyl.A_a
-    a = FourValveActuator(m, x0=x0)
+    a = FourValveActuator(m, x0=x0, compiled=compiled)
     a.reset(x0=x0, p_a=p_a0, p_b=p_b0, p_s=P_S, p_r=p_r0)
     vp = {n: getattr(m.valves, n) for n in spec["valves"]}
     i_open = {n: current_for_conductance(vp[n], spec["K"] * vp[n].K_max, forward=fw)
@@ -161,10 +162,10 @@ def _check_preconditions(m, o, nodes="ab"):
     np.testing.assert_allclose(o["V_b"], Vb, rtol=1e-12)
 
 
-def residuals(name, mode, dt=DT):
+def residuals(name, mode, dt=DT, compiled=None):
     """The measured quantities the bounds below are set from (also printed by ``__main__``)."""
     m = machine(name)
-    o = run_case(m, mode, dt)
+    o = run_case(m, mode, dt, compiled)
     out = {"o": o, "m": m}
     for side in "ab":
         r, comp, _ = chamber_balance(m, o, side)
@@ -267,7 +268,7 @@ def test_the_balance_finds_a_planted_volume_error(monkeypatch, which, mode):
     chamber a.
     """
     calls = _planted(monkeypatch, which)
-    res = residuals("backhoe_crowd", mode)
+    res = residuals("backhoe_crowd", mode, compiled=False)  # the compiled kernels do not see the plant
     assert calls, "the plant no longer calls models.hydraulics.chamber.chamber_volumes: adapt _planted"
     bound = CHAMBER_REL_BOUND[mode]
     bad, good = ("b", "a") if which == "V_b" else ("a", "b")

@@ -83,19 +83,22 @@ stepper then restarts from its initial memory (as after :meth:`reset`).
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import replace
 from typing import Mapping
 
 import numpy as np
 
+from models.compiled import COMPILED, entry, jitable, pure, record, specialize
 from models.hydraulics import chamber as ch
-from models.hydraulics.integrator import IntegrationError, TRBDF2
+from models.hydraulics.integrator import (OK, S_JAC, S_NEWJ, IntegrationError, failure_message, make_integrator,
+                                          memory_layout, pack_memory, reset_memory, unpack_memory)
 from models.hydraulics.orifice import orifice_flow_scalar
 from models.hydraulics.pump import RELIEF_DP_FULL, RELIEF_K_FACTOR, pressure_setpoint, pump_flow, relief_flow, relief_law
 from models.hydraulics.return_line import (MakeupCheck, MakeupReducer, back_pressure_setting, check_flow,
                                            default_makeup, default_reducer, makeup_flow, reducer_flow)
-from models.hydraulics.valve import check_current, direction_weight
+from models.hydraulics.valve import check_current, direction_weight, table_interp
 from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
 
 __all__ = [
@@ -104,6 +107,7 @@ __all__ = [
     "STATE_NAMES",
     "FULL_STATE_NAMES",
     "INPUT_NAMES",
+    "OUTPUT_NAMES",
     "N_PHYS",
     "N_DYN",
     "N_STATE",
@@ -124,15 +128,356 @@ IDX = {n: i for i, n in enumerate(STATE_NAMES)}
 N_DYN = 14  #: dynamic states (feed back into the right-hand side)
 N_ODE = len(STATE_NAMES) - 1  #: ODE states (without time)
 N_PHYS = len(STATE_NAMES)  #: physical state entries (time last)
+N_Q = N_ODE - N_DYN  #: quadrature states (accumulators)
 INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x_in", "v_in")
 _IU = {n: i for i, n in enumerate(INPUT_NAMES)}
-#: context tuple (see FourValveActuator._context): (f_fwd, f_rev, p_set, p_r_cmd, F_ext, x_in, v_in)
-CTX_XV = 5  #: index of x_in in the context; ctx[:CTX_XV] + (x, v) replaces the motion
+U_PS, U_PR, U_F, U_X, U_V = 4, 5, 6, 7, 8  #: indices of p_s_cmd, p_r_cmd, F_ext, x_in, v_in in the inputs
 N_INPUT = len(INPUT_NAMES)
+#: the per-step context (see :func:`context`): valve targets forward (4) and reverse (4), the
+#: pump's set point, then p_r_cmd, F_ext, x_in, v_in as given
+C_FF, C_FR, C_PSET, C_PR, C_F, C_X, C_V = 0, 4, 8, 9, 10, 11, 12
+N_CTX = 13
 #: names of the full saved state: physical state, held inputs, stepper memory
 FULL_STATE_NAMES = (STATE_NAMES + tuple(f"u_{n}" for n in INPUT_NAMES) + ("h_next", "jac_valid")
                     + tuple(f"zJ_{n}" for n in STATE_NAMES[:N_DYN]) + tuple(f"uJ_{n}" for n in INPUT_NAMES))
 N_STATE = len(FULL_STATE_NAMES)  #: length of get_state()
+#: algebraic outputs of the right-hand side at a state (:meth:`FourValveActuator.outputs`), in the
+#: order of the output array of :func:`rhs`; "over_rated" and "cavitation" are 0/1 there
+OUTPUT_NAMES = (
+    "Q_sa", "Q_sb", "Q_at", "Q_bt", "K_sa", "K_sb", "K_at", "K_bt",
+    "Q_pump", "Q_s", "Q_r", "Q_check", "Q_makeup", "Q_reducer", "p_r_set",
+    "Q_relief", "Q_port_relief_a", "Q_port_relief_b", "over_rated",
+    "F_hyd", "F_friction", "F_stop", "F_cyl", "P_pump", "V_a", "V_b", "p_set",
+    "dF_dx", "dF_dv", "B_a", "B_b", "p_a", "p_b", "p_s", "p_r",
+    "V_void_a", "V_void_b", "cavitation",
+    # from the state
+    "t", "x", "v", "E_pump", "E_thr_sa", "E_thr_sb", "E_thr_at", "E_thr_bt", "E_throttle", "t_cav_a", "t_cav_b",
+)
+N_OUT = len(OUTPUT_NAMES)
+_BOOL_OUTPUTS = ("over_rated", "cavitation")
+O_FCYL = OUTPUT_NAMES.index("F_cyl")
+O_STATE = OUTPUT_NAMES.index("t")  #: first of the outputs read from the state
+I_EPUMP, I_ETHR, I_TCAV = IDX["E_pump"], IDX["E_thr_sa"], IDX["t_cav_a"]
+
+#: the actuator's parameters as the kernels see them (records of the machine's dataclasses,
+#: :func:`models.compiled.record`)
+ActuatorParams = collections.namedtuple(
+    "ActuatorParams", "cyl fl fr stop pump ret control valves makeup reducer mass mechanics")
+
+
+def actuator_params(machine: Machine, makeup: MakeupCheck, reducer: MakeupReducer,
+                    mechanics: bool) -> ActuatorParams:
+    """The kernels' parameter record of a machine (:func:`models.compiled.record`)."""
+    m = machine
+    return ActuatorParams(record(m.cylinder), record(m.fluid), record(m.friction), record(m.end_stop),
+                          record(m.pump), record(m.return_line), record(m.control),
+                          tuple(record(v) for v in m.valves.as_tuple()), record(makeup), record(reducer),
+                          float(m.load.mass), bool(mechanics))
+
+
+# ------------------------------------------------------------------ kernels
+@jitable
+def context(P, u, ctx):
+    """Per-step constants into ctx (layout C_*): the valves' steady targets f(i, forward/reverse)
+    K_max (fig. 5.6, eq. 5.11), the pump's clamped set point, and the other inputs as given.
+    The currents are validated before (:meth:`FourValveActuator.set_inputs`)."""
+    # (constant tuple indices: a tuple indexed by a variable costs ~0.15 us in numba)
+    _valve_targets(P.valves[0], u, ctx, 0)
+    _valve_targets(P.valves[1], u, ctx, 1)
+    _valve_targets(P.valves[2], u, ctx, 2)
+    _valve_targets(P.valves[3], u, ctx, 3)
+    ctx[C_PSET] = pressure_setpoint(P.pump, u[U_PS])
+    ctx[C_PR] = u[U_PR]
+    ctx[C_F] = u[U_F]
+    ctx[C_X] = u[U_X]
+    ctx[C_V] = u[U_V]
+
+
+@jitable
+def _valve_targets(vp, u, ctx, k):
+    ctx[C_FF + k] = vp.K_max * table_interp(u[k], vp.map.current, vp.map.forward)
+    ctx[C_FR + k] = vp.K_max * table_interp(u[k], vp.map.current, vp.map.reverse)
+
+
+@jitable
+def _valve(vp, ctx, z, f, j, dp, full, out):
+    """Valve j (sa, sb, at, bt): its conductance dynamics (eq. 5.11) into f, its flow at the
+    pressure drop dp (eq. 5.12) returned."""
+    K = z[6 + j]
+    Kd = z[10 + j]
+    w = direction_weight(dp, vp.p_laminar)
+    tgt = w * ctx[C_FF + j] + (1.0 - w) * ctx[C_FR + j]
+    f[6 + j] = Kd
+    f[10 + j] = vp.omega_n * vp.omega_n * (tgt - K) - 2.0 * vp.zeta * vp.omega_n * Kd
+    Kc = min(max(K, 0.0), vp.K_max)
+    if full:
+        out[4 + j] = Kc
+    return orifice_flow_scalar(Kc, dp, vp.p_laminar)
+
+
+@jitable
+def rhs(P, ctx, z, f, g, full, out):
+    """The plant of eq. 5.22 (module docstring): dz/dt of the 14 dynamic states into f, the 22
+    accumulator rates into g and, with ``full``, the algebraic outputs (OUTPUT_NAMES) into out.
+    Returns F_cyl, the force on the load.  Without mechanics the velocity is the input v_in."""
+    cyl, fl, pump, ret = P.cyl, P.fl, P.pump, P.ret
+    x = z[0]
+    v = z[1] if P.mechanics else ctx[C_V]
+    pv = fl.p_vapour
+    pa_, pb_, ps_, pr_ = z[2], z[3], z[4], z[5]  # node states w (below the floor: void)
+    pa, ga = ch.pressure_from_state(fl, pa_)
+    pb, gb = ch.pressure_from_state(fl, pb_)
+    ps, _ = ch.pressure_from_state(fl, ps_)
+    pr, _ = ch.pressure_from_state(fl, pr_)
+    p_r_cmd = ctx[C_PR]
+    F_ext = ctx[C_F]
+    Qsa = _valve(P.valves[0], ctx, z, f, 0, ps - pa, full, out)
+    Qsb = _valve(P.valves[1], ctx, z, f, 1, ps - pb, full, out)
+    Qat = _valve(P.valves[2], ctx, z, f, 2, pa - pr, full, out)
+    Qbt = _valve(P.valves[3], ctx, z, f, 3, pb - pr, full, out)
+    Va, Vb, dVa, dVb = ch.chamber_volumes(cyl, x, v)
+    Ba = ch.bulk_modulus(fl, pa)
+    Bb = ch.bulk_modulus(fl, pb)
+    Bs = ch.bulk_modulus(fl, ps)
+    Br = ch.bulk_modulus(fl, pr)
+    Qout = Qsa + Qsb
+    p_lam = P.valves[0].p_laminar
+    Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, p_lam)
+    # port reliefs of the chambers into the return line, fully open at the rated pressure
+    p_port = P.control.p_chamber_max - RELIEF_DP_FULL
+    Kport = RELIEF_K_FACTOR * ret.K_check
+    Qpa = relief_law(pa, p_port, Kport, pr, p_lam)
+    Qpb = relief_law(pb, p_port, Kport, pr, p_lam)
+    p_r_set = back_pressure_setting(ret, p_r_cmd)
+    Qchk = check_flow(ret, pr, p_r_set)
+    Qmk = makeup_flow(P.makeup, ret.p_tank, pr)
+    Qred = reducer_flow(P.reducer, ret, p_r_cmd, ps, pr)
+    # the compensator sees everything drawn from the supply node: valves and makeup reducer
+    Qpump = pump_flow(pump, ctx[C_PSET], ps, Qout + Qred, pump.V_supply / Bs)
+    na = Qsa - Qat - Qpa - dVa
+    nb = Qsb - Qbt - Qpb - dVb
+    ns = Qpump - Qout - Qrel - Qred
+    nr = Qat + Qbt + Qpa + Qpb + Qmk + Qred - Qchk
+    # mechanics
+    Fhyd = pa * cyl.A_a - pb * cyl.A_b
+    Ff = ch.friction_force(P.fr, pa, pb, v)
+    Fst = ch.end_stop_force(P.stop, cyl.stroke, x, v)
+    Fcyl = Fhyd - Ff + Fst
+    if P.mechanics:
+        acc = (Fcyl - F_ext) / P.mass
+        Pload = F_ext * v
+    else:
+        acc = 0.0
+        Pload = Fcyl * v
+    pt = ret.p_tank
+    f[0] = v
+    f[1] = acc
+    f[2] = Ba / Va * na
+    f[3] = Bb / Vb * nb
+    f[4] = Bs / pump.V_supply * ns
+    f[5] = Br / ret.V_return * nr
+    g[0] = ps * Qpump
+    g[1] = (ps - pa) * Qsa
+    g[2] = (ps - pb) * Qsb
+    g[3] = (pa - pr) * Qat
+    g[4] = (pb - pr) * Qbt
+    g[5] = (pr - pt) * Qchk
+    g[6] = (pt - pr) * Qmk
+    g[7] = (ps - pr) * Qred
+    g[8] = (ps - pt) * Qrel + (pa - pr) * Qpa + (pb - pr) * Qpb
+    g[9] = pt * (Qchk + Qrel - Qmk)
+    g[10] = Fhyd * v
+    g[11] = Ff * v
+    g[12] = -Fst * v
+    g[13] = Pload
+    g[14] = pa * na
+    g[15] = pb * nb
+    g[16] = ps * ns
+    g[17] = pr * nr
+    g[18] = Qsa - Qat - Qpa
+    g[19] = Qsb - Qbt - Qpb
+    g[20] = 1.0 - ga
+    g[21] = 1.0 - gb
+    if full:
+        kx, kv = ch.end_stop_slopes(P.stop, cyl.stroke, x, v)
+        out[0] = Qsa
+        out[1] = Qsb
+        out[2] = Qat
+        out[3] = Qbt
+        out[8] = Qpump
+        out[9] = Qout
+        out[10] = Qchk - Qmk
+        out[11] = Qchk
+        out[12] = Qmk
+        out[13] = Qred
+        out[14] = p_r_set
+        out[15] = Qrel
+        out[16] = Qpa
+        out[17] = Qpb
+        out[18] = 1.0 if (pa > P.control.p_chamber_max or pb > P.control.p_chamber_max) else 0.0
+        out[19] = Fhyd
+        out[20] = Ff
+        out[21] = Fst
+        out[22] = Fcyl
+        out[23] = ps * Qpump
+        out[24] = Va
+        out[25] = Vb
+        out[26] = ctx[C_PSET]
+        # interface sensitivities of F_cyl to the piston motion (co-simulation coupling: the load
+        # uses them within its step; cosim interface-Jacobian coupling)
+        out[27] = -ch.hydraulic_stiffness(cyl, Ba, Bb, Va, Vb, ga, gb) + kx
+        out[28] = -ch.friction_slope(P.fr, pa, pb, v) + kv
+        out[29] = Ba
+        out[30] = Bb
+        out[31] = pa
+        out[32] = pb
+        out[33] = ps
+        out[34] = pr
+        out[35] = Va * (pv - pa_) / Ba if pa_ < pv else 0.0
+        out[36] = Vb * (pv - pb_) / Bb if pb_ < pv else 0.0
+        out[37] = 1.0 if (pa_ < pv or pb_ < pv) else 0.0
+    return Fcyl
+
+
+@jitable
+def _fun(P, ctx, z, f, g):
+    rhs(P, ctx, z, f, g, False, f)
+
+
+@jitable
+def project(P, ctx, z):
+    """Valve anti-windup on z[:14] (in place): K held in [0, K_max], its rate not pushing out.
+    Returns True if z changed."""
+    c0 = _clamp_valve(z, 0, P.valves[0].K_max)
+    c1 = _clamp_valve(z, 1, P.valves[1].K_max)
+    c2 = _clamp_valve(z, 2, P.valves[2].K_max)
+    c3 = _clamp_valve(z, 3, P.valves[3].K_max)
+    return c0 or c1 or c2 or c3
+
+
+@jitable
+def _clamp_valve(z, j, kmax):
+    if z[6 + j] < 0.0:
+        z[6 + j] = 0.0
+        if z[10 + j] < 0.0:
+            z[10 + j] = 0.0
+        return True
+    if z[6 + j] > kmax:
+        z[6 + j] = kmax
+        if z[10 + j] > 0.0:
+            z[10 + j] = 0.0
+        return True
+    return False
+
+
+_integrate, _integrate_jacobian = make_integrator(_fun, project)
+
+
+@jitable
+def _motion(P, u, y, z):
+    for i in range(N_DYN):
+        z[i] = y[i]
+    if not P.mechanics:
+        z[0] = u[U_X]
+        z[1] = u[U_V]
+
+
+def _step(P, u, y, ynew, dt, atol, rtol, fd, h_init, h_min, max_newton, S, J, LU, piv, zJ, ctx, uc, out):
+    """One actuator step of dt with inputs u held: y -> ynew, outputs at ynew into out; returns
+    the integrator's status (OK, or an underflow code), or -1 - j for a non-finite state j.
+    ctx is re-evaluated only if u differs from uc, the inputs it was evaluated for (then uc = u)."""
+    _update_context(P, u, ctx, uc)
+    z = np.empty(N_DYN)
+    _motion(P, u, y, z)
+    q = y[N_DYN:N_ODE].copy()
+    status = _integrate(P, ctx, z, q, dt, atol, rtol, fd, h_init, h_min, max_newton, S, J, LU, piv, zJ)
+    if status != OK:
+        return status
+    for i in range(N_DYN):
+        ynew[i] = z[i]
+    for i in range(N_Q):
+        ynew[N_DYN + i] = q[i]
+    ynew[N_ODE] = y[N_ODE] + dt
+    for i in range(N_PHYS):
+        if not math.isfinite(ynew[i]):
+            return -1 - i
+    _outputs_at(P, u, ynew, ctx, out)
+    return OK
+
+
+@jitable
+def _update_context(P, u, ctx, uc):
+    for i in range(N_INPUT):
+        if u[i] != uc[i] or not math.isfinite(uc[i]):
+            context(P, u, ctx)
+            for k in range(N_INPUT):
+                uc[k] = u[k]
+            return
+
+
+def _outputs(P, u, y, ctx, uc, out):
+    """Algebraic outputs (OUTPUT_NAMES) at state y with inputs u into out (ctx, uc as in _step)."""
+    _update_context(P, u, ctx, uc)
+    _outputs_at(P, u, y, ctx, out)
+
+
+@jitable
+def _outputs_at(P, u, y, ctx, out):
+    """Without mechanics x is the state's (the input x_in advanced by v_in over the step)."""
+    z = y[:N_DYN].copy()
+    if not P.mechanics:
+        z[1] = u[U_V]
+    f = np.empty(N_DYN)
+    g = np.empty(N_Q)
+    rhs(P, ctx, z, f, g, True, out)
+    o = O_STATE
+    out[o] = y[N_ODE]
+    out[o + 1] = z[0]
+    out[o + 2] = z[1]
+    out[o + 3] = y[I_EPUMP]
+    e = 0.0
+    for k in range(4):
+        out[o + 4 + k] = y[I_ETHR + k]
+        e += y[I_ETHR + k]
+    out[o + 8] = e
+    out[o + 9] = y[I_TCAV]
+    out[o + 10] = y[I_TCAV + 1]
+
+
+def _derivatives(P, u, y, dy):
+    """dy/dt of the 36 ODE states (time excluded) at y with inputs u (Radau reference)."""
+    ctx = np.empty(N_CTX)
+    context(P, u, ctx)
+    z = np.empty(N_DYN)
+    for i in range(N_DYN):
+        z[i] = y[i]
+    if not P.mechanics:
+        z[1] = ctx[C_V]
+    f = np.empty(N_DYN)
+    g = np.empty(N_Q)
+    rhs(P, ctx, z, f, g, False, f)
+    for i in range(N_DYN):
+        dy[i] = f[i]
+    for i in range(N_Q):
+        dy[N_DYN + i] = g[i]
+
+
+def _jacobian(P, u, z, fd, S, J):
+    """Re-evaluate the stepper's Jacobian at (z, u) (a restored state, see set_state)."""
+    ctx = np.empty(N_CTX)
+    context(P, u, ctx)
+    f0 = np.empty(N_DYN)
+    g = np.empty(N_Q)
+    _fun(P, ctx, z, f0, g)
+    _integrate_jacobian(P, ctx, z, f0, fd, S, J, g)
+
+#: the compiled entries (numba) and the same functions run by the interpreter
+def _rhs_entry(P, ctx, z, f, g, full, out):
+    return rhs(P, ctx, z, f, g, full, out)
+
+
+_COMPILED_ENTRIES = (entry(_step), entry(_outputs), entry(_derivatives), entry(_jacobian), entry(_rhs_entry))
+_PURE_ENTRIES = tuple(pure(e) for e in _COMPILED_ENTRIES)
 
 
 def state_for_pressure(fluid, p: float, name: str = "p") -> float:
@@ -170,11 +515,20 @@ class FourValveActuator:
     clip_currents: clip out-of-range currents instead of raising.
     makeup: makeup-check parameters (default :func:`default_makeup`).
     reducer: makeup reducing valve supply -> return (default :func:`default_reducer`).
+    compiled: run the compiled kernels (default: :data:`models.compiled.COMPILED`, i.e. unless
+        ``IMHYD_KERNELS=python`` or numba is missing); False runs the same functions as plain
+        Python (equivalence tests, benchmarks).
     """
+
+    #: the integrator's settings (:func:`models.hydraulics.integrator.make_integrator`)
+    H_INIT = 1e-4  #: first internal step-size proposal [s]
+    H_MIN = 1e-10  #: smallest internal step [s] before IntegrationError
+    MAX_NEWTON = 6  #: Newton iterations per implicit stage
 
     def __init__(self, machine: Machine, mechanics: bool = True, x0: float | None = None,
                  rtol: float = 1e-5, clip_currents: bool = False,
-                 makeup: MakeupCheck | None = None, reducer: MakeupReducer | None = None):
+                 makeup: MakeupCheck | None = None, reducer: MakeupReducer | None = None,
+                 compiled: bool | None = None):
         if not isinstance(machine, Machine):
             raise ParameterError(f"machine must be a models.machines.Machine, got {machine!r}")
         self.m = machine
@@ -191,13 +545,37 @@ class FourValveActuator:
         self._atol = np.array([1e-6, 1e-5, 2e3, 2e3, 2e3, 2e3] + [1e-4 * Kmax] * 4
                               + [1e-2 * Kmax] * 4)
         self._fd = np.array([1e-3, 1e-3, 1e5, 1e5, 1e5, 1e5] + [1e-2 * Kmax] * 4 + [1e-1 * Kmax] * 4)
-        self._stepper = TRBDF2(self._fun, self._atol, self.rtol, self._fd, n_tag=N_INPUT)
+        self.compiled = COMPILED if compiled is None else bool(compiled)
+        self.P = actuator_params(machine, self.makeup, self.reducer, self.mechanics)
+        lay = memory_layout(N_DYN)
+        self._S = np.zeros(lay["S"])
+        self._J = np.zeros(lay["J"])
+        self._LU = np.zeros(lay["LU"])
+        self._piv = np.zeros(lay["piv"], dtype=np.int64)
+        self._zJ = np.zeros(lay["zJ"])
+        self._uJ = np.zeros(N_INPUT)
+        self._ctx = np.zeros(N_CTX)
+        self._uc = np.full(N_INPUT, np.nan)  # the inputs self._ctx belongs to (NaN: none yet)
+        self._out = np.zeros(N_OUT)
+        self._ynew = np.zeros(N_PHYS)
+        self._out_valid = False
         self.u = np.zeros(len(INPUT_NAMES))
         self.u[4] = machine.pump.p_min
         self.u[_IU["F_ext"]] = machine.load.F_ext if self.mechanics else 0.0
-        self._ctx = None
         self.y = np.zeros(N_PHYS)
+        self._bind_kernels()
         self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
+
+    def _bind_kernels(self) -> None:
+        step, outputs, derivatives, jacobian, rhs_ = _COMPILED_ENTRIES if self.compiled else _PURE_ENTRIES
+        P, S, J, u, y, ctx = self.P, self._S, self._J, self.u, self.y, self._ctx
+        self._step_k = specialize(step, P, u, y, y, 1e-3, self._atol, self.rtol, self._fd, self.H_INIT,
+                                  self.H_MIN, self.MAX_NEWTON, S, J, self._LU, self._piv, self._zJ, ctx, self._uc,
+                                  self._out)
+        self._outputs_k = specialize(outputs, P, u, y, ctx, self._uc, self._out)
+        self._derivatives_k = specialize(derivatives, P, u, y[:N_ODE], y[:N_ODE])
+        self._jacobian_k = specialize(jacobian, P, u, self._zJ, self._fd, S, J)
+        self._rhs_k = specialize(rhs_, P, ctx, self._zJ, self._zJ, np.zeros(N_Q), True, self._out)
 
     # ------------------------------------------------------------------ state
     def reset(self, x0: float, v0: float = 0.0, p_a: float = 0.0, p_b: float = 0.0,
@@ -212,8 +590,8 @@ class FourValveActuator:
         y[5] = require_finite("p_r", p_r)
         self.y = y
         self.u[_IU["x_in"]], self.u[_IU["v_in"]] = y[0], y[1]
-        self._stepper.reset_memory()
-        self._ctx = None
+        reset_memory(self._S, self.H_INIT)
+        self._out_valid = False
 
     def hold_pressure_states(self, x0: float, F_hold: float) -> tuple[float, float]:
         """Chamber pressure states (w_a, w_b) that give F_cyl = F_hold exactly at rest at x0.
@@ -253,7 +631,7 @@ class FourValveActuator:
 
     def get_state(self) -> np.ndarray:
         """Copy of the full flat state: physics, held inputs, stepper memory (module docstring)."""
-        return np.concatenate([self.y, self.u, self._stepper.memory()])
+        return np.concatenate([self.y, self.u, pack_memory(self._S, self._zJ, self._uJ)])
 
     def set_state(self, arr) -> None:
         """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate).
@@ -271,8 +649,8 @@ class FourValveActuator:
             raise ParameterError(f"state[{j}] ({FULL_STATE_NAMES[j]}) must be finite, got {a[j]!r}")
         if a.size == N_PHYS:
             self.y = self._project(a)
-            self._stepper.reset_memory()
-            self._ctx = None
+            reset_memory(self._S, self.H_INIT)
+            self._out_valid = False
             return
         y = a[:N_PHYS]
         u = a[N_PHYS:N_PHYS + N_INPUT]
@@ -285,16 +663,17 @@ class FourValveActuator:
                 check_current(self.m.valves.as_tuple()[k], mem[2 + N_DYN + k],
                               f"valve {VALVE_NAMES[k]}: state uJ_{INPUT_NAMES[k]}", clip=self.clip_currents)
 
-        def set_context(tag):
-            self._ctx = self._context(tag)
-
         try:
-            self._stepper.set_memory(mem, set_context)
+            zJ, uJ = unpack_memory(mem, N_DYN, N_INPUT, self._S, self.H_INIT)
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
+        if zJ is not None:
+            self._jacobian_k(self.P, uJ, zJ, self._fd, self._S, self._J)
+            self._S[S_JAC] = 1.0
+            self._zJ[:], self._uJ[:] = zJ, uJ
         self.y = self._project(y.copy())
         self.u = u.copy()
-        self._ctx = self._context(self.u)
+        self._out_valid = False
 
     @property
     def t(self) -> float:
@@ -308,167 +687,57 @@ class FourValveActuator:
                    p_r_cmd: float | None = None) -> None:
         """Set some or all inputs (None keeps the previous value). Validates each."""
         vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, F_ext, x, v)
-        u = self.u.copy()
+        u = self.u.copy()  # all or nothing: a bad value leaves the held inputs as they were
         for k, val in enumerate(vals):
-            if val is None:
-                continue
-            name = INPUT_NAMES[k]
-            if k < 4:
-                u[k] = check_current(self.m.valves.as_tuple()[k], val, f"valve {VALVE_NAMES[k]}: {name}",
-                                     clip=self.clip_currents)
-            else:
-                u[k] = require_finite(name, val)
+            if val is not None:
+                u[k] = self._checked(k, val)
         self.u = u
+        self._out_valid = False
 
-    def _context(self, u: np.ndarray) -> tuple:
-        """Pre-computed per-step constants: valve targets, set point, load."""
-        valves = self.m.valves.as_tuple()
-        ff, fr = [], []
-        for k, vp in enumerate(valves):
-            i = check_current(vp, u[k], f"valve {VALVE_NAMES[k]}: {INPUT_NAMES[k]}", clip=self.clip_currents)
-            ff.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.forward)))
-            fr.append(vp.K_max * float(np.interp(i, vp.map.current, vp.map.reverse)))
-        p_cmd = require_finite("p_s_cmd", u[4])
-        return (tuple(ff), tuple(fr), pressure_setpoint(self.m.pump, p_cmd), require_finite("p_r_cmd", u[5]),
-                require_finite("F_ext", u[6]), require_finite("x_in", u[7]), require_finite("v_in", u[8]))
+    def _checked(self, k: int, val) -> float:
+        """Input k validated: a current within its valve's range (or clipped), else finite."""
+        if k < 4:
+            return check_current(self.m.valves.as_tuple()[k], val, f"valve {VALVE_NAMES[k]}: {INPUT_NAMES[k]}",
+                                 clip=self.clip_currents)
+        return require_finite(INPUT_NAMES[k], val)
 
     # ------------------------------------------------------------ physics RHS
-    def _rhs(self, z, ctx, full: bool = False, force: bool = False):
-        """Right-hand side for dynamic states z (len >= 14); returns (f_dyn, g_acc) lists.
+    def context(self, u=None) -> np.ndarray:
+        """The kernels' per-step context (layout ``C_*``) for inputs u (default: the held ones)."""
+        ctx = np.empty(N_CTX)
+        context(self.P, self.u if u is None else np.asarray(u, dtype=float), ctx)
+        return ctx
 
-        With ``full`` also returns a dict of algebraic outputs; with ``force``
-        (and not ``full``) returns (f_dyn, g_acc, F_cyl) - used by
-        :mod:`models.plant`, which integrates the load itself.
-        """
-        m = self.m
-        cyl, fl, pump, ret = m.cylinder, m.fluid, m.pump, m.return_line
-        ff, fr, p_set, p_r_cmd, F_ext, _x_in, v_in = ctx
-        x, v = z[0], z[1]
-        pv = fl.p_vapour
-        pa_, pb_, ps_, pr_ = z[2], z[3], z[4], z[5]  # node states w (below the floor: void)
-        pa, ga = ch.pressure_from_state(fl, pa_)
-        pb, gb = ch.pressure_from_state(fl, pb_)
-        ps, _ = ch.pressure_from_state(fl, ps_)
-        pr, _ = ch.pressure_from_state(fl, pr_)
-        if not self.mechanics:
-            v = v_in
-        valves = m.valves.as_tuple()
-        dps = (ps - pa, ps - pb, pa - pr, pb - pr)
-        Q = [0.0] * 4
-        Kout = [0.0] * 4
-        dK = [0.0] * 4
-        dKd = [0.0] * 4
-        for j in range(4):
-            vp = valves[j]
-            K = z[6 + j]
-            Kd = z[10 + j]
-            w = direction_weight(dps[j], vp.p_laminar)
-            tgt = w * ff[j] + (1.0 - w) * fr[j]
-            dK[j] = Kd
-            dKd[j] = vp.omega_n * vp.omega_n * (tgt - K) - 2.0 * vp.zeta * vp.omega_n * Kd
-            Kc = min(max(K, 0.0), vp.K_max)
-            Kout[j] = Kc
-            Q[j] = orifice_flow_scalar(Kc, dps[j], vp.p_laminar)
-        Qsa, Qsb, Qat, Qbt = Q
-        Va, Vb, dVa, dVb = ch.chamber_volumes(cyl, x, v)
-        Ba = ch.bulk_modulus(fl, pa)
-        Bb = ch.bulk_modulus(fl, pb)
-        Bs0 = Bs = ch.bulk_modulus(fl, ps)
-        Br = ch.bulk_modulus(fl, pr)
-        Qout = Qsa + Qsb
-        Qrel = relief_flow(pump, ret.K_check, ps, ret.p_tank, valves[0].p_laminar)
-        # port reliefs of the chambers into the return line, fully open at the rated pressure
-        p_port = m.control.p_chamber_max - RELIEF_DP_FULL
-        Kport = RELIEF_K_FACTOR * ret.K_check
-        Qpa = relief_law(pa, p_port, Kport, pr, valves[0].p_laminar)
-        Qpb = relief_law(pb, p_port, Kport, pr, valves[0].p_laminar)
-        Qchk = check_flow(ret, pr, back_pressure_setting(ret, p_r_cmd))
-        Qmk = makeup_flow(self.makeup, ret.p_tank, pr)
-        Qred = reducer_flow(self.reducer, ret, p_r_cmd, ps, pr)
-        # the compensator sees everything drawn from the supply node: valves and makeup reducer
-        Qpump = pump_flow(pump, p_set, ps, Qout + Qred, pump.V_supply / Bs0)
-        na = Qsa - Qat - Qpa - dVa
-        nb = Qsb - Qbt - Qpb - dVb
-        ns = Qpump - Qout - Qrel - Qred
-        nr = Qat + Qbt + Qpa + Qpb + Qmk + Qred - Qchk
-        dpa = Ba / Va * na
-        dpb = Bb / Vb * nb
-        dps_ = Bs / pump.V_supply * ns
-        dpr = Br / ret.V_return * nr
-        # mechanics
-        Fhyd = pa * cyl.A_a - pb * cyl.A_b
-        Ff = ch.friction_force(m.friction, pa, pb, v)
-        Fst = ch.end_stop_force(m.end_stop, cyl.stroke, x, v)
-        Fcyl = Fhyd - Ff + Fst
-        if self.mechanics:
-            acc = (Fcyl - F_ext) / m.load.mass
-            Pload = F_ext * v
-        else:
-            acc = 0.0
-            Pload = Fcyl * v
-        pt = ret.p_tank
-        f = [v, acc, dpa, dpb, dps_, dpr] + dK + dKd
-        g = [
-            ps * Qpump,
-            dps[0] * Qsa, dps[1] * Qsb, dps[2] * Qat, dps[3] * Qbt,
-            (pr - pt) * Qchk, (pt - pr) * Qmk, (ps - pr) * Qred, (ps - pt) * Qrel + (pa - pr) * Qpa + (pb - pr) * Qpb,
-            pt * (Qchk + Qrel - Qmk),
-            Fhyd * v, Ff * v, -Fst * v, Pload,
-            pa * na, pb * nb, ps * ns, pr * nr,
-            Qsa - Qat - Qpa, Qsb - Qbt - Qpb,
-            1.0 - ga, 1.0 - gb,
-        ]
-        if not full:
-            return (f, g, Fcyl) if force else (f, g)
-        out = {
-            "Q_sa": Qsa, "Q_sb": Qsb, "Q_at": Qat, "Q_bt": Qbt,
-            "K_sa": Kout[0], "K_sb": Kout[1], "K_at": Kout[2], "K_bt": Kout[3],
-            "Q_pump": Qpump, "Q_s": Qout, "Q_r": Qchk - Qmk, "Q_check": Qchk, "Q_makeup": Qmk,
-            "Q_reducer": Qred, "p_r_set": back_pressure_setting(ret, p_r_cmd),
-            "Q_relief": Qrel, "Q_port_relief_a": Qpa, "Q_port_relief_b": Qpb,
-            "over_rated": bool(pa > m.control.p_chamber_max or pb > m.control.p_chamber_max),
-            "F_hyd": Fhyd, "F_friction": Ff, "F_stop": Fst, "F_cyl": Fcyl,
-            "P_pump": ps * Qpump, "V_a": Va, "V_b": Vb, "p_set": p_set,
-            # interface sensitivities of F_cyl to the piston motion (co-simulation coupling: the load
-            # uses them within its step; cosim interface-Jacobian coupling)
-            "dF_dx": -ch.hydraulic_stiffness(cyl, Ba, Bb, Va, Vb, ga, gb) + ch.end_stop_slopes(m.end_stop, cyl.stroke,
-                                                                                               x, v)[0],
-            "dF_dv": -ch.friction_slope(m.friction, pa, pb, v) + ch.end_stop_slopes(m.end_stop, cyl.stroke, x, v)[1],
-            "B_a": Ba, "B_b": Bb, "p_a": pa, "p_b": pb, "p_s": ps, "p_r": pr,
-            "V_void_a": Va * (pv - pa_) / Ba if pa_ < pv else 0.0,
-            "V_void_b": Vb * (pv - pb_) / Bb if pb_ < pv else 0.0,
-            "cavitation": bool(pa_ < pv or pb_ < pv),
-        }
-        return f, g, out
+    def hydraulic_rhs(self, z, ctx, full: bool = False):
+        """The right-hand side at dynamic state z (14) and context ctx (:meth:`context`).
+
+        Returns (f, g, F_cyl): dz/dt, the accumulator rates and the force on the load; with
+        ``full`` (f, g, outputs dict).  The public face of :func:`rhs` for models that integrate
+        the load themselves (:mod:`models.plant`)."""
+        f = np.empty(N_DYN)
+        g = np.empty(N_Q)
+        out = np.empty(N_OUT)
+        F = self._rhs_k(self.P, np.ascontiguousarray(ctx, dtype=float), np.ascontiguousarray(z, dtype=float), f, g,
+                        bool(full), out)
+        if full:
+            return f, g, _output_dict(out[:O_STATE], OUTPUT_NAMES[:O_STATE])
+        return f, g, F
 
     def derivatives(self, t: float, y, u) -> np.ndarray:
-        """Pure dy/dt of the ODE states y[:35] (time excluded) for inputs u.
+        """Pure dy/dt of the ODE states y[:36] (time excluded) for inputs u.
 
-        Used by the TR-BDF2 stepper (through the same ``_rhs``) and by the
-        Radau reference (:mod:`models.hydraulics.reference`).
+        The same right-hand side as the TR-BDF2 stepper's; used by the Radau reference
+        (:mod:`models.hydraulics.reference`).
         """
-        y = np.asarray(y, dtype=float)
-        ctx = self._context(np.asarray(u, dtype=float))
-        z = y[:N_DYN].tolist()
-        if not self.mechanics:
-            z[1] = ctx[CTX_XV + 1]
-        f, g = self._rhs(z, ctx)
-        return np.array(f + g)
-
-    def _fun(self, z: np.ndarray):
-        f, g = self._rhs(z.tolist(), self._ctx)
-        return np.array(f), np.array(g)
+        dy = np.empty(N_ODE)
+        # contiguous copies where needed: the specialized kernels read arrays as C-contiguous
+        self._derivatives_k(self.P, np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(y, dtype=float), dy)
+        return dy
 
     # ------------------------------------------------------------------- step
     def _project(self, y: np.ndarray) -> np.ndarray:
         """Valve anti-windup on y[:14] (in place, returns y)."""
-        for j, vp in enumerate(self.m.valves.as_tuple()):
-            if y[6 + j] < 0.0:
-                y[6 + j] = 0.0
-                y[10 + j] = max(y[10 + j], 0.0)
-            elif y[6 + j] > vp.K_max:
-                y[6 + j] = vp.K_max
-                y[10 + j] = min(y[10 + j], 0.0)
+        project(self.P, self._ctx, y)
         return y
 
     def step(self, dt: float, inputs: Mapping[str, float] | None = None) -> dict:
@@ -478,59 +747,70 @@ class FourValveActuator:
         as ``x``/``v``).  Raises :class:`IntegrationError` rather than ever
         returning a non-finite state.
         """
+        self.advance(dt, inputs)
+        return self.outputs()
+
+    def advance(self, dt: float, inputs: Mapping[str, float] | None = None) -> None:
+        """:meth:`step` without building the outputs dict (:meth:`output_array` has them)."""
         dt = require_finite("dt", dt)
         if dt <= 0.0:
             raise ParameterError(f"dt must be > 0, got {dt!r}")
         if inputs:
-            kw = {}
+            u = self.u
+            new = None
             for k, val in inputs.items():
-                key = {"x_in": "x", "v_in": "v"}.get(k, k)
-                if key not in ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x", "v"):
+                j = _INPUT_INDEX.get(k)
+                if j is None:
                     raise ParameterError(f"unknown actuator input {k!r}")
-                kw[key] = val
-            self.set_inputs(**kw)
-        self._ctx = self._context(self.u)
-        self._stepper.tag = self.u  # the Jacobian's context, for the saved stepper memory
-        y = self.y
-        if not self.mechanics:
-            y = y.copy()
-            y[0], y[1] = self.u[_IU["x_in"]], self.u[_IU["v_in"]]
-        z0 = y[:N_DYN]
-        q0 = y[N_DYN:N_ODE]
-
-        z1, q1 = self._stepper.integrate(z0, q0, dt, post=self._project)
-        ynew = np.empty(N_PHYS)
-        ynew[:N_DYN] = z1
-        ynew[N_DYN:N_ODE] = q1
-        ynew[-1] = y[-1] + dt
-        if not np.all(np.isfinite(ynew)):
-            j = int(np.nonzero(~np.isfinite(ynew))[0][0])
-            raise IntegrationError(f"non-finite state {STATE_NAMES[j]} = {ynew[j]!r} at t = {ynew[-1]:.6g} s")
-        self.y = ynew
-        return self.outputs()
+                if val.__class__ is float and val == u.item(j):
+                    continue  # unchanged: validated when it was set
+                if new is None:
+                    new = u.copy()
+                new[j] = self._checked(j, val)
+            if new is not None:
+                self.u = new
+        u = self.u
+        jac_before = self._S[S_JAC]
+        status = self._step_k(self.P, u, self.y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
+                              self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
+                              self._ctx, self._uc, self._out)
+        if self._S[S_NEWJ] or not jac_before:
+            self._uJ[:] = u  # the Jacobian's context, for the saved stepper memory
+            self._S[S_NEWJ] = 0.0
+        if status != OK:
+            self._out_valid = False
+            if status < 0:
+                j = -1 - status
+                raise IntegrationError(f"non-finite state {STATE_NAMES[j]} = {self._ynew[j]!r} "
+                                       f"at t = {self._ynew[-1]:.6g} s")
+            raise IntegrationError(failure_message(status, self._S))
+        self.y, self._ynew = self._ynew, self.y
+        self._out_valid = True
 
     # ---------------------------------------------------------------- outputs
+    def output_array(self) -> np.ndarray:
+        """The algebraic outputs at the current state, in the order of :data:`OUTPUT_NAMES`
+        (a view: copy it to keep it)."""
+        if not self._out_valid:
+            self._outputs_k(self.P, self.u, self.y, self._ctx, self._uc, self._out)
+            self._out_valid = True
+        return self._out
+
     def outputs(self) -> dict:
-        """Named outputs at the current state (SI)."""
-        if self._ctx is None:
-            self._ctx = self._context(self.u)
-        y = self.y
-        z = y[:N_DYN].tolist()
-        if not self.mechanics:
-            z[1] = self._ctx[CTX_XV + 1]
-        _, _, out = self._rhs(z, self._ctx, full=True)
-        res = {
-            "t": float(y[-1]), "x": z[0], "v": z[1],
-        }
-        res.update(out)
-        res["E_pump"] = float(y[IDX["E_pump"]])
-        for n in VALVE_NAMES:
-            res[f"E_thr_{n}"] = float(y[IDX[f"E_thr_{n}"]])
-        res["E_throttle"] = float(sum(y[IDX[f"E_thr_{n}"]] for n in VALVE_NAMES))
-        res["t_cav_a"] = float(y[IDX["t_cav_a"]])
-        res["t_cav_b"] = float(y[IDX["t_cav_b"]])
-        return res
+        """Named outputs at the current state (SI), :data:`OUTPUT_NAMES`."""
+        return _output_dict(self.output_array())
 
     def with_machine(self, **changes) -> Machine:
         """Convenience: a copy of the machine with replaced sub-dataclasses."""
         return replace(self.m, **changes)
+
+
+#: input names step() accepts (x_in, v_in also as x, v) -> index in the inputs
+_INPUT_INDEX = dict(_IU, x=U_X, v=U_V)
+
+
+def _output_dict(out, names=OUTPUT_NAMES) -> dict:
+    d = dict(zip(names, out.tolist()))
+    for k in _BOOL_OUTPUTS:
+        d[k] = bool(d[k])
+    return d

@@ -73,6 +73,7 @@ from __future__ import annotations
 import math
 
 from models.machines import Cylinder, EndStop, Fluid, Friction
+from models.compiled import jitable
 
 __all__ = [
     "MIN_VOLUME_FRACTION",
@@ -93,6 +94,7 @@ CAV_BAND = 0.02e6  #: [Pa] assumed width of the cavitation (air-release) band ab
 _ABS_EPS = 10.0  #: [N] assumed: |.| of each seal term rounded (C1) below 10 N only, exact above
 
 
+@jitable
 def _soft_min_volume(V_raw: float, V_min: float) -> tuple[float, float]:
     """max(V_raw, V_min) rounded C1 on [0, 2 V_min]; returns (V, dV/dV_raw)."""
     if V_raw >= 2.0 * V_min:
@@ -102,6 +104,7 @@ def _soft_min_volume(V_raw: float, V_min: float) -> tuple[float, float]:
     return V_min + V_raw * V_raw / (4.0 * V_min), V_raw / (2.0 * V_min)
 
 
+@jitable
 def chamber_volumes(cyl: Cylinder, x: float, v: float) -> tuple[float, float, float, float]:
     """(V_a, V_b, dV_a/dt, dV_b/dt) [m^3, m^3/s] of eq. 5.13-5.14 with minimum volume."""
     Va, ga = _soft_min_volume(cyl.V0_a + cyl.A_a * x, MIN_VOLUME_FRACTION * cyl.V0_a)
@@ -109,6 +112,7 @@ def chamber_volumes(cyl: Cylinder, x: float, v: float) -> tuple[float, float, fl
     return Va, Vb, ga * cyl.A_a * v, -gb * cyl.A_b * v
 
 
+@jitable
 def bulk_modulus(fluid: Fluid, p: float) -> float:
     """Effective bulk modulus [Pa] at gauge pressure p, without the cavitation factor."""
     a0 = fluid.air_fraction
@@ -119,6 +123,7 @@ def bulk_modulus(fluid: Fluid, p: float) -> float:
     return (1.0 + r) / (1.0 / fluid.bulk_modulus + r / (fluid.polytropic_n * P))
 
 
+@jitable
 def pressure_from_state(fluid: Fluid, w: float) -> tuple[float, float]:
     """(p, dp/dw): physical pressure [Pa] from the node state w (see module docstring)."""
     x = (w - fluid.p_vapour) / CAV_BAND
@@ -130,11 +135,13 @@ def pressure_from_state(fluid: Fluid, w: float) -> tuple[float, float]:
     return fluid.p_vapour + CAV_BAND * math.log1p(e), e / (1.0 + e)
 
 
+@jitable
 def cavitation_indicator(fluid: Fluid, w: float) -> float:
     """1 - dP/dw in [0, 1]: about 1 in the void (at the floor), 0 well above it."""
     return 1.0 - pressure_from_state(fluid, w)[1]
 
 
+@jitable
 def _sabs(x: float) -> float:
     """|x| rounded C1 inside |x| < _ABS_EPS only (module docstring)."""
     a = abs(x)
@@ -143,12 +150,14 @@ def _sabs(x: float) -> float:
     return a * a * (2.0 - a / _ABS_EPS) / _ABS_EPS
 
 
+@jitable
 def friction_force(fr: Friction, p_a: float, p_b: float, v: float) -> float:
     """Cylinder friction [N] opposing v (eq. 5.20, with the dissipative sign fix)."""
     seal = _sabs(fr.a1 * (p_a - p_b)) + _sabs(fr.a2 * p_b)
     return seal * math.tanh(v / fr.v_smooth) + fr.C * v
 
 
+@jitable
 def friction_slope(fr: Friction, p_a: float, p_b: float, v: float) -> float:
     """d friction_force / dv at fixed pressures [N s/m] (>= 0)."""
     u = v / fr.v_smooth
@@ -159,6 +168,7 @@ def friction_slope(fr: Friction, p_a: float, p_b: float, v: float) -> float:
     return seal / (fr.v_smooth * c * c) + fr.C
 
 
+@jitable
 def hydraulic_stiffness(cyl, B_a: float, B_b: float, V_a: float, V_b: float, g_a: float = 1.0,
                         g_b: float = 1.0) -> float:
     """-d F_hyd / d x of the trapped chambers [N/m] (> 0): extending by dx lowers p_a by
@@ -175,6 +185,7 @@ def hydraulic_stiffness(cyl, B_a: float, B_b: float, V_a: float, V_b: float, g_a
 END_STOP_D0 = 1.0e-3
 
 
+@jitable
 def end_stop_slopes(stop: EndStop, stroke: float, x: float, v: float) -> tuple[float, float]:
     """(dF_stop/dx, dF_stop/dv) of :func:`end_stop_force` [N/m, N s/m] (0 outside contact)."""
     if x < 0.0 or x > stroke:
@@ -185,6 +196,7 @@ def end_stop_slopes(stop: EndStop, stroke: float, x: float, v: float) -> tuple[f
     return 0.0, 0.0
 
 
+@jitable
 def end_stop_force(stop: EndStop, stroke: float, x: float, v: float) -> float:
     """Contact force [N] on the piston from the end caps (positive towards extension).
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from models.compiled import jitable
 
 __all__ = [
     "orifice_flow",
@@ -66,6 +67,7 @@ def orifice_dflow(K, dp, p_laminar):
     return K * np.where(adp >= pl, turb, lam)
 
 
+@jitable
 def orifice_flow_scalar(K: float, dp: float, p_laminar: float) -> float:
     """Plain-float version of :func:`orifice_flow`."""
     if dp >= p_laminar:
@@ -76,6 +78,7 @@ def orifice_flow_scalar(K: float, dp: float, p_laminar: float) -> float:
     return K * math.sqrt(p_laminar) * (1.25 * z - 0.25 * z * z * z)
 
 
+@jitable
 def orifice_dflow_scalar(K: float, dp: float, p_laminar: float) -> float:
     """Plain-float version of :func:`orifice_dflow`."""
     a = abs(dp)
@@ -85,6 +88,7 @@ def orifice_dflow_scalar(K: float, dp: float, p_laminar: float) -> float:
     return K * (1.25 - 0.75 * z * z) / math.sqrt(p_laminar)
 
 
+@jitable
 def smooth_clip01(z: float, w: float = 0.1) -> float:
     """Clip z to [0, 1] with C1 quadratic rounding of half-width ``w`` at both corners.
 
@@ -103,6 +107,7 @@ def smooth_clip01(z: float, w: float = 0.1) -> float:
     return 1.0
 
 
+@jitable
 def soft_clip01_exact(z: float, w: float = 0.01, w_low: float | None = None) -> float:
     """Clip z to [0, 1], exact (identity) on [2 w_low, 1 - 2w], exactly 0 for z <= 0 and 1 for z >= 1.
 

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 from models.hydraulics.orifice import orifice_flow_scalar, smooth_clip01, soft_clip01_exact
 from models.machines import Pump
+from models.compiled import jitable
 
 __all__ = ["RELIEF_DP_FULL", "RELIEF_K_FACTOR", "PUMP_CLIP_W", "PUMP_CLIP_W_ZERO", "pressure_setpoint", "pump_flow",
            "relief_flow", "relief_law", "ramp01"]
@@ -58,22 +59,26 @@ PUMP_CLIP_W_ZERO = 1.0e-4  #: zero-flow corner rounded over 0-0.02 % of q_max on
 _RAMP_W = 0.1
 
 
+@jitable
 def pressure_setpoint(pump: Pump, p_s_cmd: float) -> float:
     """Clamped pressure request [Pa]."""
     return min(max(p_s_cmd, pump.p_min), pump.p_max)
 
 
+@jitable
 def pump_flow(pump: Pump, p_set: float, p_s: float, Q_out: float, C_s: float) -> float:
     """Pump delivery [m^3/s] (see module docstring)."""
     q_dem = Q_out + (p_set - p_s) * C_s / pump.tau
     return pump.q_max * soft_clip01_exact(q_dem / pump.q_max, PUMP_CLIP_W, PUMP_CLIP_W_ZERO)
 
 
+@jitable
 def ramp01(z: float, w: float = _RAMP_W) -> float:
     """C1 ramp: 0 for z <= 0, 1 for z >= 1, rounded inside [0, 1] (slope 1 + 2w in the middle)."""
     return smooth_clip01(-w + z * (1.0 + 2.0 * w), w)
 
 
+@jitable
 def relief_law(p: float, p_crack: float, K: float, p_down: float, p_laminar: float) -> float:
     """Flow [m^3/s] of a relief valve cracking at ``p_crack``, fully open (conductance ``K``)
     :data:`RELIEF_DP_FULL` above it, discharging to ``p_down``; zero for p <= p_crack."""
@@ -87,6 +92,7 @@ def relief_law(p: float, p_crack: float, K: float, p_down: float, p_laminar: flo
     return K * frac * orifice_flow_scalar(1.0, min(p - p_down, RELIEF_DP_CAP), p_laminar)
 
 
+@jitable
 def relief_flow(pump: Pump, K_check: float, p_s: float, p_tank: float, p_laminar: float) -> float:
     """Relief flow supply -> tank [m^3/s]; zero for p_s <= p_max."""
     return relief_law(p_s, pump.p_max, RELIEF_K_FACTOR * K_check, p_tank, p_laminar)

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from models.hydraulics.orifice import orifice_flow_scalar
 from models.hydraulics.pump import ramp01
 from models.machines import ReturnLine, require_nonnegative, require_positive
+from models.compiled import jitable
 
 __all__ = ["MakeupCheck", "default_makeup", "check_flow", "makeup_flow", "CHECK_P_LAMINAR",
            "MakeupReducer", "default_reducer", "back_pressure_setting", "reducer_flow"]
@@ -103,11 +104,13 @@ def default_reducer(ret: ReturnLine) -> MakeupReducer:
     return MakeupReducer(K=ret.K_check)
 
 
+@jitable
 def back_pressure_setting(ret: ReturnLine, p_r_cmd: float) -> float:
     """Cracking pressure of the electro-proportional back-pressure valve: max(p_crack, p_r_cmd) [Pa]."""
     return max(ret.p_crack, p_r_cmd)
 
 
+@jitable
 def reducer_flow(rd: MakeupReducer, ret: ReturnLine, p_r_cmd: float, p_s: float, p_r: float) -> float:
     """Makeup flow supply node -> return node through the reducing valve [m^3/s] (>= 0)."""
     gate = ramp01((p_r_cmd - ret.p_crack) / rd.p_band)
@@ -123,6 +126,7 @@ def reducer_flow(rd: MakeupReducer, ret: ReturnLine, p_r_cmd: float, p_s: float,
     return rd.K * gate * frac * one_way * orifice_flow_scalar(1.0, dp, CHECK_P_LAMINAR)
 
 
+@jitable
 def check_flow(ret: ReturnLine, p_r: float, p_c: float | None = None) -> float:
     """Flow return node -> tank through the back-pressure valve [m^3/s] (>= 0).
 
@@ -136,6 +140,7 @@ def check_flow(ret: ReturnLine, p_r: float, p_c: float | None = None) -> float:
     return ret.K_check * frac * orifice_flow_scalar(1.0, dp, CHECK_P_LAMINAR)
 
 
+@jitable
 def makeup_flow(mk: MakeupCheck, p_tank: float, p_r: float) -> float:
     """Flow tank -> return node through the makeup check [m^3/s] (>= 0)."""
     dp = p_tank - p_r

@@ -41,6 +41,7 @@ import math
 import numpy as np
 
 from models.machines import ParameterError, Valve
+from models.compiled import jitable
 
 __all__ = [
     "check_current",
@@ -113,14 +114,36 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
     return float(np.interp(max(frac, 0.0), fr, cur))
 
 
+@jitable
+def table_interp(x: float, xs, ys) -> float:
+    """Piecewise-linear table y(x), held constant outside [xs[0], xs[-1]] (np.interp for a
+    strictly increasing xs; scalar, for the compiled kernels; xs, ys tuples or arrays)."""
+    n = len(xs)
+    if x <= xs[0]:
+        return float(ys[0])
+    if x >= xs[n - 1]:
+        return float(ys[n - 1])
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xs[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return float(ys[lo] + (ys[hi] - ys[lo]) * (x - xs[lo]) / (xs[hi] - xs[lo]))
+
+
 DIRECTION_WIDTH = 0.2  #: assumed: forward/reverse blend width as a fraction of p_laminar
 
 
+@jitable
 def direction_weight(dp: float, p_laminar: float) -> float:
     """Weight of the forward curve, 0.5 (1 + tanh(dp / (0.2 p_laminar))), in [0, 1]."""
     return 0.5 * (1.0 + math.tanh(dp / (DIRECTION_WIDTH * p_laminar)))
 
 
+@jitable
 def valve_rates(K: float, Kd: float, target: float, omega_n: float, zeta: float) -> tuple[float, float]:
     """Right-hand side of eq. 5.11 as two first-order equations: (K', K'')."""
     return Kd, omega_n * omega_n * (target - K) - 2.0 * zeta * omega_n * Kd

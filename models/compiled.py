@@ -1,0 +1,249 @@
+"""Compiled physics: one Python source, run compiled (numba) or as plain Python.
+
+The physics is written once, as plain Python functions over floats, numpy
+arrays and parameter *records* (named tuples made from the frozen parameter
+dataclasses, :func:`record`).  Two decorators mark what the compiler sees:
+
+* :func:`jitable` - a physics function (``friction_force``, the actuator's
+  right-hand side, the TR-BDF2 stage solver, ...).  It stays an ordinary
+  Python function (callable with dataclasses or records); numba compiles it
+  where a compiled entry calls it (``numba.extending.register_jitable``).
+* :func:`entry` - a kernel entry point called from Python (one actuator step,
+  one beam step).  With numba it is an ``njit`` dispatcher; its ``py_func``
+  is the same function run by the interpreter (every callee then plain
+  Python too): :func:`pure` returns it, so a test or a benchmark compares
+  both paths in one process.
+
+Switch: ``IMHYD_KERNELS=python`` in the environment makes every entry plain
+Python (no numba import); the default ``compiled`` uses numba when it
+imports and falls back to plain Python with one warning when it does not
+(an FMU never fails because a host lacks numba; it is slower).
+:func:`backend` says which is in force.
+
+On-disk cache.  numba's own cache locators key a compiled function by the
+*path* of its source file and that file's mtime.  An FMU is unzipped into a
+new temporary folder every time (every fmpy run, every gate process), so
+they would miss in every process, and a change in a callee in another file
+would not invalidate a cached caller.  :class:`ContentCacheLocator` keys
+every function of the ``models`` package by the SHA-256 of all of the
+package's sources (and the numba version) instead: one cache per source
+state, shared by the repository, every extracted FMU and every process,
+in ``IMHYD_CACHE_DIR`` (default ``$XDG_CACHE_HOME/imhyd`` or
+``~/.cache/imhyd``; a temporary folder if that is not writable).  A new
+source state compiles once (``benchmarks/bench_kernels.py`` prints the cold
+and warm start-up).
+"""
+from __future__ import annotations
+
+import collections
+import collections.abc
+import dataclasses
+import hashlib
+import os
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["jitable", "entry", "specialize", "pure", "record", "backend", "COMPILED", "cache_dir"]
+
+_REQUESTED = os.environ.get("IMHYD_KERNELS", "compiled").strip().lower() or "compiled"
+if _REQUESTED not in ("compiled", "python"):
+    raise ImportError(f"IMHYD_KERNELS must be 'compiled' or 'python', got {_REQUESTED!r}")
+
+_PKG = Path(__file__).resolve().parent
+_numba = None
+_why_python = "IMHYD_KERNELS=python"
+if _REQUESTED == "compiled":
+    try:
+        import numba as _numba
+        from numba.extending import register_jitable as _register_jitable
+    except Exception as exc:  # noqa: BLE001 - any import failure means: run the pure path
+        _numba = None
+        _why_python = f"numba does not import ({type(exc).__name__}: {exc})"
+        warnings.warn(f"models.compiled: {_why_python}; the physics runs as plain Python (slower)",
+                      RuntimeWarning, stacklevel=2)
+
+COMPILED = _numba is not None  #: True when entries are numba-compiled
+
+
+def backend() -> str:
+    """Which path the kernel entries take: ``numba X.Y`` or ``python (reason)``."""
+    return f"numba {_numba.__version__}" if COMPILED else f"python ({_why_python})"
+
+
+def jitable(fn):
+    """Mark a physics function that compiled entries may call (returns ``fn`` itself)."""
+    return _register_jitable(fn) if COMPILED else fn
+
+
+def entry(fn):
+    """A kernel entry point: numba ``njit`` (cached on disk) or ``fn`` itself."""
+    if not COMPILED:
+        return fn
+    _install_locator()
+    return _numba.njit(cache=True, nogil=True)(fn)
+
+
+def specialize(fn, *args):
+    """``fn`` (an :func:`entry`) ready to be called again and again with arguments of the types of
+    ``args``: the compiled machine code's own entry point, without numba's per-call type dispatch
+    (which, for a parameter record of ~70 fields, costs ~12 us a call; the entry point ~1 us).
+    The caller must pass arguments of exactly those types every time (same record type, same array
+    dtypes and dimensions) and **C-contiguous arrays**: the machine code indexes them as such, a
+    strided view (a column, ``a[::2]``, what scipy's Jacobian passes) would be read wrongly
+    (``np.ascontiguousarray`` at the boundary).  ``fn`` itself when not compiled."""
+    if not hasattr(fn, "py_func"):
+        return fn
+    sig = tuple(_numba.typeof(a) for a in args)
+    return fn.compile(sig)
+
+
+def pure(fn):
+    """The plain-Python function behind an :func:`entry` (``fn`` itself when not compiled)."""
+    return getattr(fn, "py_func", fn)
+
+
+def warm() -> float:
+    """Compile every kernel entry (or load it from the on-disk cache); returns the seconds taken.
+
+    ``build_fmu.py`` calls it after a build, so that the first process that runs an FMU does not
+    pay the compilation (~11 s here; loading from the cache ~0.5 s)."""
+    import time
+
+    t0 = time.perf_counter()
+    if COMPILED:
+        from models.hydraulics.actuator import FourValveActuator
+        from models.machines import load_machine
+
+        FourValveActuator(load_machine("backhoe_crowd"))  # binds (compiles) every actuator entry
+    return time.perf_counter() - t0
+
+
+# ------------------------------------------------------------------ records
+_RECORD_TYPES: dict[type, type] = {}
+
+
+def _record_type(obj) -> type:
+    cls = type(obj)
+    t = _RECORD_TYPES.get(cls)
+    if t is None:
+        names = [f.name for f in dataclasses.fields(cls)
+                 if not isinstance(getattr(obj, f.name), (str, collections.abc.Mapping))]
+        t = collections.namedtuple(f"{cls.__name__}Record", names)
+        # importable by name (numba's on-disk cache pickles the record types of a signature)
+        t.__module__ = __name__
+        setattr(sys.modules[__name__], t.__name__, t)
+        _RECORD_TYPES[cls] = t
+    return t
+
+
+def record(obj):
+    """A named-tuple mirror of a frozen parameter dataclass (recursively).
+
+    Numbers become floats (``bool`` stays ``bool``), tuples of numbers tuples
+    of floats, nested dataclasses records; strings and mappings (names,
+    provenance) are left out.  Physics functions read records and dataclasses
+    alike (attribute access); numba compiles them for records.
+    """
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        t = _record_type(obj)
+        vals = []
+        for name in t._fields:
+            vals.append(_value(getattr(obj, name)))
+        return t(*vals)
+    raise TypeError(f"record() needs a dataclass instance, got {type(obj).__name__}")
+
+
+def _value(v):
+    if isinstance(v, bool):
+        return v
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, tuple) and all(isinstance(e, (int, float)) for e in v):
+        # a tuple of floats, not an array: a record holding arrays pays numba's reference
+        # counting on every access and call (~0.1 us each); one compilation per tuple length
+        return tuple(float(e) for e in v)
+    if dataclasses.is_dataclass(v):
+        return record(v)
+    raise TypeError(f"record(): cannot mirror a value of type {type(v).__name__}")
+
+
+# --------------------------------------------------------------- the cache
+def cache_dir() -> Path:
+    """Root of the compiled-kernel cache (see module docstring)."""
+    env = os.environ.get("IMHYD_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "imhyd"
+
+
+_SOURCE_HASH: str | None = None
+
+
+def source_hash() -> str:
+    """SHA-256 over every .py file of the models package (sorted by path) and the numba version."""
+    global _SOURCE_HASH
+    if _SOURCE_HASH is None:
+        h = hashlib.sha256()
+        for p in sorted(_PKG.rglob("*.py")):
+            h.update(p.relative_to(_PKG).as_posix().encode())
+            h.update(b"\0")
+            h.update(p.read_bytes())
+        h.update(getattr(_numba, "__version__", "").encode())
+        _SOURCE_HASH = h.hexdigest()
+    return _SOURCE_HASH
+
+
+_LOCATOR_INSTALLED = False
+
+
+def _install_locator() -> None:
+    global _LOCATOR_INSTALLED
+    if _LOCATOR_INSTALLED:
+        return
+    from numba.core import caching
+
+    class ContentCacheLocator(caching._CacheLocator):
+        """Cache location and freshness of a models/ function by the package's content hash."""
+
+        def __init__(self, py_func, py_file):
+            self._qual = f"{py_func.__module__}.{py_func.__qualname__}"
+            self._path = str(_writable_cache_root() / f"numba-{source_hash()[:24]}")
+
+        def get_cache_path(self):
+            return self._path
+
+        def get_source_stamp(self):
+            return source_hash()
+
+        def get_disambiguator(self):
+            return self._qual
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            mod = getattr(py_func, "__module__", "") or ""
+            if not (mod == "models" or mod.startswith("models.")):
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    caching.CacheImpl._locator_classes.insert(0, ContentCacheLocator)
+    _LOCATOR_INSTALLED = True
+
+
+def _writable_cache_root() -> Path:
+    root = cache_dir()
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=root).close()
+        return root
+    except OSError:
+        return Path(tempfile.gettempdir()) / f"imhyd-cache-{os.getuid()}"

@@ -1,0 +1,161 @@
+"""The compiled physics (models.compiled, numba) against the same functions run as plain Python.
+
+Issue 12 asks for results equal to the pure-Python path within 1e-12 relative over the reference
+runs; both paths execute the same source, so the measured difference is 0 (bit-identical: the same
+IEEE operations in the same order, libm for exp/log/tanh in both).  The bound stays 1e-12 (what
+is promised), the printed figure is the measurement.  Also: the specialized entry points read
+arrays as C-contiguous (a strided view from scipy's Jacobian was once read wrongly), the saved
+state crosses paths, and the on-disk cache is keyed by content so a new folder (an unzipped FMU)
+hits it.
+"""
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from models import compiled
+from models.hydraulics import FourValveActuator, current_for_conductance
+from models.hydraulics.actuator import OUTPUT_NAMES
+from models.machines import load_machine
+
+ROOT = Path(__file__).resolve().parents[1]
+REQUIRE = os.environ.get("IMHYD_REQUIRE_COMPILED") == "1"
+
+
+def test_compiled_path_is_in_force():
+    """CI sets IMHYD_REQUIRE_COMPILED=1: the suite must test the compiled kernels, not fall back."""
+    if not compiled.COMPILED:
+        if REQUIRE:
+            pytest.fail(f"compiled kernels required but not in force: {compiled.backend()}")
+        pytest.skip(compiled.backend())
+    assert compiled.backend().startswith("numba ")
+
+
+def _schedule(m, mode):
+    V = m.valves
+    c = lambda vp, f, fw=True: current_for_conductance(vp, f * vp.K_max, forward=fw)  # noqa: E731
+    on = {
+        "PE": dict(i_sa=c(V.sa, 0.6), i_bt=c(V.bt, 0.6), p_s_cmd=12e6, F_ext=5e3),
+        "HSRE": dict(i_sa=c(V.sa, 1.0), i_sb=c(V.sb, 1.0, False), p_s_cmd=12e6, F_ext=5e3),
+        "LSRR": dict(i_at=c(V.at, 0.5), i_bt=c(V.bt, 0.8), i_sb=c(V.sb, 0.2), p_s_cmd=8e6, p_r_cmd=1.5e6,
+                     F_ext=-8e3),
+        "overrun": dict(i_sa=c(V.sa, 0.05), i_bt=c(V.bt, 0.5), p_s_cmd=5e6, F_ext=-12e3),  # cavitates
+    }[mode]
+    zero = dict(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0)
+
+    def sch(k):
+        return dict(zero, **on) if k < 150 else dict(zero, p_s_cmd=on["p_s_cmd"], F_ext=on["F_ext"])
+    return sch
+
+
+def _run(m, sch, compiled_, n=300, dt=1e-3, mechanics=True):
+    a = FourValveActuator(m, x0=0.3 * m.cylinder.stroke, compiled=compiled_, mechanics=mechanics)
+    rows = []
+    for k in range(n):
+        inp = sch(k)
+        if not mechanics:
+            inp = dict(inp, x=0.3 * m.cylinder.stroke + 0.05 * np.sin(0.02 * k), v=0.05 * 20 * np.cos(0.02 * k))
+            inp.pop("F_ext", None)
+        o = a.step(dt, inp)
+        rows.append([float(o[k2]) for k2 in OUTPUT_NAMES])
+    return np.array(rows), a
+
+
+def _rel(a, b):
+    scale = np.maximum(np.abs(b).max(axis=0), 1e-30)
+    return float((np.abs(a - b) / scale).max())
+
+
+@pytest.mark.skipif(not compiled.COMPILED, reason="numba not in force")
+@pytest.mark.parametrize("machine", ["backhoe_crowd", "telehandler_extender"])
+@pytest.mark.parametrize("mode", ["PE", "HSRE", "LSRR", "overrun"])
+def test_compiled_equals_pure_python(machine, mode):
+    m = load_machine(machine)
+    sch = _schedule(m, mode)
+    fast, a = _run(m, sch, True)
+    slow, b = _run(m, sch, False)
+    rel = _rel(fast, slow)
+    print(f"\n{machine} {mode}: max relative difference compiled vs pure over 0.3 s: {rel:.3g}")
+    assert rel <= 1e-12
+    assert np.array_equal(a.get_state(), b.get_state()) or _rel(a.get_state()[None], b.get_state()[None]) <= 1e-12
+    if mode == "overrun":
+        assert fast[:, OUTPUT_NAMES.index("cavitation")].any()  # the kernel's cavitation branch ran
+
+
+@pytest.mark.skipif(not compiled.COMPILED, reason="numba not in force")
+def test_compiled_equals_pure_python_without_mechanics():
+    m = load_machine("telehandler_boom")
+    sch = _schedule(m, "PE")
+    fast, _ = _run(m, sch, True, mechanics=False)
+    slow, _ = _run(m, sch, False, mechanics=False)
+    assert _rel(fast, slow) <= 1e-12
+
+
+def test_saved_state_crosses_paths():
+    """A state saved on the compiled path continues on the pure path exactly like the original."""
+    m = load_machine("backhoe_crowd")
+    sch = _schedule(m, "PE")
+    a = FourValveActuator(m, compiled=None)
+    for k in range(100):
+        a.step(1e-3, sch(k))
+    s = a.get_state()
+    b = FourValveActuator(m, compiled=False)
+    b.set_state(s)
+    for k in range(100, 200):
+        oa, ob = a.step(1e-3, sch(k)), b.step(1e-3, sch(k))
+        assert abs(oa["x"] - ob["x"]) <= 1e-12 * abs(ob["x"]) and abs(oa["p_a"] - ob["p_a"]) <= 1e-12 * ob["p_a"]
+
+
+def test_strided_arrays_are_read_as_their_values():
+    """derivatives() of a strided view equals that of a contiguous copy (scipy's Jacobian passes views)."""
+    m = load_machine("backhoe_crowd")
+    a = FourValveActuator(m)
+    a.step(1e-3, dict(i_sa=0.6, i_bt=0.6, p_s_cmd=12e6))
+    y = a.y[:-1]
+    big = np.zeros((y.size, 3))
+    big[:, 1] = y  # a column: not contiguous
+    view = big[:, 1]
+    assert not view.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(a.derivatives(0.0, view, a.u), a.derivatives(0.0, y.copy(), a.u))
+    u_view = np.repeat(a.u, 2)[::2]
+    np.testing.assert_array_equal(a.derivatives(0.0, y, u_view), a.derivatives(0.0, y, a.u.copy()))
+
+
+@pytest.mark.skipif(not compiled.COMPILED, reason="numba not in force")
+def test_cache_is_keyed_by_content_not_by_folder(tmp_path):
+    """The models package copied to a new folder (as in every unzipped FMU) loads the kernels that
+    the first copy compiled from the on-disk cache: the second process compiles nothing."""
+    cache = tmp_path / "cache"
+    script = textwrap.dedent("""
+        import sys, time
+        sys.path.insert(0, sys.argv[1])
+        t0 = time.perf_counter()
+        from models.hydraulics import FourValveActuator
+        from models.machines import load_machine
+        import models.hydraulics.actuator as A
+        a = FourValveActuator(load_machine("backhoe_crowd"))
+        a.step(1e-3, dict(i_sa=0.6, i_bt=0.6, p_s_cmd=12e6))
+        step = A._COMPILED_ENTRIES[0]
+        print(A.__file__, sum(step.stats.cache_hits.values()), sum(step.stats.cache_misses.values()),
+              time.perf_counter() - t0)
+    """)
+    import shutil
+    outs = []
+    for name in ("first", "second"):
+        dst = tmp_path / name
+        shutil.copytree(ROOT / "models", dst / "models", ignore=shutil.ignore_patterns("__pycache__"))
+        env = dict(os.environ, IMHYD_CACHE_DIR=str(cache))
+        r = subprocess.run([sys.executable, "-c", script, str(dst)], capture_output=True, text=True, env=env,
+                           timeout=600)
+        assert r.returncode == 0, r.stderr
+        outs.append(r.stdout.split())
+    (f1, hits1, miss1, t1), (f2, hits2, miss2, t2) = outs
+    assert f1 != f2 and str(tmp_path / "second") in f2  # really the copy
+    assert int(hits1) == 0 and int(miss1) >= 1  # compiled
+    assert int(hits2) >= 1 and int(miss2) == 0  # loaded
+    print(f"\ncold start {float(t1):.2f} s, warm start {float(t2):.2f} s")
+    assert float(t2) < float(t1)
