@@ -118,7 +118,10 @@ def warm() -> float:
         from models.hydraulics.actuator import FourValveActuator
         from models.machines import load_machine
 
+        from models.beam.loads import FlexibleBeamLoad
+
         FourValveActuator(load_machine("backhoe_crowd"))  # binds (compiles) every actuator entry
+        FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"))  # ... and the beam's (pin linkage)
     return time.perf_counter() - t0
 
 

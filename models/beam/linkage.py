@@ -35,7 +35,34 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from models.compiled import jitable
 from models.machines import ParameterError, require_finite, require_positive
+
+
+@jitable
+def pin_jacobian(lk, theta: float, w_a: float):
+    """(x, dx/dtheta, dx/dw_a) of a :class:`PinLinkage` ``lk`` (or its record) at angle theta and
+    rod-eye deflection w_a (module docstring, eq. 7.18)."""
+    ct, st = math.cos(theta), math.sin(theta)
+    ax = lk.L_a * ct - lk.h_a * st
+    ay = lk.L_a * st + lk.h_a * ct
+    dx, dy = ax - lk.base_x, ay - lk.base_y
+    l = math.hypot(dx, dy)
+    ux, uy = dx / l, dy / l
+    # e1 = (ct, st), n = (-st, ct), dA/dtheta = (-ay, ax)
+    c = -ux * st + uy * ct
+    arm = -ux * ay + uy * ax
+    # dc/dtheta = du/dtheta . n + u . dn/dtheta, du/dtheta = (dA - u (u.dA))/l, dn/dtheta = -e1
+    dux, duy = (-ay - ux * arm) / l, (ax - uy * arm) / l
+    dc = -dux * st + duy * ct - (ux * ct + uy * st)
+    return l - lk.l_min + c * w_a, arm + dc * w_a, c
+
+
+@jitable
+def constant_arm_jacobian(lk, theta: float, w_a: float):
+    """(x, dx/dtheta, dx/dw_a) of a :class:`ConstantArmLinkage` (the thesis's linearised linkage)."""
+    arm = lk.L_a * lk.cos_gamma
+    return arm * (theta - lk.theta0) + lk.cos_gamma * w_a, arm, lk.cos_gamma
 
 
 @dataclass(frozen=True)
@@ -129,15 +156,8 @@ class PinLinkage:
         return u[0] * dA[0] + u[1] * dA[1]
 
     def jacobian(self, theta: float, w_a: float) -> tuple[float, float, float]:
-        """(x, dx/dtheta, dx/dw_a) at angle theta and rod-eye deflection w_a."""
-        e1, n, u, l, dA = self._vectors(theta)
-        c = u[0] * n[0] + u[1] * n[1]
-        arm = u[0] * dA[0] + u[1] * dA[1]
-        # dc/dtheta = du/dtheta . n + u . dn/dtheta, du/dtheta = (dA - u (u.dA))/l, dn/dtheta = -e1
-        du = ((dA[0] - u[0] * arm) / l, (dA[1] - u[1] * arm) / l)
-        dc = du[0] * n[0] + du[1] * n[1] - (u[0] * e1[0] + u[1] * e1[1])
-        x = l - self.l_min + c * w_a
-        return x, arm + dc * w_a, c
+        """(x, dx/dtheta, dx/dw_a) at angle theta and rod-eye deflection w_a (:func:`pin_jacobian`)."""
+        return pin_jacobian(self, theta, w_a)
 
 
 @dataclass(frozen=True)
@@ -167,8 +187,7 @@ class ConstantArmLinkage:
         return self.L_a * self.cos_gamma
 
     def jacobian(self, theta: float, w_a: float) -> tuple[float, float, float]:
-        arm = self.L_a * self.cos_gamma
-        return arm * (theta - self.theta0) + self.cos_gamma * w_a, arm, self.cos_gamma
+        return constant_arm_jacobian(self, theta, w_a)
 
 
 def linkage_from_dict(d, beam_length: float, stroke: float) -> PinLinkage:

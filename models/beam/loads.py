@@ -19,6 +19,7 @@ moment about the hinge [N m] on the beam (e.g. digging resistance, payload).
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 from typing import Union
@@ -26,11 +27,122 @@ from typing import Union
 import numpy as np
 from scipy.optimize import fsolve
 
+from models.compiled import COMPILED, entry, jitable, pure, record, specialize
 from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
-from .linkage import ConstantArmLinkage, PinLinkage, linkage_from_dict
+from .linkage import ConstantArmLinkage, PinLinkage, constant_arm_jacobian, linkage_from_dict, pin_jacobian
 from .modal import BeamParameters, ModalBeam, modal_analysis
 
 Linkage = Union[PinLinkage, ConstantArmLinkage]
+
+# ------------------------------------------------------------- beam kernels
+#: the flexible beam's scalars as the kernels see them: number of modes, J, S1, gravity, length,
+#: external moment applied at the tip (see FlexibleBeamLoad)
+BeamScalars = collections.namedtuple("BeamScalars", "n J S1 g L tip")
+#: rows of the modal table (shape (5, n)): phi_i(L_a), phi_i(L), omega_i^2, 2 zeta_i omega_i, Gamma_i
+M_PHI_A, M_PHI_L, M_W2, M_2ZW, M_GAMMA = range(5)
+
+
+def _beam_functions(linkage_jacobian):
+    """The beam's right-hand side, piston motion and RK4 step for one kind of linkage."""
+
+    @jitable
+    def derivatives(bs, lk, modes, y, F, ext, dy):
+        """dy/dt of the beam (the class doc of FlexibleBeamLoad; eq. 7.5, 7.7) into dy."""
+        n = bs.n
+        theta = y[0]
+        om = y[n + 1]
+        w_a = 0.0
+        gq = 0.0
+        for i in range(n):
+            w_a += modes[M_PHI_A, i] * y[1 + i]
+            gq += modes[M_GAMMA, i] * y[1 + i]
+        _, dx_dth, dx_dw = linkage_jacobian(lk, theta, w_a)
+        ct, st = math.cos(theta), math.sin(theta)
+        dy[0] = om
+        for i in range(n):
+            dy[1 + i] = y[n + 2 + i]
+        dy[n + 1] = (F * dx_dth - bs.g * (bs.S1 * ct - st * gq) - ext) / bs.J
+        for i in range(n):
+            f = F * dx_dw * modes[M_PHI_A, i] - bs.g * ct * modes[M_GAMMA, i]
+            if bs.tip:
+                f = f - (ext / bs.L) * modes[M_PHI_L, i]
+            dy[n + 2 + i] = f - modes[M_2ZW, i] * y[n + 2 + i] - modes[M_W2, i] * y[1 + i]
+
+    @jitable
+    def motion(bs, lk, modes, y):
+        """Piston (x, v) of beam state y (eq. 7.18)."""
+        n = bs.n
+        w_a = 0.0
+        wd = 0.0
+        for i in range(n):
+            w_a += modes[M_PHI_A, i] * y[1 + i]
+            wd += modes[M_PHI_A, i] * y[n + 2 + i]
+        x, dx_dth, dx_dw = linkage_jacobian(lk, y[0], w_a)
+        return x, dx_dth * y[n + 1] + dx_dw * wd
+
+    @jitable
+    def rk4(bs, lk, modes, y, F, ext, dt, nsub):
+        """Classical RK4 over dt in nsub equal sub-steps, F and ext held; y in place.
+        Returns False if the state became non-finite (y then holds it)."""
+        m = y.shape[0]
+        h = dt / nsub
+        k1 = np.empty(m)
+        k2 = np.empty(m)
+        k3 = np.empty(m)
+        k4 = np.empty(m)
+        tmp = np.empty(m)
+        for _ in range(nsub):
+            derivatives(bs, lk, modes, y, F, ext, k1)
+            for i in range(m):
+                tmp[i] = y[i] + 0.5 * h * k1[i]
+            derivatives(bs, lk, modes, tmp, F, ext, k2)
+            for i in range(m):
+                tmp[i] = y[i] + 0.5 * h * k2[i]
+            derivatives(bs, lk, modes, tmp, F, ext, k3)
+            for i in range(m):
+                tmp[i] = y[i] + h * k3[i]
+            derivatives(bs, lk, modes, tmp, F, ext, k4)
+            for i in range(m):
+                y[i] = y[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for i in range(m):
+            if not math.isfinite(y[i]):
+                return False
+        return True
+
+    return derivatives, motion, rk4
+
+
+_deriv_pin, _motion_pin, _rk4_pin = _beam_functions(pin_jacobian)
+_deriv_arm, _motion_arm, _rk4_arm = _beam_functions(constant_arm_jacobian)
+
+
+def _step_pin(bs, lk, modes, y, F, ext, dt, nsub):
+    return _rk4_pin(bs, lk, modes, y, F, ext, dt, nsub)
+
+
+def _step_arm(bs, lk, modes, y, F, ext, dt, nsub):
+    return _rk4_arm(bs, lk, modes, y, F, ext, dt, nsub)
+
+
+def _derivatives_pin(bs, lk, modes, y, F, ext, dy):
+    _deriv_pin(bs, lk, modes, y, F, ext, dy)
+
+
+def _derivatives_arm(bs, lk, modes, y, F, ext, dy):
+    _deriv_arm(bs, lk, modes, y, F, ext, dy)
+
+
+def _xv_pin(bs, lk, modes, y):
+    return _motion_pin(bs, lk, modes, y)
+
+
+def _xv_arm(bs, lk, modes, y):
+    return _motion_arm(bs, lk, modes, y)
+
+
+#: (step, derivatives, x-v) entries per linkage kind
+_BEAM_ENTRIES = {PinLinkage: tuple(entry(f) for f in (_step_pin, _derivatives_pin, _xv_pin)),
+                 ConstantArmLinkage: tuple(entry(f) for f in (_step_arm, _derivatives_arm, _xv_arm))}
 
 
 # ------------------------------------------------------------------ rigid mass
@@ -221,7 +333,7 @@ class FlexibleBeamLoad:
     """
 
     def __init__(self, params: FlexibleBeamParameters, linkage: Linkage, x0: float = 0.0,
-                 omega0: float = 0.0, modal: ModalBeam | None = None):
+                 omega0: float = 0.0, modal: ModalBeam | None = None, compiled: bool | None = None):
         self.params = params
         self.linkage = linkage
         mb = modal if modal is not None else modal_analysis(params.beam, max(params.n_modes, 1))
@@ -239,6 +351,22 @@ class FlexibleBeamLoad:
         self._2zw = 2.0 * params.zetas() * self._w
         self._gamma = self.modal.gamma.copy()
         self._h_max = params.h_omega / float(self._w.max()) if n else math.inf
+        # the kernels' view (models.compiled): scalars, the modal table, the linkage's record
+        kinds = _BEAM_ENTRIES.get(type(linkage))
+        if kinds is None:
+            raise ParameterError(f"linkage must be a PinLinkage or a ConstantArmLinkage, got {type(linkage).__name__}")
+        self.compiled = COMPILED if compiled is None else bool(compiled)
+        self._bs = BeamScalars(int(n), float(self.modal.J), float(self.modal.S1), float(params.gravity), float(L),
+                               bool(params.external_at_tip) and n > 0)
+        self._modes = np.ascontiguousarray(np.vstack([self._phi_a, self._phi_L, self._w2, self._2zw, self._gamma])
+                                           if n else np.zeros((5, 0)))
+        self._lk = record(linkage)
+        self._kernels = kinds if self.compiled else tuple(pure(e) for e in kinds)
+        y_ex = np.zeros(2 * n + 2)
+        step, deriv, xv = self._kernels
+        self._step_k = specialize(step, self._bs, self._lk, self._modes, y_ex, 0.0, 0.0, 1e-3, 1)
+        self._deriv_k = specialize(deriv, self._bs, self._lk, self._modes, y_ex, 0.0, 0.0, y_ex)
+        self._xv_k = specialize(xv, self._bs, self._lk, self._modes, y_ex)
         theta0 = linkage.theta_of_x(require_finite("x0", x0))
         self._y = np.zeros(2 * n + 2)
         self._y[0] = theta0
@@ -247,7 +375,7 @@ class FlexibleBeamLoad:
 
     # ---------------------------------------------------------- construction
     @classmethod
-    def from_machine(cls, machine, x0: float = 0.0, n_modes: int | None = None,
+    def from_machine(cls, machine, x0: float = 0.0, n_modes: int | None = None, compiled: bool | None = None,
                      **overrides) -> "FlexibleBeamLoad":
         """Build from a machine's [beam] and [linkage] sections (SI dicts in
         ``machine.extra``) and its cylinder stroke."""
@@ -263,31 +391,14 @@ class FlexibleBeamLoad:
         kw.update(overrides)
         params = FlexibleBeamParameters(beam=beam, **kw)
         link = linkage_from_dict(lk, beam_length=beam.length, stroke=machine.cylinder.stroke)
-        return cls(params, link, x0=x0)
+        return cls(params, link, x0=x0, compiled=compiled)
 
     # -------------------------------------------------------------- physics
     def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
-        """dy/dt for state y (pure: uses no internal state)."""
-        n = self.n
-        theta = y[0]
-        q = y[1:n + 1]
-        om = y[n + 1]
-        qd = y[n + 2:]
-        w_a = float(self._phi_a @ q) if n else 0.0
-        _, dx_dth, dx_dw = self.linkage.jacobian(theta, w_a)
-        g = self.params.gravity
-        ct, st = math.cos(theta), math.sin(theta)
-        gq = float(self._gamma @ q) if n else 0.0
-        m = self.modal
-        dy = np.empty_like(y)
-        dy[0] = om
-        dy[1:n + 1] = qd
-        dy[n + 1] = (F_cyl * dx_dth - g * (m.S1 * ct - st * gq) - external) / m.J
-        if n:
-            f = F_cyl * dx_dw * self._phi_a - g * ct * self._gamma
-            if self.params.external_at_tip:
-                f = f - (external / self.params.beam.length) * self._phi_L
-            dy[n + 2:] = f - self._2zw * qd - self._w2 * q
+        """dy/dt for state y (pure: uses no internal state; the kernel of :func:`_beam_functions`)."""
+        y = np.ascontiguousarray(y, dtype=float)  # the kernels read arrays as C-contiguous
+        dy = np.empty(y.shape[0])
+        self._deriv_k(self._bs, self._lk, self._modes, y, float(F_cyl), float(external), dy)
         return dy
 
     def static_force(self, theta: float, external: float = 0.0) -> tuple[float, np.ndarray]:
@@ -359,12 +470,7 @@ class FlexibleBeamLoad:
 
     def outputs(self, y: np.ndarray) -> tuple[float, float]:
         """Piston (x, v) for state y (eq. 7.18)."""
-        n = self.n
-        q, qd = y[1:n + 1], y[n + 2:]
-        w_a = float(self._phi_a @ q) if n else 0.0
-        x, dx_dth, dx_dw = self.linkage.jacobian(y[0], w_a)
-        v = dx_dth * y[n + 1] + (dx_dw * float(self._phi_a @ qd) if n else 0.0)
-        return x, v
+        return self._xv_k(self._bs, self._lk, self._modes, np.ascontiguousarray(y, dtype=float))
 
     def energy(self, y: np.ndarray | None = None) -> float:
         """Kinetic + elastic + gravitational energy [J] (zero of gravity at theta = 0)."""
@@ -385,19 +491,9 @@ class FlexibleBeamLoad:
         F_cyl = require_finite("F_cyl", F_cyl)
         external = require_finite("external", external)
         nsub = max(1, math.ceil(dt / self._h_max)) if self.n else 1
-        h = dt / nsub
-        y = self._y
-        t = self._t
-        f = self.derivatives
-        for _ in range(nsub):
-            k1 = f(t, y, F_cyl, external)
-            k2 = f(t + 0.5 * h, y + 0.5 * h * k1, F_cyl, external)
-            k3 = f(t + 0.5 * h, y + 0.5 * h * k2, F_cyl, external)
-            k4 = f(t + h, y + h * k3, F_cyl, external)
-            y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            t += h
-        if not np.all(np.isfinite(y)):
-            raise FloatingPointError(f"beam state became non-finite at t = {t!r} (F_cyl = {F_cyl!r})")
+        y = self._y.copy()
+        if not self._step_k(self._bs, self._lk, self._modes, y, F_cyl, external, dt, nsub):
+            raise FloatingPointError(f"beam state became non-finite at t = {self._t + dt!r} (F_cyl = {F_cyl!r})")
         self._y = y
         self._t = self._t + dt
 

@@ -36,6 +36,7 @@ that a direction change is not an event.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -80,7 +81,9 @@ def steady_conductance(valve: Valve, i: float, forward: bool = True, name: str =
     return valve.K_max * float(np.interp(v, valve.map.current, frac))
 
 
-def _inverse_table(valve: Valve, forward: bool) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=256)
+def _inverse_table(valve: Valve, forward: bool) -> tuple[tuple, tuple]:
+    """(fractions, currents) of the inverse map, once per valve (a controller asks every sample)."""
     cur = np.asarray(valve.map.current, dtype=float)
     fr = np.asarray(valve.map.forward if forward else valve.map.reverse, dtype=float)
     # dead-band edge: last index where the fraction is still 0
@@ -88,7 +91,7 @@ def _inverse_table(valve: Valve, forward: bool) -> tuple[np.ndarray, np.ndarray]
     fr, cur = fr[j:], cur[j:]
     # keep the first current of any flat segment (smallest current giving that K)
     keep = np.concatenate(([True], np.diff(fr) > 0.0))
-    return fr[keep], cur[keep]
+    return tuple(fr[keep].tolist()), tuple(cur[keep].tolist())
 
 
 def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
@@ -111,7 +114,7 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
     frac = k / valve.K_max
     if frac >= fr[-1]:
         return float(cur[-1]) if frac <= fr[-1] else valve.map.i_max
-    return float(np.interp(max(frac, 0.0), fr, cur))
+    return table_interp(max(frac, 0.0), fr, cur)
 
 
 @jitable

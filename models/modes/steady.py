@@ -17,11 +17,13 @@ import math
 from typing import NamedTuple
 
 from models.machines import ParameterError
+from models.compiled import entry, jitable
 from models.modes.core import _check_areas, check_finite, check_nonneg
 
 __all__ = ["SteadyState", "steady_state", "sg"]
 
 
+@jitable
 def sg(x: float) -> float:
     """Signed square root: sign(x) sqrt(|x|) (turbulent orifice with flow reversal)."""
     return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
@@ -36,6 +38,9 @@ class SteadyState(NamedTuple):
 
 
 def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
+    """The operating point (v, p_a, p_b, Q_s, Q_r): the root in p_a of the continuity mismatch h
+    (regula falsi, Illinois), compiled (:mod:`models.compiled`): the CVM controllers search with
+    it about a hundred times per sample."""
     R = A_a / A_b
     f = F / A_b
 
@@ -96,6 +101,9 @@ def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
     return v, pa, pb, Q_s, Q_r
 
 
+_solve_k = entry(_solve)  #: compiled (or plain, see models.compiled)
+
+
 def steady_state(K_sa, K_sb, K_at, K_bt, *, F, A_a, A_b, p_s, p_r, friction=0.0) -> SteadyState:
     """Quasi-static operating point for arbitrary openings of the four EHPVs.
 
@@ -116,12 +124,12 @@ def steady_state(K_sa, K_sb, K_at, K_bt, *, F, A_a, A_b, p_s, p_r, friction=0.0)
         raise ParameterError(
             "steady_state needs an open valve on each side (K_sa or K_at, and K_sb or K_bt)")
     if friction == 0.0:
-        return SteadyState(*_solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r))
-    up = _solve(K_sa, K_sb, K_at, K_bt, F + friction, A_a, A_b, p_s, p_r)
+        return SteadyState(*_solve_k(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r))
+    up = _solve_k(K_sa, K_sb, K_at, K_bt, F + friction, A_a, A_b, p_s, p_r)
     if up[0] > 0.0:
         return SteadyState(*up)
-    dn = _solve(K_sa, K_sb, K_at, K_bt, F - friction, A_a, A_b, p_s, p_r)
+    dn = _solve_k(K_sa, K_sb, K_at, K_bt, F - friction, A_a, A_b, p_s, p_r)
     if dn[0] < 0.0:
         return SteadyState(*dn)
-    st = _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r)
+    st = _solve_k(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r)
     return SteadyState(0.0, st[1], st[2], 0.0, 0.0)
