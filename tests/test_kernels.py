@@ -159,3 +159,24 @@ def test_cache_is_keyed_by_content_not_by_folder(tmp_path):
     assert int(hits2) >= 1 and int(miss2) == 0  # loaded
     print(f"\ncold start {float(t1):.2f} s, warm start {float(t2):.2f} s")
     assert float(t2) < float(t1)
+
+
+def test_fmu_writes_nothing_into_its_folder(built_fmus, tmp_path):
+    """An FMU unzipped into a folder that may be read-only: a run (fresh process, compiled kernels
+    loaded from the on-disk cache) writes nothing there; the cache lives in IMHYD_CACHE_DIR.
+    (As root, chmod cannot make a folder read-only, so the test checks the folder itself.)"""
+    from fmpy import extract
+
+    d = Path(extract(str(built_fmus["Actuator"]), unzipdir=str(tmp_path / "fmu")))
+    before = sorted((p.relative_to(d).as_posix(), p.stat().st_size) for p in d.rglob("*"))
+    cache = tmp_path / "cache"
+    code = ("import sys, fmpy; r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.05, output_interval=1e-3, "
+            "start_values={'machine': 'backhoe_crowd', 'i_sa': 1.0, 'i_bt': 1.0, 'p_s_cmd': 12e6}); "
+            "print(r['F_cyl'][-1])")
+    env = dict(os.environ, IMHYD_CACHE_DIR=str(cache), PYTHONDONTWRITEBYTECODE="1")
+    r = subprocess.run([sys.executable, "-c", code, str(d)], capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    after = sorted((p.relative_to(d).as_posix(), p.stat().st_size) for p in d.rglob("*"))
+    assert after == before
+    if compiled.COMPILED:
+        assert list(cache.rglob("*.nbi")), "the compiled kernels were not cached in IMHYD_CACHE_DIR"
