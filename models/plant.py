@@ -140,8 +140,8 @@ class ActuatorLoadPlant:
             raise ParameterError(f"load must be 'rigid', 'beam' or a RigidMass/FlexibleBeamLoad, got {load!r}")
         self.load = load
         self.nz = self.nL + _N_HYD
-        self._atol = np.array(load_atol + list(self.act._atol[2:]))
-        self._fd = np.array(load_fd + list(self.act._fd[2:]))
+        self._atol = np.array(load_atol + list(self.act.atol[2:]))
+        self._fd = np.array(load_fd + list(self.act.fd_scale[2:]))
         self._stepper = TRBDF2(self._fun, self._atol, self.act.rtol, self._fd, n_tag=len(PLANT_INPUT_NAMES))
         self.hyd_names = STATE_NAMES[2:N_DYN]
         self.state_names = (self.load_names + self.hyd_names + _ACC_NAMES + ("E_damp", "W_ext", "t"))
@@ -272,7 +272,7 @@ class ActuatorLoadPlant:
 
     def _project(self, z: np.ndarray) -> np.ndarray:
         # valve anti-windup on the K, Kd entries: the actuator layout shifted by nL - 2
-        self.act._project(z[self.nL - 2:])
+        self.act.project(z[self.nL - 2:])
         return z
 
     # -------------------------------------------------------------------- step

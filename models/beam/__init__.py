@@ -14,16 +14,11 @@ Public API:
 from .linkage import ConstantArmLinkage, PinLinkage
 from .loads import FlexibleBeamLoad, FlexibleBeamParameters, RigidMass, RigidMassParameters
 from .modal import BeamParameters, ModalBeam, analytical_frequencies, modal_analysis, natural_frequencies
+from .nondim import coupled_eigenvalues
 
 __all__ = [
     "BeamParameters", "ModalBeam", "modal_analysis", "natural_frequencies", "analytical_frequencies",
     "PinLinkage", "ConstantArmLinkage",
     "FlexibleBeamLoad", "FlexibleBeamParameters", "RigidMass", "RigidMassParameters",
+    "coupled_eigenvalues",
 ]
-
-try:  # the non-dimensional model (added in a second step)
-    from .nondim import coupled_eigenvalues  # noqa: F401
-
-    __all__.append("coupled_eigenvalues")
-except ImportError:  # pragma: no cover
-    pass

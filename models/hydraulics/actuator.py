@@ -545,6 +545,9 @@ class FourValveActuator:
         self._atol = np.array([1e-6, 1e-5, 2e3, 2e3, 2e3, 2e3] + [1e-4 * Kmax] * 4
                               + [1e-2 * Kmax] * 4)
         self._fd = np.array([1e-3, 1e-3, 1e5, 1e5, 1e5, 1e5] + [1e-2 * Kmax] * 4 + [1e-1 * Kmax] * 4)
+        #: absolute tolerances and finite-difference scales of the 14 dynamic states (a model that
+        #: integrates these states itself, models.plant, uses the same)
+        self.atol, self.fd_scale = self._atol, self._fd
         self.compiled = COMPILED if compiled is None else bool(compiled)
         self.P = actuator_params(machine, self.makeup, self.reducer, self.mechanics)
         lay = memory_layout(N_DYN)
@@ -735,10 +738,12 @@ class FourValveActuator:
         return dy
 
     # ------------------------------------------------------------------- step
-    def _project(self, y: np.ndarray) -> np.ndarray:
-        """Valve anti-windup on y[:14] (in place, returns y)."""
+    def project(self, y: np.ndarray) -> np.ndarray:
+        """Valve anti-windup on the dynamic states y[:14] (in place, returns y; :func:`project`)."""
         project(self.P, self._ctx, y)
         return y
+
+    _project = project
 
     def step(self, dt: float, inputs: Mapping[str, float] | None = None) -> dict:
         """Advance the plant by ``dt`` [s] with inputs held constant; returns :meth:`outputs`.

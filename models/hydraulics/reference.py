@@ -29,7 +29,7 @@ def inputs_vector(act: FourValveActuator, inputs: dict) -> np.ndarray:
 def reference_atol(act: FourValveActuator) -> np.ndarray:
     """Absolute tolerances per ODE state (tuned to the magnitudes of each state)."""
     atol = np.empty(N_ODE)
-    atol[:N_DYN] = act._atol * 1e-3
+    atol[:N_DYN] = act.atol * 1e-3
     atol[N_DYN:] = 1e-4  # energies [J]
     atol[IDX["Vin_a"]] = atol[IDX["Vin_b"]] = 1e-10
     atol[IDX["t_cav_a"]] = atol[IDX["t_cav_b"]] = 1e-8
