@@ -177,7 +177,7 @@ class ActuatorLoadPlant:
         if hold:
             # closed valves, F_cyl = F exactly at rest (FourValveActuator.reset_hold)
             self.act.reset_hold(x0, F)
-            w_a, w_b = float(self.act.y[IDX["p_a"]]), float(self.act.y[IDX["p_b"]])
+            w_a, w_b = float(self.act.y[IDX["w_a"]]), float(self.act.y[IDX["w_b"]])
         y = np.zeros(self.n_phys)
         y[:self.nL] = yL
         y[self.nL:self.nL + 4] = (w_a, w_b, m.pump.p_min, 0.0)

@@ -114,8 +114,8 @@ def test_state_holds_inputs_and_memory_and_rejects_bad_memory():
     with pytest.raises(ParameterError, match="step size"):
         b.set_state(bad)
     bad = s.copy()
-    bad[names.index("zJ_p_a")] = np.nan
-    with pytest.raises(ParameterError, match="zJ_p_a"):
+    bad[names.index("zJ_w_a")] = np.nan
+    with pytest.raises(ParameterError, match="zJ_w_a"):
         b.set_state(bad)
     bad = s.copy()
     bad[names.index("u_i_sa")] = 99.0

@@ -81,5 +81,5 @@ def test_plant_hold_uses_the_shared_helpers():
     np.testing.assert_array_equal(p.y[:p.nL], yL)
     a = FourValveActuator(m, mechanics=False, x0=0.25)
     a.reset_hold(0.25, F)
-    assert p.y[p.nL] == a.y[IDX["p_a"]] and p.y[p.nL + 1] == a.y[IDX["p_b"]]
+    assert p.y[p.nL] == a.y[IDX["w_a"]] and p.y[p.nL + 1] == a.y[IDX["w_b"]]
     assert p.outputs()["F_cyl"] == pytest.approx(F, rel=1e-12)

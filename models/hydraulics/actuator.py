@@ -116,7 +116,7 @@ __all__ = [
 ]
 
 STATE_NAMES = (
-    "x", "v", "p_a", "p_b", "p_s", "p_r",
+    "x", "v", "w_a", "w_b", "w_s", "w_r",
     "K_sa", "K_sb", "K_at", "K_bt", "Kd_sa", "Kd_sb", "Kd_at", "Kd_bt",
     "E_pump", "E_thr_sa", "E_thr_sb", "E_thr_at", "E_thr_bt",
     "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank",
@@ -583,7 +583,11 @@ class FourValveActuator:
     # ------------------------------------------------------------------ state
     def reset(self, x0: float, v0: float = 0.0, p_a: float = 0.0, p_b: float = 0.0,
               p_s: float | None = None, p_r: float = 0.0) -> None:
-        """Initial state: valves closed at rest, accumulators zero, stepper memory cleared."""
+        """Initial state: valves closed at rest, accumulators zero, stepper memory cleared.
+
+        ``p_a``..``p_r`` are the node states w_a..w_r (module docstring): the pressure wherever it
+        is above the cavitation band (p = P(w) = w there to within 1 Pa), the void volume below
+        it; :func:`state_for_pressure` gives the exact state of a pressure near the floor."""
         y = np.zeros(N_PHYS)
         y[0] = require_finite("x0", x0)
         y[1] = require_finite("v0", v0)
