@@ -34,8 +34,12 @@ The adaptive algorithm never steps across a slower stage's next communication po
 Speed: each set of stages that step together (a *pattern*: one for a single-rate
 system) is compiled once, at setup, into a straight-line Python function that
 calls the FMI functions through their ctypes handles with preallocated arrays
-(:func:`_compile`): no per-step lookups, objects or loops over routes.  The
-observers learn from :attr:`GaussSeidel.fresh` which route buffers hold a source's
+(:class:`cosim.execution.CallCode`): no per-step lookups, objects or loops over routes.
+Gauss-Seidel reads each stage's outputs once per step, right after its doStep, with one
+fmi2Get* per type (what the routes out of it and the recorder need: :meth:`GaussSeidel.want`),
+and sets each stage's inputs with one fmi2Set* per type from those buffers (exact, see
+``want``; ``buffered=False``: each route reads and sets its own values, the earlier way).
+The observers learn from :attr:`GaussSeidel.fresh` which buffers hold a source's
 value of the end of the step (so the recorder need not read it again) and from
 :attr:`GaussSeidel.stepped` which stages did not step (their outputs did not change).
 """
@@ -192,18 +196,42 @@ class GaussSeidel(Algorithm):
     #: a route reads its source either after the source stepped in this step or before the
     #: source's inputs are set in it (what lets the divergence guard trust the recorder's values)
     ordered = True
+    #: read each source once, right after it steps (see :meth:`want`); False: each route reads and
+    #: sets its own values (Jacobi, the adaptive step, input extrapolation)
+    buffered = True
 
-    def __init__(self, extrapolation: int = 0):
+    def __init__(self, extrapolation: int = 0, *, buffered: bool = True):
+        """``buffered`` False: every route reads its source itself (the earlier way; the same
+        results, more FMI calls: benchmarks and tests compare the two)."""
         if extrapolation not in (0, 1, 2):
             raise InputError(f"extrapolation must be 0, 1 or 2, got {extrapolation!r}")
         self.extrapolation = extrapolation
         if extrapolation:
             self.name = f"{type(self).name}+x{extrapolation}"
+        self.buffered = type(self).buffered and buffered and not extrapolation
+        self._wanted: list[str] = []
+
+    def want(self, names: Sequence[str]) -> None:
+        """Read also these "instance.variable" outputs after each step of their instance (what the
+        recorder records at every step: it then copies them instead of reading them again).
+        Call before :meth:`setup`.
+
+        Buffered stepping (``buffered``): each stage, right after its doStep, reads every output
+        that anyone needs (the routes out of it and these) with one fmi2Get* per type into its
+        read buffer; the routes into a stage copy from the read buffers of their sources into
+        one input buffer per type, set with one fmi2Set* per type right before the stage steps.
+        Exact: in the Gauss-Seidel order nothing sets a stage's inputs between its doStep and any
+        later read of its outputs before its next doStep (its own inputs are set only right before
+        that), so a value read at any time in between equals the value read right after the step;
+        a slower stage that does not step keeps the values of its last step in its buffer."""
+        self._wanted = list(names)
 
     def setup(self, stages: Sequence, schedule: Schedule | None = None) -> None:
         super().setup(stages, schedule)
         sch = self.schedule
         self._index = {st.name: i for i, st in enumerate(self.stages)}
+        if self.buffered:
+            return self._setup_buffered(sch)
         self._predictors(sch)
         #: per mask id: the compiled step; the route buffers holding their source's value of the
         #: end of the step ((slave name, value reference) -> (buffer, index)); the stages stepped
@@ -265,8 +293,12 @@ class GaussSeidel(Algorithm):
         m_id = self._ids.get(mask)
         if m_id is None:
             m_id = self._ids[mask] = len(self._fns)
-            self._fns.append(self._build(mask, m_id))
-            self.fresh.append(self._fresh(mask))
+            if self.buffered:  # every read buffer holds its source's value of the end of any step
+                self._fns.append(self._build_buffered(mask, m_id))
+                self.fresh.append(self._fresh_all)
+            else:
+                self._fns.append(self._build(mask, m_id))
+                self.fresh.append(self._fresh(mask))
             self.stepped.append(frozenset(st.name for st, due in zip(self.stages, mask) if due))
         return m_id
 
@@ -282,7 +314,131 @@ class GaussSeidel(Algorithm):
                         out.setdefault((r.src.name, vr), (r.buf, j))
         return out
 
+    # -- buffered stepping (want(): one read per source and type, one set per destination and type)
+    def _setup_buffered(self, sch: Schedule) -> None:
+        for st in self.stages:
+            for r in st.inputs:
+                r.predictor = None
+        # what each stage's reads hold: family -> {value reference: position}, the wanted values first
+        reads: list[dict[str, dict[int, int]]] = [{"Real": {}, "Integer": {}, "Boolean": {}} for _ in self.stages]
+        by_name = {st.name: i for i, st in enumerate(self.stages)}
+        for name in self._wanted:
+            inst, _, vname = str(name).partition(".")
+            i = by_name.get(inst)
+            if i is None:
+                continue
+            try:
+                v = self.stages[i].slave.var(vname)
+            except Exception:  # noqa: BLE001 - the recorder reports a bad name
+                continue
+            fam = _family(v.type)
+            if fam is not None:
+                reads[i][fam].setdefault(v.vr, len(reads[i][fam]))
+        for st in self.stages:
+            for r in st.inputs:
+                d = reads[self._index[r.src.name]][_route_family(r)]
+                for vr in r.src_vr:
+                    d.setdefault(vr, len(d))
+        # read buffers: every Real value of every stage in one array (the divergence guard checks it)
+        n_real = sum(len(rd["Real"]) for rd in reads)
+        self.values = (ctypes.c_double * max(n_real, 1))()
+        self._reads: list[list[tuple]] = []  # per stage: (family, vrs array, n, buffer)
+        self._where: dict[tuple, tuple] = {}  # (stage index, family, vr) -> (buffer, position)
+        off = 0
+        for i, (st, rd) in enumerate(zip(self.stages, reads)):
+            lst = []
+            for fam in ("Real", "Integer", "Boolean"):
+                vrs = list(rd[fam])
+                if not vrs:
+                    continue
+                n = len(vrs)
+                if fam == "Real":
+                    buf = (ctypes.c_double * n).from_buffer(self.values, 8 * off)
+                    off += n
+                else:
+                    buf = (ctypes.c_int * n)()
+                for j, vr in enumerate(vrs):
+                    self._where[(i, fam, vr)] = (buf, j)
+                lst.append((fam, (ctypes.c_uint * n)(*vrs), n, buf))
+            self._reads.append(lst)
+        # input buffers: per stage and family the routes' destination values, in route order
+        self._sets: list[list[tuple]] = []  # per stage: (family, vrs array, n, buffer, [(j, src buf, pos, a, b)])
+        for i, st in enumerate(self.stages):
+            fams: dict[str, list] = {}
+            for r in st.inputs:
+                fam = _route_family(r)
+                s = self._index[r.src.name]
+                scaled = getattr(r, "factor", None)
+                for j, (svr, dvr) in enumerate(zip(r.src_vr, r.dst_vr)):
+                    buf, pos = self._where[(s, fam, svr)]
+                    ab = None if scaled is None else (r.factor[j], r.offset[j])
+                    fams.setdefault(fam, []).append((dvr, buf, pos, ab))
+            lst = []
+            for fam, items in fams.items():
+                n = len(items)
+                dbuf = (ctypes.c_double * n)() if fam == "Real" else (ctypes.c_int * n)()
+                lst.append((fam, (ctypes.c_uint * n)(*[x[0] for x in items]), n, dbuf,
+                            [(j, b, pos, ab) for j, (_, b, pos, ab) in enumerate(items)]))
+            self._sets.append(lst)
+        self._fns, self.fresh, self.stepped = [], [], []
+        self._ids = {}
+        fresh = {}
+        for (i, fam, vr), bp in self._where.items():
+            fresh[(self.stages[i].name, vr) if fam == "Real" else (self.stages[i].name, vr, fam)] = bp
+        self._fresh_all = fresh
+        for mask in sch.masks:
+            self._mask_id(mask)
+        self.last = None
+        self._single = sch.period == 1
+        self._inv_dt = 1.0 / sch.dt if sch.dt else 0.0
+        self._prime = self._build_reads()
+        self._primed = False
+
+    def value_index(self, route) -> list[int]:
+        """Buffered: the positions in :attr:`values` of a Real route's source values."""
+        s = self._index[route.src.name]
+        base = ctypes.addressof(self.values)
+        out = []
+        for vr in route.src_vr:
+            buf, pos = self._where[(s, "Real", vr)]
+            out.append((ctypes.addressof(buf) - base) // 8 + pos)
+        return out
+
+    def _read_lines(self, code: _Code, i: int) -> None:
+        sl = self.stages[i].slave
+        for fam, vrs, n, buf in self._reads[i]:
+            code.access(sl, _GET[fam], vrs, n, buf)
+
+    def _build_reads(self):
+        """Every stage's reads (the values at the start, before the first step)."""
+        code = _Code()
+        for i in range(len(self.stages)):
+            self._read_lines(code, i)
+        return code.compile("prime")
+
+    def _build_buffered(self, mask, m_id: int):
+        code = _Code()
+        for i, (st, due) in enumerate(zip(self.stages, mask)):
+            if not due:
+                continue
+            if self.schedule.rates[i] != 1:
+                code.lines.append(f"h{i} = {code.bind(self._hc(i))}(t, k)")
+            for fam, vrs, n, dbuf, items in self._sets[i]:
+                D = code.bind(dbuf)
+                for j, b, pos, ab in items:
+                    src = f"{code.bind(b)}[{pos}]"
+                    if ab is not None:  # as _ScaledRoute.move: factor * value + offset
+                        src = f"{code.bind(ab[0])} * {src} + {code.bind(ab[1])}"
+                    code.lines.append(f"{D}[{j}] = {src}")
+                code.access(st.slave, _SET[fam], vrs, n, dbuf)
+            code.step(st.slave, self._hvar(i))
+            self._read_lines(code, i)
+        return code.compile(f"{self.name.replace('-', '_').replace('+', '_')}_b{m_id}")
+
     def step(self, t: float, h: float) -> float:
+        if self.buffered and not self._primed:
+            self._prime(t, h, 0)
+            self._primed = True
         if self._single:
             self.last = 0
             self._fns[0](t, h, 0)
@@ -299,6 +455,7 @@ class Jacobi(GaussSeidel):
 
     name = "jacobi"
     ordered = False
+    buffered = False  # a move reads its source after the sets of earlier moves in the same step
 
 
 class Adaptive(GaussSeidel):
@@ -319,6 +476,7 @@ class Adaptive(GaussSeidel):
 
     name = "adaptive"
     adaptive = True
+    buffered = False  # a rejected step is redone from restored FMU states: each move reads again
     #: step-size controller constants, as scipy's rk.py names them
     SAFETY = 0.9  #: margin on the optimal factor
     MIN_FACTOR = 0.2  #: largest shrink per rejection
@@ -434,6 +592,23 @@ class Adaptive(GaussSeidel):
             fac = min(fac, 1.0)
         self.h = min(self.h_max, max(self.h_min, h * fac))
         return h
+
+
+_GET = {"Real": "fmi2GetReal", "Integer": "fmi2GetInteger", "Boolean": "fmi2GetBoolean"}
+_SET = {"Real": "fmi2SetReal", "Integer": "fmi2SetInteger", "Boolean": "fmi2SetBoolean"}
+
+
+def _family(typ: str) -> str | None:
+    """The get/set family of an FMI variable type (None: String, not moved)."""
+    if typ == "Real":
+        return "Real"
+    if typ in ("Integer", "Enumeration"):
+        return "Integer"
+    return "Boolean" if typ == "Boolean" else None
+
+
+def _route_family(route) -> str:
+    return "Real" if route.typ == "Real" else ("Boolean" if route.typ == "Boolean" else "Integer")
 
 
 def _continuous(slave, name: str) -> bool:

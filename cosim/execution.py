@@ -87,7 +87,8 @@ class Slave(Protocol):  # pragma: no cover - interface
 class Route:
     """All values of one type moved from one source slave to one destination slave."""
 
-    __slots__ = ("src", "dst", "n", "typ", "src_vr", "dst_vr", "buf", "names", "_get", "_set", "fns", "predictor")
+    __slots__ = ("src", "dst", "n", "typ", "src_vr", "dst_vr", "buf", "names", "_get", "_set", "fns", "predictor",
+                 "at")
 
     def __init__(self, src: Slave, dst: Slave, src_vrs: Sequence[int], dst_vrs: Sequence[int], typ: str,
                  buf=None, names: Sequence[str] = ()):
@@ -103,6 +104,7 @@ class Route:
         self._set = dst.set_real if typ == "Real" else dst.set_integer
         self.fns = ("fmi2GetReal", "fmi2SetReal") if typ == "Real" else ("fmi2GetInteger", "fmi2SetInteger")
         self.predictor = None  #: an input extrapolation of the algorithm (cosim.algorithms), or None
+        self.at = None  #: a Real route: the index of its first value in Execution.real_buffer
 
     def move(self, t: float = 0.0) -> None:
         self._get(self.src_vr, self.n, self.buf, t)
@@ -359,6 +361,16 @@ class FmuSlave:
         (cosim.algorithms); the caller checks the returned status (:meth:`check`)."""
         return self.fns[fn], self._c
 
+    def plain(self, fn: str):
+        """(function, instance handle as an int) of ``fn`` (fmi2Get/Set Real/Integer/Boolean,
+        fmi2DoStep) taking plain integer addresses for the arrays: the same C function without
+        fmpy's typed pointer arguments, whose conversion costs about a fifth of a call; None for
+        other functions.  The caller keeps the arrays alive (:class:`CallCode` binds them)."""
+        proto = _PLAIN.get(fn)
+        if proto is None:
+            return None
+        return proto(ctypes.cast(self.fns[fn], ctypes.c_void_p).value), self._c
+
     def start_value(self, name: str):
         """The start value the modelDescription declares for ``name`` (None when it has none)."""
         for v in self.md.modelVariables:
@@ -458,6 +470,13 @@ class FmuSlave:
                 del _LOG_STORES[self.name]
 
 
+#: prototypes of the per-step FMI functions with plain address arguments (FmuSlave.plain)
+_ACCESS = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+_PLAIN = {fn: _ACCESS for fn in ("fmi2GetReal", "fmi2SetReal", "fmi2GetInteger", "fmi2SetInteger",
+                                 "fmi2GetBoolean", "fmi2SetBoolean")}
+_PLAIN["fmi2DoStep"] = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
+
+
 def _float_or_none(v):
     try:
         return None if v is None else float(v)
@@ -513,24 +532,34 @@ class CallCode:
         self.env[name] = obj
         return name
 
-    def call(self, slave, fn: str, args: str, t: str = "t", h: str | None = None) -> None:
-        f, c = raw(slave, fn)
+    def call(self, slave, fn: str, args: str, t: str = "t", h: str | None = None, fc=None) -> None:
+        f, c = fc or raw(slave, fn)
         F, C, S = self.bind(f), self.bind(c), self.bind(slave)
         on_bad = f"{S}.step_status(s, {t}, {h})" if fn == "fmi2DoStep" else f"{S}.check(s, {fn!r}, {t})"
         self.lines.append(f"if (s := {F}({C}, {args})) > 1: {on_bad}")
 
+    def access(self, slave, fn: str, vrs, n: int, buf) -> None:
+        """A get or set of ``n`` values (ctypes arrays ``vrs``, ``buf``): through the slave's
+        :meth:`FmuSlave.plain` function with the arrays' addresses when it has one."""
+        plain = getattr(slave, "plain", None)
+        fc = plain(fn) if plain is not None else None
+        if fc is not None:
+            self.bind(vrs), self.bind(buf)  # kept alive with the code
+            self.call(slave, fn, f"{ctypes.addressof(vrs)}, {n}, {ctypes.addressof(buf)}", fc=fc)
+        else:
+            self.call(slave, fn, f"{self.bind(vrs)}, {n}, {self.bind(buf)}")
+
     def move(self, route) -> None:
         """A route's get and set (a scaled route: its own move)."""
         if type(route) in (Route, _BoolRoute):
-            args = f"{self.bind(route.src_vr)}, {route.n}, {self.bind(route.buf)}"
-            self.call(route.src, route.fns[0], args)
-            args = f"{self.bind(route.dst_vr)}, {route.n}, {self.bind(route.buf)}"
-            self.call(route.dst, route.fns[1], args)
+            self.access(route.src, route.fns[0], route.src_vr, route.n, route.buf)
+            self.access(route.dst, route.fns[1], route.dst_vr, route.n, route.buf)
         else:
             self.lines.append(f"{self.bind(route.move)}(t)")
 
     def step(self, slave, h: str = "h") -> None:
-        self.call(slave, "fmi2DoStep", f"t, {h}, 1", h=h)
+        plain = getattr(slave, "plain", None)
+        self.call(slave, "fmi2DoStep", f"t, {h}, 1", h=h, fc=plain("fmi2DoStep") if plain is not None else None)
 
     def compile(self, name: str):
         body = "".join(f"    {line}\n" for line in self.lines) or "    pass\n"
@@ -687,6 +716,8 @@ class Execution:
             else:
                 r = Route(self.slaves[src], self.slaves[dst], [p[0].vr for p in pairs], [p[1].vr for p in pairs],
                           typ, names=[p[2] for p in pairs])
+            if typ.startswith("Real"):
+                r.at = len(self.real_names) - len(pairs)
             by_dst[dst].append(r)
             self.routes.append(r)
         self.stages = [Stage(self.slaves[c.name], by_dst[c.name]) for c in self.system.components]

@@ -30,7 +30,7 @@ from typing import Callable, Iterable, Sequence
 from cosim.algorithms import Algorithm, Schedule, make_algorithm
 from cosim.errors import CoSimError, InputError, Interrupted
 from cosim.execution import DEFAULT_FMU_DIR, Execution, StopRequested, initialization_order, shared_pool  # noqa: F401
-from cosim.observers import Callback, DivergenceGuard, Observer, Progress, Recorder
+from cosim.observers import Callback, DivergenceGuard, Observer, Progress, Recorder, default_names
 from cosim.results import RunResult
 from cosim.system import System
 
@@ -143,6 +143,9 @@ def simulate(
         try:
             rates, rate_notes = ex.rates(dt, multirate)
             ex.initialize()
+            if hasattr(alg, "want"):  # the step's reads serve the recorder too when it samples every step
+                alg.want((recorder.requested if recorder.requested is not None else default_names(ex))
+                         if record_every == 1 else ())
             if _takes_schedule(alg):
                 alg.setup(ex.stages, Schedule(rates, dt, t_end))
             else:  # an algorithm of one's own with the earlier setup(stages): single-rate

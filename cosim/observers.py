@@ -167,14 +167,27 @@ class Recorder(Observer):
         for sl, fam, vrs, n, buf, pos in self._groups:
             if stepped is not None and sl.name not in stepped:
                 continue  # did not step, no input set: its outputs are those of the last sample
-            src = [fresh.get((sl.name, vr)) for vr in vrs] if fam == "Real" else [None]
-            if all(x is not None for x in src):
-                for j, (rb, i) in enumerate(src):
-                    code.lines.append(f"{S}[{1 + pos + j}] = {code.bind(rb)}[{i}]")
+            # a value a buffer of the step holds: Real ones keyed (instance, vr), others with the family
+            src = [fresh.get((sl.name, vr) if fam == "Real" else (sl.name, vr, fam)) for vr in vrs]
+            if src and all(x is not None for x in src):
+                j = 0
+                while j < n:  # runs of consecutive values of one buffer: one slice copy each
+                    rb, i = src[j]
+                    k = 1
+                    while j + k < n and src[j + k][0] is rb and src[j + k][1] == i + k:
+                        k += 1
+                    if k >= 4 and fam == "Real":  # numpy views: a slice copy costs about five element copies
+                        src_np = np.frombuffer(rb, dtype=np.float64)
+                        code.lines.append(f"{code.bind(self._stage_np)}[{1 + pos + j}:{1 + pos + j + k}] = "
+                                          f"{code.bind(src_np)}[{i}:{i + k}]")
+                    else:
+                        for q in range(k):
+                            code.lines.append(f"{S}[{1 + pos + j + q}] = {code.bind(rb)}[{i + q}]")
+                    j += k
                 continue
             fn = "fmi2GetReal" if fam == "Real" else ("fmi2GetBoolean" if fam == "Boolean" else "fmi2GetInteger")
             B = code.bind(buf)
-            code.call(sl, fn, f"{code.bind(vrs)}, {n}, {B}")
+            code.access(sl, fn, vrs, n, buf)
             if fam != "Real":
                 for j in range(n):
                     code.lines.append(f"{S}[{1 + pos + j}] = {B}[{j}]")
@@ -307,8 +320,17 @@ class DivergenceGuard(Observer):
         return np.array(lo, dtype=float), np.array(hi, dtype=float)
 
     def start(self, ex, t0: float) -> None:
-        self._view = np.frombuffer(ex.real_buffer, dtype=np.float64)[:len(ex.real_names)]
         self._names = list(ex.real_names)
+        # the connected values: the routes' buffers, or where a buffered algorithm reads them
+        # (cosim.algorithms.GaussSeidel.want: one read per source, shared by the routes)
+        alg = self.algorithm
+        buf, index = ex.real_buffer, list(range(len(self._names)))
+        if getattr(alg, "buffered", False) and hasattr(alg, "value_index"):
+            buf = alg.values
+            for r in ex.routes:
+                if r.at is not None:
+                    index[r.at:r.at + r.n] = alg.value_index(r)
+        self._cbuf, self._cidx = np.frombuffer(buf, dtype=np.float64), np.array(index, dtype=np.intp)
         self._lo, self._hi = self._bounds(ex, self._names)
         self._rec = None
         rec = self.recorder
@@ -327,7 +349,7 @@ class DivergenceGuard(Observer):
         if rec is not None and rec.every == 1 and getattr(alg, "ordered", False):
             covered = set(rec.real_names)
         keep = [i for i, n in enumerate(self._names) if n not in covered]
-        self._ok_connected = _in_range(ex.real_buffer, keep, self._lo[keep], self._hi[keep])
+        self._ok_connected = _in_range(buf, [index[i] for i in keep], self._lo[keep], self._hi[keep])
         self._ok_recorded = None
         if rec is not None and rec.n_real:
             rlo, rhi = self._bounds(ex, rec.real_names)
@@ -348,6 +370,10 @@ class DivergenceGuard(Observer):
             self._rows_seen = rec.rows
             if not self._ok_recorded():
                 return self._check(t)
+
+    @property
+    def _view(self) -> np.ndarray:
+        return self._cbuf[self._cidx]
 
     def _check(self, t: float) -> None:
         """The full check, in the original order; raises with the first value out of range."""
@@ -375,8 +401,11 @@ class DivergenceGuard(Observer):
                               time=t, variable=names[i], value=val)
 
 
-#: more values than this are checked with numpy, fewer by a generated comparison chain
-_CHAIN_MAX = 48
+#: more values than this are checked with numpy, fewer by generated code (a slice and its sum, then
+#: a comparison chain of the bounded values: ~0.5 us for 30 values, a numpy check ~3 us)
+_CHAIN_MAX = 1000
+#: at most this many values are compared one by one without the slice and sum
+_DIRECT_MAX = 6
 
 
 def _in_range(buf, index, lo, hi):
@@ -395,9 +424,20 @@ def _in_range(buf, index, lo, hi):
             view, idx = view[idx[0]:idx[0] + len(idx)], None
         return (lambda: bool((lo <= view).all() and (view <= hi).all())) if idx is None else \
             (lambda: bool((lo <= view[idx]).all() and (view[idx] <= hi).all()))
-    terms = " and ".join(f"{float(a)!r} <= B[{i}] <= {float(b)!r}" for i, a, b in zip(index, lo, hi))
-    env = {"B": buf}
-    exec(compile(f"def ok():\n    return {terms}\n", "<cosim range check>", "exec"), env)  # noqa: S102
+    # one slice of the span, one sum: finite when every value in it is (one of them NaN or +-inf
+    # makes it NaN or inf; finite values that overflow the sum take the full chain, as does
+    # anything the sum does not settle); then the comparisons of the values with a finite bound
+    a0 = 0 if len(index) <= _DIRECT_MAX else min(index)  # a few: compared where they are
+    terms = [f"{float(a)!r} <= L[{i - a0}] <= {float(b)!r}" for i, a, b in zip(index, lo, hi)]
+    if len(index) <= _DIRECT_MAX:
+        src = f"def ok():\n    L = B\n    return {' and '.join(terms)}\n"
+    else:
+        bounded = [t for t, a, b in zip(terms, lo, hi) if a > -big or b < big]
+        src = (f"def ok():\n    L = B[{a0}:{max(index) + 1}]\n"
+               f"    if isfinite(sum(L)):\n        return {' and '.join(bounded) or 'True'}\n"
+               f"    return {' and '.join(terms)}\n")
+    env = {"B": buf, "isfinite": math.isfinite}
+    exec(compile(src, "<cosim range check>", "exec"), env)  # noqa: S102
     return env["ok"]
 
 

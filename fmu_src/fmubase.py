@@ -37,6 +37,10 @@ What the base class does for every FMU:
   ``"safe"`` calls :meth:`ModelFmu.safe_output`, logs a warning and
   continues), then calls :meth:`ModelFmu.step`; any exception is logged and
   the step returns fmi2Error.  No exception ever leaves the Python side;
+* fmi2Get*/fmi2Set* (what pythonfmu's C++ calls per step): one accessor compiled
+  per list of value references on first use, shared by the class's instances;
+  anything it does not cover takes pythonfmu's per-variable path with the checks
+  (docs/fmu.md, "What the base class guarantees");
 * FMU state (fmi2Get/SetFMUstate, serialization): every registered variable,
   the communication time, the initialisation flag and the model's internal
   state array (``get_state()``/``set_state()`` of ``self.model``, or the
@@ -155,6 +159,40 @@ class Var:
         return {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}[self.fmi_type()]
 
 
+#: the fast call path's kinds: get/set of Real, Integer, Boolean -> FMI type, conversion
+_KIND_TYPE = {"r": "Real", "i": "Integer", "b": "Boolean"}
+_KIND_CONV = {"r": "float", "i": "int", "b": "bool"}
+_CLASS_CALLS: dict = {}
+#: compiled accessors kept per class and kind at most (a host asking for ever new lists of value
+#: references gets the per-variable path for the rest, not an unbounded cache)
+_MAX_CALLS = 256
+
+
+def _class_calls(cls) -> dict:
+    """The compiled accessors of a ModelFmu class: kind ("gr", "gi", "gb", "sr", "si", "sb") ->
+    {tuple of value references: function}.  Value references and variables are per class."""
+    calls = _CLASS_CALLS.get(cls)
+    if calls is None:
+        calls = _CLASS_CALLS[cls] = {k: {} for k in ("gr", "gi", "gb", "sr", "si", "sb")}
+    return calls
+
+
+def _compiled(src: str, name: str):
+    env: dict = {}
+    exec(compile(src, f"<imhyd fmi {name}>", "exec"), env)  # noqa: S102 - generated from variable names
+    return env[name]
+
+
+def _tuple_getter(names):
+    """A function s -> tuple of the attributes ``names`` of s (also for one name)."""
+    from operator import attrgetter
+
+    if len(names) == 1:
+        n = names[0]
+        return lambda s: (getattr(s, n),)
+    return attrgetter(*names)
+
+
 def _jsonable(value: Any) -> Any:
     """Plain Python value (numpy scalars -> float/int/bool) for JSON."""
     if isinstance(value, (bool, int, float, str)) or value is None:
@@ -171,6 +209,10 @@ class ModelFmu(Fmi2Slave):
     variables: ClassVar[Sequence[Var]] = ()
     #: what do_step does with a NaN/inf Real input: "discard" or "safe"
     bad_input_policy: ClassVar[str] = "discard"
+    #: the inputs build() reads (e.g. a load's external force for its hold start): True (all),
+    #: False (none) or a tuple of names; exit_initialization_mode reuses the enter's build when
+    #: none of them and no parameter was changed in between
+    build_reads_inputs: ClassVar[Any] = True
     #: model author / license strings for modelDescription.xml
     author = "imhydraulics project"
     license = "MIT"
@@ -204,6 +246,13 @@ class ModelFmu(Fmi2Slave):
             self.register_variable(sv, nested=False)
         self._real_inputs = [v.name for v in self.variables
                              if v.causality == "input" and v.fmi_type() == "Real"]
+        # the fast FMI call path (_fast_get, _fast_set, do_step's screen): compiled accessors per
+        # value-reference list, shared by every instance of the class
+        self._calls = _class_calls(type(self))
+        self._screened = None  # the _real_inputs list the screen was made for
+        self._screen = None
+        self._built_from = None  # what the build at enter_initialization_mode was made from
+        self._build_reads = None
 
     # ------------------------------------------------------------------ hooks
     def build(self) -> None:
@@ -256,14 +305,33 @@ class ModelFmu(Fmi2Slave):
         # initialization (FMPy's container FMU does) reads the real initial outputs, not 0.  A
         # parameter error here is reported by exit_initialization_mode, which builds again with
         # whatever was set in between (e.g. an init binding).
+        # exit_initialization_mode reuses this build when nothing build() reads has changed since
+        # (the parameters and the inputs of build_reads_inputs): the same values give the same
+        # model, and a build costs milliseconds (machine file, kernels)
         try:
             self.build()
+            self._built_from = self._build_key()
         except Exception:  # noqa: BLE001 - reported at exit_initialization_mode
             self.model = None
+            self._built_from = None
+
+    def _build_key(self) -> tuple:
+        """What build() reads, exactly (floats by their bits: -0.0, NaN payloads)."""
+        names = self._build_reads
+        if names is None:
+            reads = self.build_reads_inputs
+            names = self._build_reads = tuple(
+                v.name for v in self.variables
+                if v.causality == "parameter" or (v.causality == "input" and (
+                    reads is True or (not isinstance(reads, bool) and v.name in reads))))
+        return (self.start_time,) + tuple(
+            (type(x), x.hex()) if type(x) is float else (type(x), x) for x in map(self.__getattribute__, names))
 
     def exit_initialization_mode(self):
         try:
-            self.build()
+            built, self._built_from = self._built_from, None
+            if built is None or self.model is None or built != self._build_key():
+                self.build()
             self.initialized = True
         except Exception as exc:
             self.initialized = False
@@ -279,28 +347,45 @@ class ModelFmu(Fmi2Slave):
             if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0):
                 self.log(f"do_step: bad communication point t={t!r}, step size={dt!r}", Fmi2Status.error)
                 return False
-            for name in self._real_inputs:
-                value = getattr(self, name)
-                try:
-                    ok = math.isfinite(value)
-                except TypeError:
+            ri = self._real_inputs
+            if ri:
+                if ri is not self._screened:  # a subclass may change the list (e.g. in build)
+                    self._screen, self._screened = _tuple_getter(ri), ri
+                try:  # one sum: finite when every input is (an overflow to inf takes the loop below)
+                    ok = math.isfinite(sum(self._screen(self)))
+                except Exception:  # noqa: BLE001 - a non-number: the loop below names it
                     ok = False
                 if not ok:
-                    msg = (f"{type(self).__name__} {self.instance_name}: input {name} = {value!r} "
-                           f"at t = {t!r}")
-                    if self.bad_input_policy == "safe":
-                        self.safe_output()
-                        self.log(msg + ": safe output", Fmi2Status.warning)
-                        self.time = t + dt
-                        return True
-                    self.log(msg + ": step discarded", Fmi2Status.discard)
-                    return False
+                    bad = self._screen_inputs(t, dt)
+                    if bad is not None:
+                        return bad
             self.step(t, dt)
             self.time = t + dt
             return True
         except Exception as exc:
             self._log_exc(f"do_step at t = {current_time!r}", exc)
             return False
+
+    def _screen_inputs(self, t, dt):
+        """The NaN screen, input by input in declaration order: None when every Real input is
+        finite, else what do_step returns (after the policy's log message and safe output)."""
+        for name in self._real_inputs:
+            value = getattr(self, name)
+            try:
+                ok = math.isfinite(value)
+            except TypeError:
+                ok = False
+            if not ok:
+                msg = (f"{type(self).__name__} {self.instance_name}: input {name} = {value!r} "
+                       f"at t = {t!r}")
+                if self.bad_input_policy == "safe":
+                    self.safe_output()
+                    self.log(msg + ": safe output", Fmi2Status.warning)
+                    self.time = t + dt
+                    return True
+                self.log(msg + ": step discarded", Fmi2Status.discard)
+                return False
+        return None
 
     def terminate(self):
         pass
@@ -313,15 +398,44 @@ class ModelFmu(Fmi2Slave):
             self._log_exc(name, exc)
             return None
 
+    # The getters and setters below are what pythonfmu's C++ calls for fmi2Get*/fmi2Set* (a list
+    # of value references, and of values; a getter must return a list of as many values).  Fast
+    # path: one accessor compiled per list of value references (straight-line attribute reads with
+    # the conversion pythonfmu applies: float/int/bool), made when every reference is one of this
+    # class's own variables of the right type (setters: an input or a tunable parameter, settable
+    # at any time); anything else takes pythonfmu's per-variable path with the checks and messages
+    # as before.  Whatever goes wrong in the fast path is redone on that path (so it is logged the
+    # same way and never reaches the C++).
     def get_real(self, vrs):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["gr"].get(key) or self._fast_get("gr", key)
+            if fn is not None:
+                return fn(self)
+        except Exception:  # noqa: BLE001 - a value that does not convert: the checked path
+            pass
         r = self._guard("get_real", super().get_real, vrs)
         return [math.nan] * len(vrs) if r is None else r
 
     def get_integer(self, vrs):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["gi"].get(key) or self._fast_get("gi", key)
+            if fn is not None:
+                return fn(self)
+        except Exception:  # noqa: BLE001
+            pass
         r = self._guard("get_integer", super().get_integer, vrs)
         return [0] * len(vrs) if r is None else r
 
     def get_boolean(self, vrs):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["gb"].get(key) or self._fast_get("gb", key)
+            if fn is not None:
+                return fn(self)
+        except Exception:  # noqa: BLE001
+            pass
         r = self._guard("get_boolean", super().get_boolean, vrs)
         return [False] * len(vrs) if r is None else r
 
@@ -350,16 +464,94 @@ class ModelFmu(Fmi2Slave):
         return True
 
     def set_real(self, vrs, values):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["sr"].get(key) or self._fast_set("sr", key)
+            if fn is not None and len(values) == len(key):
+                return fn(self, values)  # converts every value before it assigns any
+        except Exception:  # noqa: BLE001 - a value that does not convert: the checked path below
+            pass
         if self._settable("fmi2SetReal", vrs):
-            self._guard("set_real", super().set_real, vrs, [float(v) for v in values])
+            try:
+                values = [float(v) for v in values]
+            except Exception as exc:  # noqa: BLE001
+                self._log_exc("set_real", exc)
+                return None
+            self._guard("set_real", super().set_real, vrs, values)
 
     def set_integer(self, vrs, values):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["si"].get(key) or self._fast_set("si", key)
+            if fn is not None and len(values) == len(key):
+                return fn(self, values)
+        except Exception:  # noqa: BLE001
+            pass
         if self._settable("fmi2SetInteger", vrs):
             self._guard("set_integer", super().set_integer, vrs, values)
 
     def set_boolean(self, vrs, values):
+        try:
+            key = tuple(vrs)
+            fn = self._calls["sb"].get(key) or self._fast_set("sb", key)
+            if fn is not None and len(values) == len(key):
+                return fn(self, values)
+        except Exception:  # noqa: BLE001
+            pass
         if self._settable("fmi2SetBoolean", vrs):
             self._guard("set_boolean", super().set_boolean, vrs, values)
+
+    def _names_of(self, kind: str, vrs, settable: bool):
+        """The attribute names of ``vrs`` when each is this class's own variable of the type of
+        ``kind`` (and, ``settable``, an input or a tunable parameter); else None."""
+        want = _KIND_TYPE[kind[1]]
+        names = []
+        for vr in vrs:
+            if not isinstance(vr, int):
+                return None
+            sv = self.vars.get(vr)
+            var = None if sv is None else self._var_by_name.get(sv.name)
+            if var is None or var.fmi_type() != want or sv.local_name != var.name:
+                return None
+            if settable and not (var.variability != "constant" and (
+                    var.causality == "input" or (var.causality == "parameter" and var.variability == "tunable"))):
+                return None
+            names.append(var.name)
+        return names
+
+    def _fast_get(self, kind: str, vrs):
+        """The compiled getter of ``vrs`` (made and kept on first use), or None."""
+        try:
+            key = tuple(vrs)
+            names = self._names_of(kind, key, False)
+            if names is None or len(self._calls[kind]) >= _MAX_CALLS:
+                return None
+            conv = _KIND_CONV[kind[1]]
+            body = ", ".join(f"{conv}(s.{n})" for n in names)
+            fn = _compiled(f"def get(s, {conv}={conv}):\n    return [{body}]\n", "get")
+            self._calls[kind][key] = fn
+            return fn
+        except Exception:  # noqa: BLE001 - never let the fast path fail a call
+            return None
+
+    def _fast_set(self, kind: str, vrs):
+        """The compiled setter of ``vrs``: every value converted, then assigned (so a value that
+        does not convert changes nothing); None when ``vrs`` needs the checked path."""
+        try:
+            key = tuple(vrs)
+            names = self._names_of(kind, key, True)
+            if not names or len(self._calls[kind]) >= _MAX_CALLS:
+                return None
+            targets = ", ".join(f"s.{n}" for n in names)
+            if kind == "sr":  # as set_real's checked path: float() of every value
+                src = f"def set(s, v, float=float, map=map):\n    {targets}, = map(float, v)\n"
+            else:  # pythonfmu assigns Integer and Boolean values as it gets them (the C++ gives int/bool)
+                src = f"def set(s, v):\n    {targets}, = v\n"
+            fn = _compiled(src, "set")
+            self._calls[kind][key] = fn
+            return fn
+        except Exception:  # noqa: BLE001
+            return None
 
     def set_string(self, vrs, values):
         if self._settable("fmi2SetString", vrs):
@@ -382,6 +574,7 @@ class ModelFmu(Fmi2Slave):
             return {"format": "invalid"}
 
     def _set_fmu_state(self, state):
+        self._built_from = None  # a restored state: exit_initialization_mode builds again
         try:
             if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
                 raise ValueError(f"not an FMU state of this FMU (format {state.get('format')!r})")

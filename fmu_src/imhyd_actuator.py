@@ -7,8 +7,8 @@ FourValveActuator.reset_hold.
 import math
 
 from fmu_src.fmubase import ModelFmu, Var
-from models.hydraulics.actuator import FourValveActuator
-from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, publish_actuator_outputs
+from models.hydraulics.actuator import OUTPUT_NAMES, FourValveActuator
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, array_publisher, publish_actuator_outputs
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
@@ -18,6 +18,7 @@ class Actuator(ModelFmu):
                    "cylinder chambers with compressibility and cavitation floor, return "
                    "line with an electro-proportional back-pressure valve and makeup reducing valve "
                    "(return pressure request p_r_cmd). Piston motion x, v is an input.")
+    build_reads_inputs = False  # build() reads parameters only (it sets x = x0)
     variables = (
         Var("machine", "parameter", "fixed", "backhoe_crowd", None,
             "machine file: name in models/machines or path to a TOML file"),
@@ -71,6 +72,11 @@ class Actuator(ModelFmu):
         self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
 
     def step(self, t, dt):
-        o = self.model.step(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,
-                                     p_s_cmd=self.p_s_cmd, p_r_cmd=self.p_r_cmd, x=self.x, v=self.v))
-        self._publish(o)
+        # advance() + output_array() is step() without its outputs dict: the same values, published
+        # by one compiled assignment list
+        self.model.advance(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,
+                                    p_s_cmd=self.p_s_cmd, p_r_cmd=self.p_r_cmd, x=self.x, v=self.v))
+        _publish_array(self, self.model.output_array())
+
+
+_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv"))

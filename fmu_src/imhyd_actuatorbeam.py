@@ -22,6 +22,7 @@ class ActuatorBeam(ModelFmu):
                    "return line with back-pressure and makeup reducing valves, pin linkage and a "
                    "hinged-free flexible beam with tip mass. Reference for the split "
                    "Actuator + FlexibleBeam co-simulation.")
+    build_reads_inputs = False  # build() reads parameters only
     variables = (
         Var("machine", "parameter", "fixed", "telehandler_boom", None,
             "machine file with [beam] and [linkage] sections (name in models/machines or path)"),

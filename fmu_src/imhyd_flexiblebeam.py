@@ -13,10 +13,14 @@ from models.machines import ParameterError
 
 
 
+_W_TIP = tuple(f"w_tip_{i + 1}" for i in range(N_Q))
+
+
 class FlexibleBeam(ModelFmu):
     description = ("Flexible rotating hinged-free Euler-Bernoulli beam with tip mass (thesis ch 7, "
                    "eq 7.1-7.20): rigid rotation plus n flexural modes, gravity, external moment, "
                    "pin linkage converting rotation (and flexure) into piston stroke")
+    build_reads_inputs = ("M_ext",)  # build() reads this input (hold start), no other
     variables = (
         Var("machine", "parameter", "fixed", "telehandler_boom", None,
             "machine file with [beam] and [linkage] sections"),
@@ -54,8 +58,9 @@ class FlexibleBeam(ModelFmu):
         self.x, self.v = b.x, b.v
         self.theta, self.omega, self.w_tip = b.theta, b.omega, b.tip_deflection
         w = b.modal_tip_deflections
-        for i in range(N_Q):
-            setattr(self, f"w_tip_{i + 1}", float(w[i]) if i < len(w) else 0.0)
+        n = len(w)
+        for i, name in enumerate(_W_TIP):
+            setattr(self, name, float(w[i]) if i < n else 0.0)
 
     def step(self, t, dt):
         self.model.step(dt, self.F_cyl, self.M_ext)

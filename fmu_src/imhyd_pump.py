@@ -49,6 +49,7 @@ class Pump(ModelFmu):
                    "system pressure follows the largest request, an ideal pressure-reducing valve "
                    "per actuator delivers that actuator's own request, pump power p_sys x flow. "
                    f"{N_SLOTS} actuator slots, the first n_actuators used.")
+    build_reads_inputs = False  # build() reads parameters only
     variables = (
         Var("machine", "parameter", "fixed", "telehandler_extender", None,
             "machine file with the pump data: name in models/machines or path to a TOML file"),
@@ -74,17 +75,19 @@ class Pump(ModelFmu):
         self.model = PumpStation.from_machine(m, names=self._names, **kw)
         # only the used slots are inputs that matter (NaN checks in ModelFmu.do_step)
         self._real_inputs = [f"{p}_{k}" for k in self._names for p, _, _ in _SLOT_IN]
+        # the FMI call path's names, made once: inputs read per step, (variable, output key) published
+        self._p_in = tuple(f"p_s_cmd_{k}" for k in self._names)
+        self._q_in = tuple(f"Q_s_{k}" for k in self._names)
+        self._pub = tuple((name, key) for name, key, _, _ in _OUT) + tuple(
+            (f"{n}_{k}", f"{n}_{k}" if k <= len(self._names) else None)
+            for k in range(1, N_SLOTS + 1) for n, _, _ in _SLOT_OUT)
         self._publish(self.model.outputs())
 
     def _publish(self, o):
-        for name, key, _, _ in _OUT:
-            setattr(self, name, float(o[key]))
-        for k in range(1, N_SLOTS + 1):
-            used = k <= len(self._names)
-            for n, _, _ in _SLOT_OUT:
-                setattr(self, f"{n}_{k}", float(o[f"{n}_{k}"]) if used else 0.0)
+        for name, key in self._pub:
+            setattr(self, name, float(o[key]) if key is not None else 0.0)
 
     def step(self, t, dt):
-        p = [getattr(self, f"p_s_cmd_{k}") for k in self._names]
-        q = [getattr(self, f"Q_s_{k}") for k in self._names]
+        p = [getattr(self, n) for n in self._p_in]
+        q = [getattr(self, n) for n in self._q_in]
         self._publish(self.model.step(dt, p, q))

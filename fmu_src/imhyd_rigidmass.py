@@ -14,6 +14,7 @@ from models.machines import require_finite, require_nonnegative
 class RigidMass(ModelFmu):
     description = ("Rigid mass on the piston (thesis eq 5.18): M dv/dt = F_cyl - F_const - F_ext; "
                    "the mass defaults to the machine file's load.mass")
+    build_reads_inputs = ("F_ext",)  # build() reads this input (hold start), no other
     variables = (
         Var("machine", "parameter", "fixed", "backhoe_crowd", None,
             "machine file: name in models/machines or path to a TOML file"),
@@ -55,4 +56,5 @@ class RigidMass(ModelFmu):
     def step(self, t, dt):
         self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv)
         self.x, self.v, self.v_mean = self.model.x, self.model.v, self.model.v_mean
-        self.a = float(self.model.derivatives(t + dt, self.model.get_state()[1:], self.F_cyl, self.F_ext)[1])
+        # (x, v) just published: the values of get_state()[1:], without building that array
+        self.a = float(self.model.derivatives(t + dt, (self.x, self.v), self.F_cyl, self.F_ext)[1])

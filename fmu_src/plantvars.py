@@ -49,3 +49,21 @@ def publish_actuator_outputs(fmu, o) -> None:
     fmu.t_cav = float(o["t_cav_a"] + o["t_cav_b"])
     fmu.cavitation = int(bool(o["cavitation"]))
     fmu.over_rated = int(bool(o["over_rated"]))
+
+
+def array_publisher(names, extra=()):
+    """What :func:`publish_actuator_outputs` does, from the output *array* of a models/ plant whose
+    entries are named ``names`` (``FourValveActuator.output_array()``, :data:`OUTPUT_NAMES` of
+    models.hydraulics.actuator), compiled once: a function ``(fmu, array)`` that assigns every
+    actuator output (and each name of ``extra`` as it is) in straight-line code.  The same values
+    as the dict path, bit for bit: the dict holds ``array.tolist()`` too."""
+    idx = {n: i for i, n in enumerate(names)}
+    body = ["L = a.tolist()"]
+    body += [f"f.{n} = L[{idx[n]}]" for n, _, _ in ACTUATOR_OUTPUTS[:-1]]
+    body.append(f"f.t_cav = L[{idx['t_cav_a']}] + L[{idx['t_cav_b']}]")
+    body += [f"f.{n} = 1 if L[{idx[n]}] else 0" for n in ("cavitation", "over_rated")]  # int(bool(.))
+    body += [f"f.{n} = L[{idx[n]}]" for n in extra]
+    src = "def publish(f, a):\n" + "".join(f"    {line}\n" for line in body)
+    env: dict = {}
+    exec(compile(src, "<imhyd publish_actuator_outputs>", "exec"), env)  # noqa: S102 - from the names above
+    return env["publish"]
