@@ -18,6 +18,7 @@ every row (then it is 0).  Example: ``"0 0 0; 1 0 0; 1.2 0.1 500; 4 0.1 500"``.
 """
 from __future__ import annotations
 
+import bisect
 import math
 import re
 from dataclasses import dataclass
@@ -102,6 +103,13 @@ class DutyCycle:
         t = float(t)
         if not math.isfinite(t):
             raise ParameterError(f"t must be finite, got {t!r}")
-        return (float(np.interp(t, self.t, self.v_cmd)),
-                float(np.interp(t, self.t, self.F_ext)),
-                float(np.interp(t, self.t, self.M_ext)))
+        ts = self.t
+        if t <= ts[0]:
+            return self.v_cmd[0], self.F_ext[0], self.M_ext[0]
+        if t >= ts[-1]:
+            return self.v_cmd[-1], self.F_ext[-1], self.M_ext[-1]
+        j = bisect.bisect_right(ts, t) - 1
+        # np.interp's formula (slope (t - t_j) + f_j): the same numbers, one search for three columns
+        d = t - ts[j]
+        w = ts[j + 1] - ts[j]
+        return tuple((c[j + 1] - c[j]) / w * d + c[j] for c in (self.v_cmd, self.F_ext, self.M_ext))

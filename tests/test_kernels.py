@@ -15,6 +15,8 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import pytest
 
 from models import compiled
@@ -180,3 +182,15 @@ def test_fmu_writes_nothing_into_its_folder(built_fmus, tmp_path):
     assert after == before
     if compiled.COMPILED:
         assert list(cache.rglob("*.nbi")), "the compiled kernels were not cached in IMHYD_CACHE_DIR"
+
+
+@settings(max_examples=200, deadline=None)
+@given(t=st.floats(-2.0, 9.0, allow_nan=False), k=st.integers(0, 4))
+def test_duty_cycle_lookup_equals_np_interp(t, k):
+    """DutyCycle.at (one bisection for three columns) gives np.interp's numbers bit for bit,
+    breakpoints and the held ends included."""
+    from models.dutycycle import DutyCycle
+
+    d = DutyCycle.from_text("0 0 5000 0; 1 0.1 5000 0; 3 0.1 8000 10; 5 -0.1 2000 0; 7 0 0 0")
+    for x in (t, d.t[k]):
+        assert d.at(x) == tuple(float(np.interp(x, d.t, c)) for c in (d.v_cmd, d.F_ext, d.M_ext))

@@ -236,12 +236,19 @@ class RigidMass:
         (matrix exponential), so the stiff actuator-load loop is stable at any step.  With both 0:
         constant acceleration, exact.
         """
-        require_positive("dt", dt)
-        F_cyl = require_finite("F_cyl", F_cyl)
-        external = require_finite("external", external)
-        k, c = require_finite("dF_dx", dF_dx), require_finite("dF_dv", dF_dv)
+        try:
+            ok = dt > 0.0 and math.isfinite(dt + F_cyl + external + dF_dx + dF_dv)  # the common case
+        except TypeError:
+            ok = False
+        if not ok:  # find the bad one, with its name
+            require_positive("dt", dt)
+            require_finite("F_cyl", F_cyl)
+            require_finite("external", external)
+            require_finite("dF_dx", dF_dx)
+            require_finite("dF_dv", dF_dv)  # (all finite, only their sum overflowed: go on)
+        k, c = float(dF_dx), float(dF_dv)
         a = (F_cyl - self.params.F_const - external) / self.params.mass
-        x, v = self._y
+        x, v = self._y.tolist()
         if k == 0.0 and c == 0.0:
             self._y = np.array([x + v * dt + 0.5 * a * dt * dt, v + a * dt])
         else:
