@@ -145,15 +145,11 @@ def count_calls(name: str, **kw) -> tuple[dict[str, float], int]:
     counts: dict[str, int] = {}
     plain, raw = _ex.FmuSlave.plain, _ex.FmuSlave.raw
 
-    def wrap(fn, pair):
-        if pair is None:
-            return None
-        f, c = pair
-
+    def count(fn, f):
         def counted(*args):
             counts[fn] = counts.get(fn, 0) + 1
             return f(*args)
-        return counted, c
+        return counted
 
     class Snap(Observer):
         def step_done(self, t, k):
@@ -164,8 +160,8 @@ def count_calls(name: str, **kw) -> tuple[dict[str, float], int]:
             self.at_end = dict(counts)
 
     snap = Snap()
-    _ex.FmuSlave.plain = lambda self, fn: wrap(fn, plain(self, fn))
-    _ex.FmuSlave.raw = lambda self, fn: wrap(fn, raw(self, fn))
+    _ex.FmuSlave.plain = _ex.wrapping(plain, count)
+    _ex.FmuSlave.raw = _ex.wrapping(raw, count)
     try:
         res, _ = _run(name, observers=[snap], **kw)
     finally:

@@ -501,6 +501,20 @@ def _type_class(t: str) -> str:
 
 
 # ----------------------------------------------------------------------------- compiled call sequences
+def wrapping(getter, wrap):
+    """``getter`` (``FmuSlave.plain`` or ``FmuSlave.raw``) with every function it hands out passed
+    through ``wrap(fn_name, function) -> function``: to count, trace or alter the FMI calls of the
+    call code built afterwards (benchmarks, tests), e.g.
+    ``monkeypatch.setattr(FmuSlave, "plain", wrapping(FmuSlave.plain, count))``."""
+    def patched(self, fn):
+        pair = getter(self, fn)
+        if pair is None:
+            return None
+        f, c = pair
+        return wrap(fn, f), c
+    return patched
+
+
 def raw(slave, fn: str):
     """``(function, handle)`` calling FMI function ``fn`` of ``slave``: the ctypes function and the
     instance handle of an FMU slave (``slave.raw``), else an adapter of the slave's Python method

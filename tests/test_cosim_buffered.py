@@ -132,21 +132,18 @@ def _count_calls(monkeypatch):
     """Count every FMI call the compiled code makes (FmuSlave.plain / raw wrapped)."""
     from cosim.execution import FmuSlave
 
+    from cosim.execution import wrapping
+
     counts: dict[str, int] = {}
-    plain, raw = FmuSlave.plain, FmuSlave.raw
 
-    def wrap(fn, pair):
-        if pair is None:
-            return None
-        f, c = pair
-
+    def count(fn, f):
         def counted(*args):
             counts[fn] = counts.get(fn, 0) + 1
             return f(*args)
-        return counted, c
+        return counted
 
-    monkeypatch.setattr(FmuSlave, "plain", lambda self, fn: wrap(fn, plain(self, fn)))
-    monkeypatch.setattr(FmuSlave, "raw", lambda self, fn: wrap(fn, raw(self, fn)))
+    monkeypatch.setattr(FmuSlave, "plain", wrapping(FmuSlave.plain, count))
+    monkeypatch.setattr(FmuSlave, "raw", wrapping(FmuSlave.raw, count))
     return counts
 
 

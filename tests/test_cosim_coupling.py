@@ -32,9 +32,12 @@ def test_the_actuator_sensitivity_is_the_chamber_spring():
 
 def test_crowd_air_at_5_ms(fmu_dir):
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
-    # zero-order hold at 5 ms: the end-cap impact is not resolved, the piston bounces back 10 cm
+    # zero-order hold at 5 ms: the end-cap impact is not resolved, the piston bounces back from the cap
+    # (measured: to 7.8 cm below it; where it comes to rest after the bounce varies with round-off)
     zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
-    assert abs(zoh.metrics["x_end"] - ref.metrics["x_end"]) > 0.05
+    after = zoh.result.time > 6.0
+    assert ref.metrics["x_end"] - np.min(zoh.result["load.x"][after]) > 0.05
+    assert ref.metrics["x_end"] - np.min(ref.result["load.x"][ref.result.time > 6.0]) < 2e-3  # 1 ms: held
     r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
     assert abs(r.metrics["x_end"] - ref.metrics["x_end"]) < 2e-3  # held at the cap
     assert [c.name for c in r.system.components] == ["duty", "controller", "load", "actuator"]

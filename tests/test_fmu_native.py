@@ -326,19 +326,18 @@ def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, built_fm
         return do_step(self, a / 1e9, b / 1e9 - a / 1e9)
 
     monkeypatch.setattr(execution.FmuSlave, "do_step", ns_time)
-    raw = execution.raw  # the compiled step code calls fmi2DoStep through raw()
-
-    def ns_raw(slave, fn):
-        f, c = raw(slave, fn)
+    # the compiled step code calls fmi2DoStep through FmuSlave.plain (or .raw): the same time arithmetic there
+    def ns(fn, f):
         if fn != "fmi2DoStep":
-            return f, c
+            return f
 
         def ns_step(c_, t, h, flag):
             a, b = round(t * 1e9), round((t + h) * 1e9)
             return f(c_, a / 1e9, b / 1e9 - a / 1e9, flag)
-        return ns_step, c
+        return ns_step
 
-    monkeypatch.setattr(execution, "raw", ns_raw)
+    for getter in ("plain", "raw"):
+        monkeypatch.setattr(execution.FmuSlave, getter, execution.wrapping(getattr(execution.FmuSlave, getter), ns))
     same = simulate(system, EXPORT_KEYS, progress=False, scheme="jacobi")
     for k in EXPORT_KEYS:
         np.testing.assert_array_equal(np.array(got[k]), same[k][1:m + 1], err_msg=k)
