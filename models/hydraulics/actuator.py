@@ -686,6 +686,26 @@ class FourValveActuator:
     def t(self) -> float:
         return float(self.y[-1])
 
+    # the held inputs and the physical state: assigning either (models.plant sets inputs this way)
+    # invalidates the cached outputs; the kernels need C-contiguous float arrays
+    @property
+    def u(self) -> np.ndarray:
+        return self._u
+
+    @u.setter
+    def u(self, value) -> None:
+        self._u = np.ascontiguousarray(value, dtype=float)
+        self._out_valid = False
+
+    @property
+    def y(self) -> np.ndarray:
+        return self._y
+
+    @y.setter
+    def y(self, value) -> None:
+        self._y = np.ascontiguousarray(value, dtype=float)
+        self._out_valid = False
+
     # ----------------------------------------------------------------- inputs
     def set_inputs(self, i_sa: float | None = None, i_sb: float | None = None,
                    i_at: float | None = None, i_bt: float | None = None,
@@ -793,7 +813,7 @@ class FourValveActuator:
                 raise IntegrationError(f"non-finite state {STATE_NAMES[j]} = {self._ynew[j]!r} "
                                        f"at t = {self._ynew[-1]:.6g} s")
             raise IntegrationError(failure_message(status, self._S))
-        self.y, self._ynew = self._ynew, self.y
+        self._y, self._ynew = self._ynew, self._y
         self._out_valid = True
 
     # ---------------------------------------------------------------- outputs
