@@ -562,16 +562,16 @@ class FourValveActuator:
         self._out = np.zeros(N_OUT)
         self._ynew = np.zeros(N_PHYS)
         self._out_valid = False
-        self.u = np.zeros(len(INPUT_NAMES))
-        self.u[4] = machine.pump.p_min
-        self.u[_IU["F_ext"]] = machine.load.F_ext if self.mechanics else 0.0
-        self.y = np.zeros(N_PHYS)
+        self._u = np.zeros(len(INPUT_NAMES))
+        self._u[4] = machine.pump.p_min
+        self._u[_IU["F_ext"]] = machine.load.F_ext if self.mechanics else 0.0
+        self._y = np.zeros(N_PHYS)
         self._bind_kernels()
         self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
 
     def _bind_kernels(self) -> None:
         step, outputs, derivatives, jacobian, rhs_ = _COMPILED_ENTRIES if self.compiled else _PURE_ENTRIES
-        P, S, J, u, y, ctx = self.P, self._S, self._J, self.u, self.y, self._ctx
+        P, S, J, u, y, ctx = self.P, self._S, self._J, self._u, self._y, self._ctx
         self._step_k = specialize(step, P, u, y, y, 1e-3, self._atol, self.rtol, self._fd, self.H_INIT,
                                   self.H_MIN, self.MAX_NEWTON, S, J, self._LU, self._piv, self._zJ, ctx, self._uc,
                                   self._out)
@@ -595,8 +595,8 @@ class FourValveActuator:
         y[3] = require_finite("p_b", p_b)
         y[4] = require_finite("p_s", self.m.pump.p_min if p_s is None else p_s)
         y[5] = require_finite("p_r", p_r)
-        self.y = y
-        self.u[_IU["x_in"]], self.u[_IU["v_in"]] = y[0], y[1]
+        self._y = y
+        self._u[_IU["x_in"]], self._u[_IU["v_in"]] = y[0], y[1]
         reset_memory(self._S, self.H_INIT)
         self._out_valid = False
 
@@ -638,7 +638,7 @@ class FourValveActuator:
 
     def get_state(self) -> np.ndarray:
         """Copy of the full flat state: physics, held inputs, stepper memory (module docstring)."""
-        return np.concatenate([self.y, self.u, pack_memory(self._S, self._zJ, self._uJ)])
+        return np.concatenate([self._y, self._u, pack_memory(self._S, self._zJ, self._uJ)])
 
     def set_state(self, arr) -> None:
         """Restore a state from :meth:`get_state` (e.g. fmi2SetFMUstate).
@@ -655,7 +655,7 @@ class FourValveActuator:
             j = int(np.nonzero(bad)[0][0])
             raise ParameterError(f"state[{j}] ({FULL_STATE_NAMES[j]}) must be finite, got {a[j]!r}")
         if a.size == N_PHYS:
-            self.y = self._project(a)
+            self._y = self._project(a)
             reset_memory(self._S, self.H_INIT)
             self._out_valid = False
             return
@@ -678,32 +678,35 @@ class FourValveActuator:
             self._jacobian_k(self.P, uJ, zJ, self._fd, self._S, self._J)
             self._S[S_JAC] = 1.0
             self._zJ[:], self._uJ[:] = zJ, uJ
-        self.y = self._project(y.copy())
-        self.u = u.copy()
+        self._y = self._project(y.copy())
+        self._u = u.copy()
         self._out_valid = False
 
     @property
     def t(self) -> float:
-        return float(self.y[-1])
+        return float(self._y[-1])
 
     # the held inputs and the physical state: assigning either (models.plant sets inputs this way)
     # invalidates the cached outputs; the kernels need C-contiguous float arrays
     @property
     def u(self) -> np.ndarray:
-        return self._u
+        """The held inputs (INPUT_NAMES): a read-only snapshot; assign a whole array to change them."""
+        return _snapshot(self._u)
 
     @u.setter
     def u(self, value) -> None:
-        self._u = np.ascontiguousarray(value, dtype=float)
+        self._u = _buffer(value, N_INPUT, "u")
         self._out_valid = False
 
     @property
     def y(self) -> np.ndarray:
-        return self._y
+        """The physical state (STATE_NAMES): a read-only snapshot (the stepper reuses its buffers);
+        assign a whole array to change it (:meth:`set_state` validates)."""
+        return _snapshot(self._y)
 
     @y.setter
     def y(self, value) -> None:
-        self._y = np.ascontiguousarray(value, dtype=float)
+        self._y = _buffer(value, N_PHYS, "y")
         self._out_valid = False
 
     # ----------------------------------------------------------------- inputs
@@ -714,11 +717,11 @@ class FourValveActuator:
                    p_r_cmd: float | None = None) -> None:
         """Set some or all inputs (None keeps the previous value). Validates each."""
         vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, F_ext, x, v)
-        u = self.u.copy()  # all or nothing: a bad value leaves the held inputs as they were
+        u = self._u.copy()  # all or nothing: a bad value leaves the held inputs as they were
         for k, val in enumerate(vals):
             if val is not None:
                 u[k] = self._checked(k, val)
-        self.u = u
+        self._u = u
         self._out_valid = False
 
     def _checked(self, k: int, val) -> float:
@@ -732,7 +735,7 @@ class FourValveActuator:
     def context(self, u=None) -> np.ndarray:
         """The kernels' per-step context (layout ``C_*``) for inputs u (default: the held ones)."""
         ctx = np.empty(N_CTX)
-        context(self.P, self.u if u is None else np.asarray(u, dtype=float), ctx)
+        context(self.P, self._u if u is None else np.asarray(u, dtype=float), ctx)
         return ctx
 
     def hydraulic_rhs(self, z, ctx, full: bool = False):
@@ -785,7 +788,7 @@ class FourValveActuator:
         if dt <= 0.0:
             raise ParameterError(f"dt must be > 0, got {dt!r}")
         if inputs:
-            u = self.u
+            u = self._u
             new = None
             for k, val in inputs.items():
                 j = _INPUT_INDEX.get(k)
@@ -797,10 +800,10 @@ class FourValveActuator:
                     new = u.copy()
                 new[j] = self._checked(j, val)
             if new is not None:
-                self.u = new
-        u = self.u
+                self._u = new
+        u = self._u
         jac_before = self._S[S_JAC]
-        status = self._step_k(self.P, u, self.y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
+        status = self._step_k(self.P, u, self._y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
                               self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
                               self._ctx, self._uc, self._out)
         if self._S[S_NEWJ] or not jac_before:
@@ -821,7 +824,7 @@ class FourValveActuator:
         """The algebraic outputs at the current state, in the order of :data:`OUTPUT_NAMES`
         (a view: copy it to keep it)."""
         if not self._out_valid:
-            self._outputs_k(self.P, self.u, self.y, self._ctx, self._uc, self._out)
+            self._outputs_k(self.P, self._u, self._y, self._ctx, self._uc, self._out)
             self._out_valid = True
         return self._out
 
@@ -843,3 +846,17 @@ def _output_dict(out, names=OUTPUT_NAMES) -> dict:
     for k in _BOOL_OUTPUTS:
         d[k] = bool(d[k])
     return d
+
+
+def _snapshot(a: np.ndarray) -> np.ndarray:
+    c = a.copy()
+    c.flags.writeable = False
+    return c
+
+
+def _buffer(value, n: int, name: str) -> np.ndarray:
+    """A fresh C-contiguous float64 array of n entries (what the kernels read)."""
+    a = np.array(value, dtype=float)
+    if a.shape != (n,):
+        raise ParameterError(f"{name} must have shape ({n},), got {a.shape}")
+    return a
