@@ -38,6 +38,7 @@ from __future__ import annotations
 import collections
 import collections.abc
 import dataclasses
+import functools
 import hashlib
 import os
 import sys
@@ -188,7 +189,8 @@ _SOURCE_HASH: str | None = None
 
 
 def source_hash() -> str:
-    """SHA-256 over every .py file of the models package (sorted by path) and the numba version."""
+    """SHA-256 over every .py file of the models package (sorted by path), the numba and numpy
+    versions and the CPU (compiled code is specific to all of them)."""
     global _SOURCE_HASH
     if _SOURCE_HASH is None:
         h = hashlib.sha256()
@@ -196,7 +198,11 @@ def source_hash() -> str:
             h.update(p.relative_to(_PKG).as_posix().encode())
             h.update(b"\0")
             h.update(p.read_bytes())
+        import platform
+
         h.update(getattr(_numba, "__version__", "").encode())
+        h.update(np.__version__.encode())
+        h.update(platform.machine().encode())
         _SOURCE_HASH = h.hexdigest()
     return _SOURCE_HASH
 
@@ -242,6 +248,7 @@ def _install_locator() -> None:
     _LOCATOR_INSTALLED = True
 
 
+@functools.lru_cache(maxsize=1)
 def _writable_cache_root() -> Path:
     root = cache_dir()
     try:
@@ -249,4 +256,5 @@ def _writable_cache_root() -> Path:
         tempfile.TemporaryFile(dir=root).close()
         return root
     except OSError:
-        return Path(tempfile.gettempdir()) / f"imhyd-cache-{os.getuid()}"
+        # a private folder of this process (a predictable shared name could belong to another user)
+        return Path(tempfile.mkdtemp(prefix="imhyd-cache-"))
