@@ -423,17 +423,15 @@ def _outputs(P, u, y, ctx, uc, out):
 
 @jitable
 def _outputs_at(P, u, y, ctx, out):
-    """Without mechanics x is the state's (the input x_in advanced by v_in over the step)."""
-    z = y[:N_DYN].copy()
-    if not P.mechanics:
-        z[1] = u[U_V]
+    """Without mechanics x is the state's (the input x_in advanced by v_in over the step) and v
+    the input v_in (rhs reads it from ctx)."""
     f = np.empty(N_DYN)
     g = np.empty(N_Q)
-    rhs(P, ctx, z, f, g, True, out)
+    rhs(P, ctx, y, f, g, True, out)
     o = O_STATE
     out[o] = y[N_ODE]
-    out[o + 1] = z[0]
-    out[o + 2] = z[1]
+    out[o + 1] = y[0]
+    out[o + 2] = y[1] if P.mechanics else u[U_V]
     out[o + 3] = y[I_EPUMP]
     e = 0.0
     for k in range(4):
@@ -448,14 +446,9 @@ def _derivatives(P, u, y, dy):
     """dy/dt of the 36 ODE states (time excluded) at y with inputs u (Radau reference)."""
     ctx = np.empty(N_CTX)
     context(P, u, ctx)
-    z = np.empty(N_DYN)
-    for i in range(N_DYN):
-        z[i] = y[i]
-    if not P.mechanics:
-        z[1] = ctx[C_V]
     f = np.empty(N_DYN)
     g = np.empty(N_Q)
-    rhs(P, ctx, z, f, g, False, f)
+    rhs(P, ctx, y, f, g, False, f)  # (reads y[:14]; without mechanics v comes from ctx)
     for i in range(N_DYN):
         dy[i] = f[i]
     for i in range(N_Q):
@@ -655,7 +648,7 @@ class FourValveActuator:
             j = int(np.nonzero(bad)[0][0])
             raise ParameterError(f"state[{j}] ({FULL_STATE_NAMES[j]}) must be finite, got {a[j]!r}")
         if a.size == N_PHYS:
-            self._y = self._project(a)
+            self._y = self.project(a)
             reset_memory(self._S, self.H_INIT)
             self._out_valid = False
             return
@@ -678,7 +671,7 @@ class FourValveActuator:
             self._jacobian_k(self.P, uJ, zJ, self._fd, self._S, self._J)
             self._S[S_JAC] = 1.0
             self._zJ[:], self._uJ[:] = zJ, uJ
-        self._y = self._project(y.copy())
+        self._y = self.project(y.copy())
         self._u = u.copy()
         self._out_valid = False
 
@@ -770,8 +763,6 @@ class FourValveActuator:
         project(self.P, self._ctx, y)
         return y
 
-    _project = project
-
     def step(self, dt: float, inputs: Mapping[str, float] | None = None) -> dict:
         """Advance the plant by ``dt`` [s] with inputs held constant; returns :meth:`outputs`.
 
@@ -802,11 +793,10 @@ class FourValveActuator:
             if new is not None:
                 self._u = new
         u = self._u
-        jac_before = self._S[S_JAC]
         status = self._step_k(self.P, u, self._y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
                               self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
                               self._ctx, self._uc, self._out)
-        if self._S[S_NEWJ] or not jac_before:
+        if self._S[S_NEWJ]:
             self._uJ[:] = u  # the Jacobian's context, for the saved stepper memory
             self._S[S_NEWJ] = 0.0
         if status != OK:
