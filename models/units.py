@@ -98,6 +98,7 @@ _TO_SI: dict[str, float] = {
     "L/h": LPH,
     "L/min": LPM,
     "GPM": GPM,
+    "gpm": GPM,  # US datasheets write it both ways
     "cm^3/rev": CM3_PER_REV,
     "in^3/rev": INCH**3 / (2.0 * math.pi),
     "m^3/rad": 1.0,
@@ -159,7 +160,7 @@ DIMENSION: dict[str, str] = {
     "m": "length", "mm": "length", "in": "length",
     "m^2": "area", "mm^2": "area",
     "m^3": "volume", "mm^3": "volume", "L": "volume", "cm^3": "volume",
-    "m^3/s": "flow", "L/h": "flow", "L/min": "flow", "GPM": "flow",
+    "m^3/s": "flow", "L/h": "flow", "L/min": "flow", "GPM": "flow", "gpm": "flow",
     "cm^3/rev": "displacement", "in^3/rev": "displacement", "m^3/rad": "displacement",
     "LPH/sqrt(MPa)": "conductance", "m^3/(s*sqrt(Pa))": "conductance",
     "kg": "mass", "N": "force", "kN": "force", "N*s/m": "damping", "N/m": "stiffness",

@@ -45,6 +45,7 @@ def test_golden_machine_conversions():
     # seed 9.2: "40 GPM capacity EHPVs" (extracted as "a40GP M"); the US gallon 3.785411784 L is
     # exact by definition (231 in^3; NIST SP 811), not from the thesis
     assert units.to_si(40, "GPM") == pytest.approx(40 * 3.785411784e-3 / 60)
+    assert units.to_si(40, "gpm") == units.to_si(40, "GPM")  # the other common spelling
 
 
 @given(st.floats(min_value=-1e9, max_value=1e9, allow_nan=False))
