@@ -25,9 +25,14 @@ On-disk cache.  numba's own cache locators key a compiled function by the
 new temporary folder every time (every fmpy run, every gate process), so
 they would miss in every process, and a change in a callee in another file
 would not invalidate a cached caller.  :class:`ContentCacheLocator` keys
-every function of the ``models`` package by the SHA-256 of all of the
-package's sources (and the numba version) instead: one cache per source
-state, shared by the repository, every extracted FMU and every process,
+every function of the ``models`` package by the SHA-256 of the sources its
+module can reach instead (:func:`source_closure`: the module and every
+``models`` module it imports, transitively; plus the numba and numpy
+versions and the CPU): a
+compiled callee is always imported by its caller's module, so its change
+invalidates the caller, while an edit elsewhere in ``models/`` (a
+controller, a docs-only module) leaves the actuator's cache valid.  One
+cache per source state, shared by the repository, every extracted FMU and every process,
 in ``IMHYD_CACHE_DIR`` (default ``$XDG_CACHE_HOME/imhyd`` or
 ``~/.cache/imhyd``; a temporary folder if that is not writable).  A new
 source state compiles once (``benchmarks/bench_kernels.py`` prints the cold
@@ -185,26 +190,76 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "imhyd"
 
 
-_SOURCE_HASH: str | None = None
+def _module_file(name: str) -> Path | None:
+    """The source file of module ``name`` of the models package (None if there is none)."""
+    parts = name.split(".")
+    if parts[0] != "models":
+        return None
+    base = _PKG.joinpath(*parts[1:])
+    for p in (base.with_suffix(".py") if len(parts) > 1 else None, base / "__init__.py"):
+        if p is not None and p.is_file():
+            return p
+    return None
 
 
-def source_hash() -> str:
-    """SHA-256 over every .py file of the models package (sorted by path), the numba and numpy
-    versions and the CPU (compiled code is specific to all of them)."""
-    global _SOURCE_HASH
-    if _SOURCE_HASH is None:
-        h = hashlib.sha256()
-        for p in sorted(_PKG.rglob("*.py")):
-            h.update(p.relative_to(_PKG).as_posix().encode())
-            h.update(b"\0")
-            h.update(p.read_bytes())
-        import platform
+def _imported_modules(name: str, path: Path) -> set[str]:
+    """``models`` modules that the source of module ``name`` imports (anywhere in the file)."""
+    import ast
 
-        h.update(getattr(_numba, "__version__", "").encode())
-        h.update(np.__version__.encode())
-        h.update(platform.machine().encode())
-        _SOURCE_HASH = h.hexdigest()
-    return _SOURCE_HASH
+    is_pkg = path.name == "__init__.py"
+    pkg = name if is_pkg else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")
+                base = base[:len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            out.add(mod)
+            out.update(f"{mod}.{a.name}" for a in node.names)  # `from pkg import submodule`
+    return {m for m in out if m == "models" or m.startswith("models.")}
+
+
+@functools.lru_cache(maxsize=None)
+def source_closure(name: str) -> tuple[Path, ...]:
+    """The source files a compiled function of module ``name`` can depend on: the module and every
+    ``models`` module it imports, transitively (sorted).  A compiled function can only call what
+    its module's globals hold, i.e. what the module imports; the ``__init__`` of a package is in
+    the closure only where a module imports from the package itself."""
+    seen: dict[str, Path] = {}
+    todo = [name]
+    while todo:
+        mod = todo.pop()
+        if mod in seen:
+            continue
+        path = _module_file(mod)
+        if path is None:
+            continue
+        seen[mod] = path
+        todo.extend(_imported_modules(mod, path))
+    return tuple(sorted(set(seen.values())))
+
+
+@functools.lru_cache(maxsize=None)
+def source_hash(name: str = "models") -> str:
+    """SHA-256 over the sources of :func:`source_closure` of module ``name`` (by default the
+    package's ``__init__`` closure), the numba and numpy versions and the CPU (compiled code is
+    specific to all of them)."""
+    import platform
+
+    h = hashlib.sha256()
+    for p in source_closure(name):
+        h.update(p.relative_to(_PKG).as_posix().encode())
+        h.update(b"\0")
+        h.update(p.read_bytes())
+    h.update(getattr(_numba, "__version__", "").encode())
+    h.update(np.__version__.encode())
+    h.update(platform.machine().encode())
+    return h.hexdigest()
 
 
 _LOCATOR_INSTALLED = False
@@ -217,17 +272,19 @@ def _install_locator() -> None:
     from numba.core import caching
 
     class ContentCacheLocator(caching._CacheLocator):
-        """Cache location and freshness of a models/ function by the package's content hash."""
+        """Cache location and freshness of a models/ function by the content hash of the sources
+        its module can reach (:func:`source_closure`)."""
 
         def __init__(self, py_func, py_file):
             self._qual = f"{py_func.__module__}.{py_func.__qualname__}"
-            self._path = str(_writable_cache_root() / f"numba-{source_hash()[:24]}")
+            self._hash = source_hash(py_func.__module__)
+            self._path = str(_writable_cache_root() / f"numba-{self._hash[:24]}")
 
         def get_cache_path(self):
             return self._path
 
         def get_source_stamp(self):
-            return source_hash()
+            return self._hash
 
         def get_disambiguator(self):
             return self._qual

@@ -127,6 +127,34 @@ def test_strided_arrays_are_read_as_their_values():
     np.testing.assert_array_equal(a.derivatives(0.0, y, u_view), a.derivatives(0.0, y, a.u.copy()))
 
 
+def test_cache_key_covers_exactly_the_imported_sources(tmp_path):
+    """A kernel's cache key is the content of its module's import closure: every models module
+    the actuator imports (transitively) is in it, a controller module is not; a changed byte in a
+    file of the closure changes the key (checked on a copy of the package)."""
+    closure = {p.relative_to(compiled._PKG).as_posix() for p in compiled.source_closure("models.hydraulics.actuator")}
+    for f in ("hydraulics/actuator.py", "hydraulics/chamber.py", "hydraulics/integrator.py", "hydraulics/valve.py",
+              "hydraulics/orifice.py", "compiled.py", "units.py", "machines/schema.py"):
+        assert f in closure, f
+    assert not any(f.startswith(("control/", "modes/")) for f in closure), closure
+    assert "control/cvm.py" in {p.relative_to(compiled._PKG).as_posix()
+                                for p in compiled.source_closure("models.control.cvm")}
+    import shutil
+
+    shutil.copytree(ROOT / "models", tmp_path / "models", ignore=shutil.ignore_patterns("__pycache__"))
+    script = ("import sys; sys.path.insert(0, sys.argv[1]); from models import compiled; "
+              "print(compiled.source_hash('models.hydraulics.actuator'))")
+    keys = []
+    for edit in (None, "control/discrete.py", "hydraulics/chamber.py"):
+        if edit:
+            with open(tmp_path / "models" / edit, "a") as f:
+                f.write("\n# edited\n")
+        r = subprocess.run([sys.executable, "-c", script, str(tmp_path)], capture_output=True, text=True,
+                           env=dict(os.environ, IMHYD_KERNELS="python"), timeout=120)
+        assert r.returncode == 0, r.stderr
+        keys.append(r.stdout.strip())
+    assert keys[0] == keys[1] != keys[2]
+
+
 @pytest.mark.skipif(not compiled.COMPILED, reason="numba not in force")
 def test_cache_is_keyed_by_content_not_by_folder(tmp_path):
     """The models package copied to a new folder (as in every unzipped FMU) loads the kernels that
@@ -147,18 +175,22 @@ def test_cache_is_keyed_by_content_not_by_folder(tmp_path):
     """)
     import shutil
     outs = []
-    for name in ("first", "second"):
+    for name in ("first", "second", "third"):
         dst = tmp_path / name
         shutil.copytree(ROOT / "models", dst / "models", ignore=shutil.ignore_patterns("__pycache__"))
+        if name == "third":  # an edit outside the actuator's import closure keeps its cache valid
+            with open(dst / "models" / "control" / "discrete.py", "a") as f:
+                f.write("\n# an unrelated edit\n")
         env = dict(os.environ, IMHYD_CACHE_DIR=str(cache))
         r = subprocess.run([sys.executable, "-c", script, str(dst)], capture_output=True, text=True, env=env,
                            timeout=600)
         assert r.returncode == 0, r.stderr
         outs.append(r.stdout.split())
-    (f1, hits1, miss1, t1), (f2, hits2, miss2, t2) = outs
+    (f1, hits1, miss1, t1), (f2, hits2, miss2, t2), (_, hits3, miss3, _) = outs
     assert f1 != f2 and str(tmp_path / "second") in f2  # really the copy
     assert int(hits1) == 0 and int(miss1) >= 1  # compiled
     assert int(hits2) >= 1 and int(miss2) == 0  # loaded
+    assert int(hits3) >= 1 and int(miss3) == 0  # loaded despite the controller edit
     print(f"\ncold start {float(t1):.2f} s, warm start {float(t2):.2f} s")
     assert float(t2) < float(t1)
 
