@@ -73,12 +73,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from models import modes
 from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, Measurement
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
-from models.modes.steady import sg, steady_state
+from models.compiled import entry, jitable
+from models.modes.cvm import phsre_supply_setpoint, plsrr_supply_setpoint
+from models.modes.steady import sg, steady_root, steady_state
 
 __all__ = ["CVMParams", "PLSREController", "PHSREController", "PLSRRController"]
 
@@ -298,8 +301,173 @@ class PLSREController(_CVMBase):
 
 
 # -------------------------------------------------------------- PHSRE / PLSRR
+class ScaledCVMConstants(NamedTuple):
+    """What the compiled PHSRE/PLSRR search reads of its controller (SI units)."""
+
+    A_a: float
+    A_b: float
+    R: float  #: area ratio, as the machine states it
+    P_min: float
+    p_standby: float
+    p_max: float
+    q_max: float
+    direction: float  #: +1: PHSRE (extension), -1: PLSRR (retraction)
+    phsre: bool
+    a_opt: float  #: the single valve's alpha_opt line (eq. 8.4/8.8)
+    F_lo: float
+    F_hi: float
+    Kmax: tuple  #: margin x K_max of (sa, sb, at, bt)
+
+
+@jitable
+def scaled_unit_openings(c, w):
+    """Unit openings (K_sa, K_sb, K_at, K_bt) of split w (module docstring): PHSRE K_bt = w,
+    K_sb = 1 - w, K_sa on the alpha_opt line; PLSRR K_sb = w, K_bt = 1 - w, K_at on it."""
+    if c.phsre:
+        K_sb, K_bt = 1.0 - w, w
+        return (c.a_opt * math.hypot(K_sb, K_bt), K_sb, 0.0, K_bt)
+    K_sb, K_bt = w, 1.0 - w
+    return (0.0, K_sb, c.a_opt * math.hypot(K_sb, K_bt), K_bt)
+
+
+@jitable
+def _scale_max(c, K4u):
+    """Largest common scale of the unit openings within margin x K_max."""
+    s = math.inf
+    for i in range(4):
+        if K4u[i] > 0.0:
+            r = c.Kmax[i] / K4u[i]
+            if r < s:
+                s = r
+    return s
+
+
+@jitable
+def _steady_scaled(c, K4u, s, F, p_s, p_r):
+    """steady_root of the openings s x K4u: (found, v, p_a, p_b, Q_s, Q_r)."""
+    return steady_root(s * K4u[0], s * K4u[1], s * K4u[2], s * K4u[3], F, c.A_a, c.A_b, p_s, p_r)
+
+
+@jitable
+def _v_at(c, K4u, F, p_s, p_r):
+    """(speed in the mode's direction at full scale, pump flow per unit speed, found, p_b)."""
+    found, v, _, p_b, Q_s, _ = _steady_scaled(c, K4u, _scale_max(c, K4u), F, p_s, p_r)
+    if not found:
+        return 0.0, math.inf, False, 0.0
+    v = c.direction * v
+    if v > 0.0:
+        return v, Q_s / v, True, p_b
+    return 0.0, math.inf, True, p_b
+
+
+@jitable
+def _regen_ok(c, K4u, p_b, p_s):
+    """PHSRE: K_sb regenerates b -> supply only while p_b > p_s: keep P_min across it."""
+    if c.phsre:
+        return K4u[1] == 0.0 or p_b - p_s >= c.P_min
+    return True
+
+
+@jitable
+def _setpoint_ok(c, K4u, v, F, p_s, p_r):
+    vv, _, found, p_b = _v_at(c, K4u, F, p_s, p_r)
+    if vv < v:
+        return False
+    return found and _regen_ok(c, K4u, p_b, p_s)
+
+
+@jitable
+def scaled_setpoint(c, K4u, v, F, p_r):
+    """Smallest p_s giving speed v within the opening margin (and the regeneration valve's P_min
+    while it is open), by bisection on the steady solve; at least eq. 8.37/8.38."""
+    lo, hi = max(c.p_standby, p_r), c.p_max
+    if not _setpoint_ok(c, K4u, v, F, hi, p_r):
+        ps = hi
+    elif _setpoint_ok(c, K4u, v, F, lo, p_r):
+        ps = lo
+    else:
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if _setpoint_ok(c, K4u, v, F, mid, p_r):
+                hi = mid
+            else:
+                lo = mid
+        ps = hi
+    found, _, p_a, p_b, _, _ = _steady_scaled(c, K4u, _scale_max(c, K4u), F, ps, p_r)
+    if found:
+        if c.phsre:
+            ps = max(ps, phsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min))
+        else:
+            ps = max(ps, plsrr_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min))
+    return ps
+
+
+@jitable
+def scaled_split(c, F, p_s, p_r, measured):
+    """Split w of load F: the linear load schedule over [F_lo, F_hi], then (with ``measured``
+    pressures p_s, p_r) raised to 1, the powered special case, where the regenerating valve could
+    not work: PHSRE if even p_max cannot keep P_min across K_sb (p_b - p_s >= P_min, else it would
+    feed b from the supply); PLSRR if the blend's steady solve at the measured pressures puts p_b
+    above p_r - P_min (K_bt would drain the rod chamber instead of regenerating into it)."""
+    if c.phsre:
+        w = min(max((F - c.F_lo) / (c.F_hi - c.F_lo), 0.0), 1.0)
+        if w < 1.0 and measured:
+            K4u = scaled_unit_openings(c, w)
+            ps = max(c.p_max, p_r)
+            found, _, _, p_b, _, _ = _steady_scaled(c, K4u, _scale_max(c, K4u), F, ps, p_r)
+            if not found or not _regen_ok(c, K4u, p_b, ps):
+                w = 1.0
+        return w
+    w = min(max((c.F_hi - F) / (c.F_hi - c.F_lo), 0.0), 1.0)
+    if w < 1.0 and measured:
+        found, _, _, p_b, _, _ = _steady_scaled(c, scaled_unit_openings(c, w), 1.0, F, max(p_s, p_r), p_r)
+        if not found or p_b > p_r - c.P_min:
+            w = 1.0
+    return w
+
+
+def _scaled_capability(c, F, p_s, p_r, v_target):
+    """Largest speed in the mode's direction: full scale at p_max, limited by the pump flow at the
+    set point the speed would ask for."""
+    K4u = scaled_unit_openings(c, scaled_split(c, F, p_s, p_r, True))
+    v = _v_at(c, K4u, F, max(c.p_max, p_r), p_r)[0]
+    ps_sp = scaled_setpoint(c, K4u, min(v, abs(v_target)), F, p_r)
+    qs_per_v = _v_at(c, K4u, F, ps_sp, p_r)[1]
+    if qs_per_v > 0.0 and math.isfinite(qs_per_v):
+        v = min(v, c.q_max / qs_per_v)
+    return v
+
+
+def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed):
+    """(K4, p_s_cmd, w) for speed > 0: the openings' common scale speed / v(unit openings), v from
+    the steady solve at the measured pressures with the ramp-tracking load F_open."""
+    w = scaled_split(c, F, p_s, p_r, True)
+    K4u = scaled_unit_openings(c, w)
+    ps_cmd = scaled_setpoint(c, K4u, speed, F, p_r)
+    found, v, _, _, _, _ = _steady_scaled(c, K4u, 1.0, F_open, max(p_s, p_r), p_r)  # openings' scale
+    v_unit = c.direction * v if found else 0.0
+    if not v_unit > 0.0:
+        # the openings' steady state with the *measured* hydraulic force p_a A_a - p_b A_b
+        # (eq. 3.2): does it move the piston in the mode's direction?
+        found_m, v_m, _, _, _, _ = _steady_scaled(c, K4u, 1.0, p_a * c.A_a - p_b * c.A_b, max(p_s, p_r), p_r)
+        if not (found_m and c.direction * v_m > 0.0):
+            return (0.0, 0.0, 0.0, 0.0), ps_cmd, w
+        # the estimate says no drive, the measured pressures say the flow goes the mode's way:
+        # the continuous limit v_unit -> 0+ (full scale), not closed valves (see
+        # models.control.discrete, "Drive limit")
+        s = _scale_max(c, K4u)
+    else:
+        s = min(speed / v_unit, _scale_max(c, K4u))
+    return (s * K4u[0], s * K4u[1], s * K4u[2], s * K4u[3]), ps_cmd, w
+
+
+scaled_capability = entry(_scaled_capability)  #: compiled (or plain, see models.compiled)
+scaled_compute = entry(_scaled_compute)
+
+
 class _ScaledCVM(_CVMBase):
-    """PHSRE/PLSRR: ratio schedule + exact common scale (module docstring)."""
+    """PHSRE/PLSRR: ratio schedule + exact common scale (module docstring); the search runs
+    compiled (:func:`scaled_capability`, :func:`scaled_compute`)."""
 
     def __init__(self, machine: Machine, params: CVMParams | None = None, log=None) -> None:
         super().__init__(machine, params, log)
@@ -310,108 +478,41 @@ class _ScaledCVM(_CVMBase):
         if not self.F_hi > self.F_lo:
             raise ParameterError(f"F_hi must be > F_lo, got F_lo={self.F_lo!r}, F_hi={self.F_hi!r}")
         self.a_opt = modes.alpha_opt(self.R)
-        self._Kmax = tuple(p.margin * k for k in self.K_max)
+        self._c = ScaledCVMConstants(
+            float(self.A_a), float(self.A_b), float(self.R), float(self.P_min), float(self.p_standby),
+            float(self.p_max), float(self.q_max), float(self.direction), self.cvm_mode == MODE_PHSRE,
+            float(self.a_opt), float(self.F_lo), float(self.F_hi),
+            tuple(float(p.margin * k) for k in self.K_max))
 
-    def split(self, F: float, meas=None) -> float:
-        raise NotImplementedError
+    def split(self, F: float, meas: Measurement | None = None) -> float:
+        """Split w of load F (:func:`scaled_split`); with ``meas`` raised to 1 where the
+        regenerating valve could not work at the measured pressures."""
+        if meas is None:
+            return scaled_split(self._c, float(F), 0.0, 0.0, False)
+        return scaled_split(self._c, float(F), float(meas.p_s), float(meas.p_r), True)
 
     def unit_openings(self, w: float) -> tuple[float, float, float, float]:
-        raise NotImplementedError
-
-    def _scale_max(self, K4u) -> float:
-        return min(km / k for km, k in zip(self._Kmax, K4u) if k > 0.0)
-
-    def _steady(self, K4, F, p_s, p_r):
-        try:
-            return steady_state(*K4, F=F, A_a=self.A_a, A_b=self.A_b, p_s=p_s, p_r=p_r)
-        except ParameterError:
-            return None
-
-    def _v_at(self, K4u, F, p_s, p_r) -> tuple[float, float]:
-        """(speed in the mode's direction at full scale, pump flow per unit speed)."""
-        s = self._scale_max(K4u)
-        st = self._steady(tuple(s * k for k in K4u), F, p_s, p_r)
-        if st is None:
-            return 0.0, math.inf
-        v = self.direction * st.v
-        return (v, st.Q_s / v) if v > 0.0 else (0.0, math.inf)
-
-    def _capability(self, meas: Measurement) -> tuple[float, float]:
-        w = self.split(self._F, meas)
-        K4u = self.unit_openings(w)
-        ps = max(self.p_max, meas.p_r)
-        v, _ = self._v_at(K4u, self._F, ps, meas.p_r)
-        # pump flow per unit speed at the pressure the set point would ask for
-        ps_sp = self.setpoint(K4u, min(v, abs(self._v_target)), self._F, meas.p_r)
-        _, qs_per_v = self._v_at(K4u, self._F, ps_sp, meas.p_r)
-        if qs_per_v > 0.0 and math.isfinite(qs_per_v):
-            v = min(v, self.q_max / qs_per_v)
-        return (0.0, v) if self.direction > 0 else (-v, 0.0)
-
-    def _regen_ok(self, st, p_s: float, p_r: float, K4u) -> bool:
-        """The regeneration valve sees at least P_min in its (reverse) direction."""
-        return True
+        return scaled_unit_openings(self._c, float(w))
 
     def setpoint(self, K4u, v: float, F: float, p_r: float) -> float:
-        """Smallest p_s giving speed v within the opening margin (and the regeneration
-        valve's P_min while it is open), at least eq. 8.37/8.38."""
-        s_max = self._scale_max(K4u)
+        """Smallest p_s giving speed v within the opening margin (:func:`scaled_setpoint`)."""
+        return scaled_setpoint(self._c, tuple(float(k) for k in K4u), float(v), float(F), float(p_r))
 
-        def ok(ps):
-            if self._v_at(K4u, F, ps, p_r)[0] < v:
-                return False
-            st = self._steady(tuple(s_max * k for k in K4u), F, ps, p_r)
-            return st is not None and self._regen_ok(st, ps, p_r, K4u)
-        lo, hi = max(self.p_standby, p_r), self.p_max
-        if not ok(hi):
-            ps = hi
-        elif ok(lo):
-            ps = lo
-        else:
-            for _ in range(40):
-                mid = 0.5 * (lo + hi)
-                if ok(mid):
-                    hi = mid
-                else:
-                    lo = mid
-            ps = hi
-        st = self._steady(tuple(self._scale_max(K4u) * k for k in K4u), F, ps, p_r)
-        if st is not None:
-            ps = max(ps, modes.cvm_supply_setpoint(self.cvm_mode, p_a=st.p_a, p_b=st.p_b, p_r=p_r,
-                                                   R=self.R, P_min=self.P_min))
-        return ps
-
-    def _measured_drive(self, K4u, meas: Measurement) -> bool:
-        """The openings' steady state with the *measured* hydraulic force
-        p_a A_a - p_b A_b (eq. 3.2) moves the piston in the mode's direction."""
-        F_meas = meas.p_a * self.A_a - meas.p_b * self.A_b
-        st = self._steady(K4u, F_meas, max(meas.p_s, meas.p_r), meas.p_r)
-        return st is not None and self.direction * st.v > 0.0
+    def _capability(self, meas: Measurement) -> tuple[float, float]:
+        v = scaled_capability(self._c, self._F, meas.p_s, meas.p_r, self._v_target)
+        return (0.0, v) if self.direction > 0 else (-v, 0.0)
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
-        F = self._F
         speed = abs(v_ref)
         if speed == 0.0:
             return (0.0, 0.0, 0.0, 0.0), self.p_standby, self.cvm_mode, self.p_crack
-        w = self.split(F, meas)
-        self.w = w
-        K4u = self.unit_openings(w)
-        ps_cmd = self.setpoint(K4u, speed, F, meas.p_r)
-        st = self._steady(K4u, self._F_open, max(meas.p_s, meas.p_r), meas.p_r)  # openings' scale
-        v_unit = self.direction * st.v if st is not None else 0.0
         # return request: the check's cracking pressure.  PHSRE regenerates on the high
         # side; PLSRR regenerates into the rod chamber, which needs p_r > p_b, and a
         # higher p_r only raises the load LSRR needs (2.5) and the supply of eq. 8.38
         # ((R - 1) p_r term): the minimum is best
-        if not v_unit > 0.0:
-            if not self._measured_drive(K4u, meas):
-                return (0.0, 0.0, 0.0, 0.0), ps_cmd, self.cvm_mode, self.p_crack
-            # the estimate says no drive, the measured pressures say the flow goes the
-            # mode's way: the continuous limit v_unit -> 0+ (full scale), not closed
-            # valves (see models.control.discrete, "Drive limit")
-            return tuple(self._scale_max(K4u) * k for k in K4u), ps_cmd, self.cvm_mode, self.p_crack
-        s = min(speed / v_unit, self._scale_max(K4u))
-        return tuple(s * k for k in K4u), ps_cmd, self.cvm_mode, self.p_crack
+        K4, ps_cmd, self.w = scaled_compute(self._c, self._F, self._F_open, meas.p_a, meas.p_b, meas.p_s,
+                                            meas.p_r, speed)
+        return K4, ps_cmd, self.cvm_mode, self.p_crack
 
 
 class PHSREController(_ScaledCVM):
@@ -424,26 +525,6 @@ class PHSREController(_ScaledCVM):
         f = self.machine.pump.p_max * (self.machine.cylinder.A_a - self.machine.cylinder.A_b)
         return 0.2 * f, 0.5 * f
 
-    def split(self, F: float, meas=None) -> float:
-        """Load schedule, then raised to 1 (PE) if even p_max cannot keep P_min across
-        the regenerating K_sb (p_b - p_s >= P_min): it would feed b from the supply."""
-        w = min(max((F - self.F_lo) / (self.F_hi - self.F_lo), 0.0), 1.0)
-        if w < 1.0 and meas is not None:
-            K4u = self.unit_openings(w)
-            ps = max(self.p_max, meas.p_r)
-            st = self._steady(tuple(self._scale_max(K4u) * k for k in K4u), F, ps, meas.p_r)
-            if st is None or not self._regen_ok(st, ps, meas.p_r, K4u):
-                w = 1.0
-        return w
-
-    def _regen_ok(self, st, p_s: float, p_r: float, K4u) -> bool:
-        # K_sb regenerates b -> supply only while p_b > p_s: keep P_min across it
-        return K4u[1] == 0.0 or st.p_b - p_s >= self.P_min
-
-    def unit_openings(self, w: float):
-        K_sb, K_bt = 1.0 - w, w
-        return (self.a_opt * math.hypot(K_sb, K_bt), K_sb, 0.0, K_bt)
-
 
 class PLSRRController(_ScaledCVM):
     """PLSRR CVM: K_at + (K_sb, K_bt); w = 0 LSRR, w = 1 PR (retraction, v < 0)."""
@@ -455,18 +536,3 @@ class PLSRRController(_ScaledCVM):
         cyl = self.machine.cylinder
         f = (cyl.R - 1.0) * cyl.A_b * self.machine.return_line.p_crack
         return f, 2.0 * f
-
-    def split(self, F: float, meas=None) -> float:
-        """Load schedule, then raised to 1 (PR) when the steady solve of the blend at
-        the measured pressures shows p_b above p_r - P_min: K_bt would then drain the
-        rod chamber instead of regenerating into it."""
-        w = min(max((self.F_hi - F) / (self.F_hi - self.F_lo), 0.0), 1.0)
-        if w < 1.0 and meas is not None:
-            st = self._steady(self.unit_openings(w), F, max(meas.p_s, meas.p_r), meas.p_r)
-            if st is None or st.p_b > meas.p_r - self.P_min:
-                w = 1.0
-        return w
-
-    def unit_openings(self, w: float):
-        K_sb, K_bt = w, 1.0 - w
-        return (0.0, K_sb, self.a_opt * math.hypot(K_sb, K_bt), K_bt)

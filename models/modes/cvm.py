@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from models.compiled import jitable
 from models.machines import ParameterError
 from models.modes.core import (
     Mode, _check_areas, _check_R, _mode, check_finite, check_nonneg, check_positive,
@@ -241,7 +242,19 @@ def cvm_supply_setpoint(mode, *, p_a, p_b, p_r, R, P_min) -> float:
     R = _check_R(R)
     P_min = check_nonneg("P_min", P_min)
     if m is Mode.PHSRE:
-        return ((R + 2.0) * P_min + R * p_a - 2.0 * p_b + p_r) / (R - 1.0)
+        return phsre_supply_setpoint(p_a, p_b, p_r, R, P_min)
     if m is Mode.PLSRR:
-        return (R + 2.0) * P_min - R * p_a + 2.0 * p_b + (R - 1.0) * p_r
+        return plsrr_supply_setpoint(p_a, p_b, p_r, R, P_min)
     return ((2.0 * R + 1.0) * P_min + 2.0 * R * p_a - p_b - (R - 1.0) * p_r) / R
+
+
+@jitable
+def phsre_supply_setpoint(p_a, p_b, p_r, R, P_min):
+    """Eq. 8.37 (see :func:`cvm_supply_setpoint`; unchecked floats, for compiled callers)."""
+    return ((R + 2.0) * P_min + R * p_a - 2.0 * p_b + p_r) / (R - 1.0)
+
+
+@jitable
+def plsrr_supply_setpoint(p_a, p_b, p_r, R, P_min):
+    """Eq. 8.38 corrected (see :func:`cvm_supply_setpoint`; unchecked floats, for compiled callers)."""
+    return (R + 2.0) * P_min - R * p_a + 2.0 * p_b + (R - 1.0) * p_r

@@ -37,10 +37,15 @@ class SteadyState(NamedTuple):
     Q_r: float  #: flow delivered to the return node [m^3/s] (eq. 5.2 generalised)
 
 
-def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
-    """The operating point (v, p_a, p_b, Q_s, Q_r): the root in p_a of the continuity mismatch h
-    (regula falsi, Illinois), compiled (:mod:`models.compiled`): the CVM controllers search with
-    it about a hundred times per sample."""
+@jitable
+def steady_root(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
+    """``(found, v, p_a, p_b, Q_s, Q_r)``: the operating point as the root in p_a of the continuity
+    mismatch h (regula falsi, Illinois); ``found`` False (and zeros) where there is none: a side
+    with every valve closed, or a non-finite input.  Never raises: the compiled controllers
+    search with it about a hundred times per sample (:mod:`models.control.cvm`)."""
+    if not (K_sa + K_at > 0.0 and K_sb + K_bt > 0.0 and math.isfinite(K_sa + K_sb + K_at + K_bt)
+            and math.isfinite(F) and math.isfinite(p_s) and math.isfinite(p_r)):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
     R = A_a / A_b
     f = F / A_b
 
@@ -64,7 +69,7 @@ def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
         hhi = h(hi)
         k += 1
     if hlo < 0.0 or hhi > 0.0:
-        raise ParameterError("steady_state: no operating point (all valves closed on one side?)")
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
     # Illinois (regula falsi) with bisection fallback
     side = 0
     for _ in range(200):
@@ -98,6 +103,15 @@ def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
     v = 0.5 * (qa / A_a + qb / A_b)
     Q_s = K_sa * sg(p_s - pa) + K_sb * sg(p_s - pb)
     Q_r = K_at * sg(pa - p_r) + K_bt * sg(pb - p_r)
+    return True, v, pa, pb, Q_s, Q_r
+
+
+def _solve(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r):
+    """The operating point (v, p_a, p_b, Q_s, Q_r) of :func:`steady_root`; raises where there is
+    none."""
+    found, v, pa, pb, Q_s, Q_r = steady_root(K_sa, K_sb, K_at, K_bt, F, A_a, A_b, p_s, p_r)
+    if not found:
+        raise ParameterError("steady_state: no operating point (all valves closed on one side?)")
     return v, pa, pb, Q_s, Q_r
 
 
