@@ -80,8 +80,9 @@ from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, 
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 from models.compiled import entry, jitable
-from models.modes.cvm import phsre_supply_setpoint, plsrr_supply_setpoint
-from models.modes.steady import sg, steady_root, steady_state
+from models.modes.cvm import (PLSRE_OK, phsre_supply_setpoint, plsre_openings, plsre_supply_setpoint,
+                              plsrr_supply_setpoint)
+from models.modes.steady import sg, steady_root
 
 __all__ = ["CVMParams", "PLSREController", "PHSREController", "PLSRRController"]
 
@@ -128,20 +129,6 @@ class CVMParams(LoadFilterParams):
             raise ParameterError(f"F_hi must be > F_lo, got F_lo={self.F_lo!r}, F_hi={self.F_hi!r}")
 
 
-def _bisect_max(feasible, hi: float, n: int = 40) -> float:
-    """Largest x in [0, hi] with feasible(x) (feasible monotone: True below, False above)."""
-    if feasible(hi):
-        return hi
-    lo = 0.0
-    for _ in range(n):
-        mid = 0.5 * (lo + hi)
-        if feasible(mid):
-            lo = mid
-        else:
-            hi = mid
-    return lo
-
-
 class _CVMBase(LoadEstimating, Controller):
     params_class = CVMParams
     _n_extra = 1 + LoadEstimate.n_state
@@ -172,8 +159,156 @@ class _CVMBase(LoadEstimating, Controller):
 
 
 # ----------------------------------------------------------------------- PLSRE
+class PLSREConstants(NamedTuple):
+    """What the compiled PLSRE valve control reads of its controller (SI units)."""
+
+    A_a: float
+    A_b: float
+    R: float  #: area ratio, as the machine states it
+    P_min: float
+    p_cav: float
+    p_crack: float
+    p_r_max: float
+    p_standby: float
+    p_max: float
+    q_max: float
+    d_lo: float
+    d_hi: float
+    regen_load: float
+    makeup_margin: float
+    Kmax_sa: float  #: margin x K_max
+    Kmax_at: float
+    Kmax_bt: float
+    K_max_sa: float  #: the valves' K_max
+    K_max_at: float
+    v_upper: float  #: upper end of the capability search
+
+
+@jitable
+def plsre_outlet(c, v, F, p_r):
+    """K_bt for minimum outlet throttling and the desired (p_b, p_a), eq. 8.26-8.27."""
+    K_bt = c.Kmax_bt
+    p_b_min = c.R * c.p_cav - F / c.A_b
+    if p_b_min > p_r:
+        K_bt = min(K_bt, c.A_b * v / math.sqrt(p_b_min - p_r))
+    p_b = p_r + (c.A_b * v / K_bt) ** 2
+    p_a = (F / c.A_b + p_b) / c.R
+    return K_bt, p_b, p_a
+
+
+@jitable
+def plsre_split_of_margin(c, d):
+    return min(max((c.d_hi - d) / (c.d_hi - c.d_lo), 0.0), 1.0)
+
+
+@jitable
+def plsre_return_plan(c, v, F):
+    """(planned return pressure p_r,plan, scheduled split w) for speed v and load F (module
+    docstring); the request is p_r,plan while w < 1, else p_crack."""
+    dp_bt = (c.A_b * v / c.Kmax_bt) ** 2
+    F_c = min(F, c.regen_load)
+    p_r = (c.R * c.d_hi + F_c / c.A_b + dp_bt) / (c.R - 1.0)
+    # floor: p_crack + makeup_margin, so that the reducing valve feeds the makeup
+    # while K_at regenerates (discrete.DiscreteController.p_r_floor)
+    p_r = min(max(p_r, c.p_crack + c.makeup_margin), c.p_r_max)
+    p_a = plsre_outlet(c, v, F, p_r)[2]
+    return p_r, plsre_split_of_margin(c, p_r - p_a)
+
+
+@jitable
+def plsre_plan(c, v, F, p_s, p_r, w_min):
+    """Openings, set point, split w and predicted pressures for speed v > 0 at supply p_s and
+    return p_r, split at least ``w_min``: ``(feasible, K_sa, K_at, K_bt, p_s_cmd, w, p_a, p_b)``,
+    feasible False (and zeros) when infeasible at this p_s."""
+    K_bt, p_b, p_a = plsre_outlet(c, v, F, p_r)
+    d = p_r - p_a
+    w = max(plsre_split_of_margin(c, d), w_min)
+    q_a = c.A_a * v
+    if d > 0.0:  # regeneration valve capacity
+        w = max(w, 1.0 - c.Kmax_at * math.sqrt(d) / q_a)
+    else:
+        w = 1.0
+    if w < 1.0e-9:  # rounding of d ~ d_hi: pure LSRE, K_sa really closed
+        w = 0.0
+    if w > 0.0 and not p_s > p_a:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if w <= 0.0:
+        gamma = 0.0
+    elif w >= 1.0:
+        gamma = 1.0e9  # the PE limit of eq. 8.34 (K_at -> 0)
+    else:
+        gamma = (w / sg(p_s - p_a)) / ((1.0 - w) / sg(p_r - p_a))
+    code, K_sa, K_at, _, _, _, _, _, _ = plsre_openings(v, gamma, K_bt, F, c.A_a, c.A_b, max(p_s, p_r), p_r)
+    if code != PLSRE_OK:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if w >= 1.0:
+        K_at = 0.0
+    if K_sa > c.K_max_sa or K_at > c.K_max_at:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if w <= 0.0:
+        ps_cmd = c.p_standby
+    else:
+        q_sa = w * q_a
+        ps_cmd = max(plsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min),
+                     p_a + max(c.P_min, (q_sa / c.Kmax_sa) ** 2))
+    return True, K_sa, K_at, K_bt, ps_cmd, w, p_a, p_b
+
+
+@jitable
+def plsre_pump_flow(c, v, w):
+    """Pump delivery for speed v and split w: K_sa's share w A_a v plus the makeup the return
+    line needs when K_at draws more than K_bt returns."""
+    return w * c.A_a * v + max(0.0, (1.0 - w) * c.A_a * v - c.A_b * v)
+
+
+@jitable
+def _plsre_feasible(c, v, F):
+    if v <= 0.0:
+        return True
+    p_r, w_s = plsre_return_plan(c, v, F)
+    ok, _, _, _, ps_cmd, w, _, _ = plsre_plan(c, v, F, c.p_max, p_r if w_s < 1.0 else c.p_crack, w_s)
+    if not ok:
+        return False
+    return (max(ps_cmd, (p_r + c.P_min) if w < 1.0 else 0.0) <= c.p_max
+            and plsre_pump_flow(c, v, w) <= c.q_max)
+
+
+def _plsre_capability(c, F):
+    """Largest feasible speed (bisection; feasibility is monotone in v: True below, False above)."""
+    hi = c.v_upper
+    if _plsre_feasible(c, hi, F):
+        return hi
+    lo = 0.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _plsre_feasible(c, mid, F):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _plsre_compute(c, F, F_open, p_s, p_r, v_ref):
+    """PLSRE valve control of a sample with v_ref > 0: ``(feasible, K_sa, K_at, K_bt, p_s_cmd,
+    w, p_r_request)``; the openings with the ramp-tracking estimate F_open, the return plan with
+    the filtered one F; infeasible (supply not yet high enough): the set point the plan needs at
+    p_max (p_max if none)."""
+    p_r_plan, w_s = plsre_return_plan(c, v_ref, F)
+    p_r_req = p_r_plan if w_s < 1.0 else c.p_crack
+    ok, K_sa, K_at, K_bt, ps_cmd, w, _, _ = plsre_plan(c, v_ref, F_open, p_s, p_r, w_s)
+    if not ok:
+        ok_max, _, _, _, ps_max, _, _, _ = plsre_plan(c, v_ref, F, c.p_max, p_r, w_s)
+        return False, 0.0, 0.0, 0.0, (ps_max if ok_max else c.p_max), 0.0, p_r_req
+    return True, K_sa, K_at, K_bt, ps_cmd, w, p_r_req
+
+
+plsre_capability = entry(_plsre_capability)  #: compiled (or plain, see models.compiled)
+plsre_compute = entry(_plsre_compute)
+
+
 class PLSREController(_CVMBase):
-    """PLSRE CVM with the section 8.6 valve control (module docstring)."""
+    """PLSRE CVM with the section 8.6 valve control (module docstring); runs compiled
+    (:func:`plsre_capability`, :func:`plsre_compute`)."""
 
     cvm_mode = MODE_PLSRE
 
@@ -190,33 +325,14 @@ class PLSREController(_CVMBase):
         self.Kmax_sa, self.Kmax_at, self.Kmax_bt = (p.margin * vs.sa.K_max, p.margin * vs.at.K_max,
                                                     p.margin * vs.bt.K_max)
         self.p_cav = machine.control.p_cav
-
-    def _outlet(self, v: float, F: float, p_r: float) -> tuple[float, float, float]:
-        """K_bt for minimum outlet throttling and the desired (p_b, p_a), eq. 8.26-8.27."""
-        A_b, R = self.A_b, self.R
-        K_bt = self.Kmax_bt
-        p_b_min = R * self.p_cav - F / A_b
-        if p_b_min > p_r:
-            K_bt = min(K_bt, A_b * v / math.sqrt(p_b_min - p_r))
-        p_b = p_r + (A_b * v / K_bt) ** 2
-        p_a = (F / A_b + p_b) / R
-        return K_bt, p_b, p_a
-
-    def _split_of_margin(self, d: float) -> float:
-        return min(max((self.d_hi - d) / (self.d_hi - self.d_lo), 0.0), 1.0)
+        self._c = PLSREConstants(*(float(x) for x in (
+            self.A_a, self.A_b, self.R, self.P_min, self.p_cav, self.p_crack, self.p_r_max, self.p_standby,
+            self.p_max, self.q_max, self.d_lo, self.d_hi, p.regen_load, p.makeup_margin, self.Kmax_sa,
+            self.Kmax_at, self.Kmax_bt, vs.sa.K_max, vs.at.K_max, self._v_upper())))
 
     def return_plan(self, v: float, F: float) -> tuple[float, float]:
-        """(planned return pressure p_r,plan, scheduled split w) for speed v and load F
-        (module docstring); the request is p_r,plan while w < 1, else p_crack."""
-        A_b, R = self.A_b, self.R
-        dp_bt = (A_b * v / self.Kmax_bt) ** 2
-        F_c = min(F, self.params.regen_load)
-        p_r = (R * self.d_hi + F_c / A_b + dp_bt) / (R - 1.0)
-        # floor: p_crack + makeup_margin, so that the reducing valve feeds the makeup
-        # while K_at regenerates (discrete.DiscreteController.p_r_floor)
-        p_r = min(max(p_r, self.p_crack + self.params.makeup_margin), self.p_r_max)
-        _, _, p_a = self._outlet(v, F, p_r)
-        return p_r, self._split_of_margin(p_r - p_a)
+        """(planned return pressure, scheduled split) for speed v and load F (:func:`plsre_return_plan`)."""
+        return plsre_return_plan(self._c, float(v), float(F))
 
     def return_request(self, v: float, F: float) -> float:
         p_r, w = self.return_plan(v, F)
@@ -225,77 +341,28 @@ class PLSREController(_CVMBase):
     def plan(self, v: float, F: float, p_s: float, p_r: float, w_min: float = 0.0):
         """Openings (K_sa, K_at, K_bt), set point, split w and predicted (p_a, p_b) for
         speed v > 0 at supply p_s and return p_r, split at least ``w_min``; None when
-        infeasible at this p_s."""
-        A_a, A_b, R = self.A_a, self.A_b, self.R
-        K_bt, p_b, p_a = self._outlet(v, F, p_r)
-        d = p_r - p_a
-        w = max(self._split_of_margin(d), w_min)
-        q_a = A_a * v
-        if d > 0.0:  # regeneration valve capacity
-            w = max(w, 1.0 - self.Kmax_at * math.sqrt(d) / q_a)
-        else:
-            w = 1.0
-        if w < 1.0e-9:  # rounding of d ~ d_hi: pure LSRE, K_sa really closed
-            w = 0.0
-        if w > 0.0 and not p_s > p_a:
-            return None
-        if w <= 0.0:
-            gamma = 0.0
-        elif w >= 1.0:
-            gamma = 1.0e9  # the PE limit of eq. 8.34 (K_at -> 0)
-        else:
-            gamma = (w / sg(p_s - p_a)) / ((1.0 - w) / sg(p_r - p_a))
-        try:
-            o = modes.plsre_valve_control(v, gamma, K_bt, F=F, A_a=A_a, A_b=A_b,
-                                          p_s=max(p_s, p_r), p_r=p_r)
-        except ParameterError:
-            return None
-        K_sa, K_at = o.K_sa, (0.0 if w >= 1.0 else o.K_at)
-        if K_sa > self.machine.valves.sa.K_max or K_at > self.machine.valves.at.K_max:
-            return None
-        if w <= 0.0:
-            ps_cmd = self.p_standby
-        else:
-            q_sa = w * q_a
-            ps_cmd = max(modes.cvm_supply_setpoint(MODE_PLSRE, p_a=p_a, p_b=p_b, p_r=p_r, R=R,
-                                                   P_min=self.P_min),
-                         p_a + max(self.P_min, (q_sa / self.Kmax_sa) ** 2))
-        return (K_sa, K_at, K_bt), ps_cmd, w, p_a, p_b
+        infeasible at this p_s (:func:`plsre_plan`)."""
+        ok, K_sa, K_at, K_bt, ps_cmd, w, p_a, p_b = plsre_plan(self._c, float(v), float(F), float(p_s),
+                                                               float(p_r), float(w_min))
+        return ((K_sa, K_at, K_bt), ps_cmd, w, p_a, p_b) if ok else None
 
     def pump_flow(self, v: float, w: float) -> float:
-        """Pump delivery for speed v and split w: K_sa's share w A_a v plus the makeup
-        the return line needs when K_at draws more than K_bt returns."""
-        return w * self.A_a * v + max(0.0, (1.0 - w) * self.A_a * v - self.A_b * v)
-
-    def _feasible(self, v: float, meas: Measurement) -> bool:
-        if v <= 0.0:
-            return True
-        p_r, w_s = self.return_plan(v, self._F)
-        pl = self.plan(v, self._F, self.p_max, p_r if w_s < 1.0 else self.p_crack, w_min=w_s)
-        if pl is None:
-            return False
-        return (max(pl[1], (p_r + self.P_min) if pl[2] < 1.0 else 0.0) <= self.p_max
-                and self.pump_flow(v, pl[2]) <= self.q_max)
+        return plsre_pump_flow(self._c, float(v), float(w))
 
     def _capability(self, meas: Measurement) -> tuple[float, float]:
-        return (0.0, _bisect_max(lambda v: self._feasible(v, meas), self._v_upper()))
+        return (0.0, plsre_capability(self._c, self._F))
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
         if v_ref <= 0.0:
             self.w = 0.0
             return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self._limit_return(self.p_crack, dt)
-        F = self._F
-        p_r_plan, w_s = self.return_plan(v_ref, F)
-        p_r_cmd = self._limit_return(p_r_plan if w_s < 1.0 else self.p_crack, dt)
-        # openings with the ramp-tracking estimate, the return plan with the filtered one
-        pl = self.plan(v_ref, self._F_open, meas.p_s, meas.p_r, w_min=w_s)
-        if pl is None:
+        ok, K_sa, K_at, K_bt, ps_cmd, w, p_r_req = plsre_compute(self._c, self._F, self._F_open, meas.p_s,
+                                                                 meas.p_r, v_ref)
+        p_r_cmd = self._limit_return(p_r_req, dt)
+        if not ok:
             # supply not (yet) high enough for this command: hold the load (valves
             # closed) and ask for the pressure the plan needs at p_max
-            pl_max = self.plan(v_ref, F, self.p_max, meas.p_r, w_min=w_s)
-            ps = pl_max[1] if pl_max is not None else self.p_max
-            return (0.0, 0.0, 0.0, 0.0), ps, MODE_PLSRE, p_r_cmd
-        (K_sa, K_at, K_bt), ps_cmd, w, _, _ = pl
+            return (0.0, 0.0, 0.0, 0.0), ps_cmd, MODE_PLSRE, p_r_cmd
         self.w = w
         return (K_sa, 0.0, K_at, K_bt), ps_cmd, MODE_PLSRE, p_r_cmd
 
@@ -427,23 +494,28 @@ def scaled_split(c, F, p_s, p_r, measured):
 
 
 def _scaled_capability(c, F, p_s, p_r, v_target):
-    """Largest speed in the mode's direction: full scale at p_max, limited by the pump flow at the
-    set point the speed would ask for."""
-    K4u = scaled_unit_openings(c, scaled_split(c, F, p_s, p_r, True))
+    """``(v, w, v_sp, p_s_sp)``: the largest speed v in the mode's direction (full scale at
+    p_max, limited by the pump flow at the set point p_s_sp that speed v_sp would ask for) and the
+    split w of this sample; :func:`scaled_compute` reuses w and p_s_sp (same arguments, same
+    result)."""
+    w = scaled_split(c, F, p_s, p_r, True)
+    K4u = scaled_unit_openings(c, w)
     v = _v_at(c, K4u, F, max(c.p_max, p_r), p_r)[0]
-    ps_sp = scaled_setpoint(c, K4u, min(v, abs(v_target)), F, p_r)
+    v_sp = min(v, abs(v_target))
+    ps_sp = scaled_setpoint(c, K4u, v_sp, F, p_r)
     qs_per_v = _v_at(c, K4u, F, ps_sp, p_r)[1]
     if qs_per_v > 0.0 and math.isfinite(qs_per_v):
         v = min(v, c.q_max / qs_per_v)
-    return v
+    return v, w, v_sp, ps_sp
 
 
-def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed):
-    """(K4, p_s_cmd, w) for speed > 0: the openings' common scale speed / v(unit openings), v from
-    the steady solve at the measured pressures with the ramp-tracking load F_open."""
-    w = scaled_split(c, F, p_s, p_r, True)
+def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed, w, v_sp, ps_sp):
+    """(K4, p_s_cmd, w) for speed > 0 and this sample's split w: the openings' common scale
+    speed / v(unit openings), v from the steady solve at the measured pressures with the
+    ramp-tracking load F_open; the set point is ps_sp when speed == v_sp (the capability's search
+    with the same arguments)."""
     K4u = scaled_unit_openings(c, w)
-    ps_cmd = scaled_setpoint(c, K4u, speed, F, p_r)
+    ps_cmd = ps_sp if speed == v_sp else scaled_setpoint(c, K4u, speed, F, p_r)
     found, v, _, _, _, _ = _steady_scaled(c, K4u, 1.0, F_open, max(p_s, p_r), p_r)  # openings' scale
     v_unit = c.direction * v if found else 0.0
     if not v_unit > 0.0:
@@ -483,6 +555,7 @@ class _ScaledCVM(_CVMBase):
             float(self.p_max), float(self.q_max), float(self.direction), self.cvm_mode == MODE_PHSRE,
             float(self.a_opt), float(self.F_lo), float(self.F_hi),
             tuple(float(p.margin * k) for k in self.K_max))
+        self._cap = (math.nan,) * 6
 
     def split(self, F: float, meas: Measurement | None = None) -> float:
         """Split w of load F (:func:`scaled_split`); with ``meas`` raised to 1 where the
@@ -499,7 +572,8 @@ class _ScaledCVM(_CVMBase):
         return scaled_setpoint(self._c, tuple(float(k) for k in K4u), float(v), float(F), float(p_r))
 
     def _capability(self, meas: Measurement) -> tuple[float, float]:
-        v = scaled_capability(self._c, self._F, meas.p_s, meas.p_r, self._v_target)
+        v, w, v_sp, ps_sp = scaled_capability(self._c, self._F, meas.p_s, meas.p_r, self._v_target)
+        self._cap = (self._F, meas.p_s, meas.p_r, w, v_sp, ps_sp)  # for _compute of this sample
         return (0.0, v) if self.direction > 0 else (-v, 0.0)
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
@@ -510,8 +584,11 @@ class _ScaledCVM(_CVMBase):
         # side; PLSRR regenerates into the rod chamber, which needs p_r > p_b, and a
         # higher p_r only raises the load LSRR needs (2.5) and the supply of eq. 8.38
         # ((R - 1) p_r term): the minimum is best
+        F, p_s, p_r, w, v_sp, ps_sp = self._cap
+        if (F, p_s, p_r) != (self._F, meas.p_s, meas.p_r):  # not this sample's capability
+            w, v_sp, ps_sp = self.split(self._F, meas), math.nan, math.nan
         K4, ps_cmd, self.w = scaled_compute(self._c, self._F, self._F_open, meas.p_a, meas.p_b, meas.p_s,
-                                            meas.p_r, speed)
+                                            meas.p_r, speed, w, v_sp, ps_sp)
         return K4, ps_cmd, self.cvm_mode, self.p_crack
 
 

@@ -182,6 +182,23 @@ def plsre_valve_control(v_cmd, gamma, K_bt, *, F, A_a, A_b, p_s, p_r) -> PLSREOp
     p_r = check_finite("p_r", p_r)
     if p_s < p_r:
         raise ParameterError(f"p_s must be >= p_r for PLSRE, got p_s={p_s!r} < p_r={p_r!r}")
+    code, K_sa, K_at, K_bt, K_cvm, P_I, P_cvm, p_a, p_b = plsre_openings(v, gamma, K_bt, F, A_a, A_b, p_s, p_r)
+    if code == PLSRE_NO_DRIVE:
+        raise ParameterError(
+            f"PLSRE cannot reach v_cmd={v_cmd!r} with gamma={gamma!r}: P_CVM={P_cvm!r} <= 0")
+    if code == PLSRE_KBT_SMALL:
+        raise ParameterError(f"PLSRE needs K_CVM={K_cvm!r} < K_bt={K_bt!r}: open K_bt more")
+    return PLSREOpening(K_sa, K_at, K_bt, K_cvm, P_I, P_cvm, p_a, p_b)
+
+
+PLSRE_OK, PLSRE_NO_DRIVE, PLSRE_KBT_SMALL = 0, 1, 2  #: outcomes of :func:`plsre_openings`
+
+
+@jitable
+def plsre_openings(v, gamma, K_bt, F, A_a, A_b, p_s, p_r):
+    """The algebra of :func:`plsre_valve_control` on checked floats (for compiled callers):
+    ``(code, K_sa, K_at, K_bt, K_cvm, P_I, P_cvm, p_a, p_b)`` with code PLSRE_OK, PLSRE_NO_DRIVE
+    (P_CVM <= 0) or PLSRE_KBT_SMALL (K_CVM >= K_bt); openings 0 unless OK."""
     R = A_a / A_b
     p_b = p_r + (A_b * v / K_bt) ** 2
     p_a = (F / A_b + p_b) / R
@@ -190,15 +207,20 @@ def plsre_valve_control(v_cmd, gamma, K_bt, *, F, A_a, A_b, p_s, p_r) -> PLSREOp
     P_I = p_a + math.copysign(q * q / (g2 + 1.0), q)
     P_cvm = R * P_I - F / A_b - p_r
     if v == 0.0:
-        return PLSREOpening(0.0, 0.0, K_bt, 0.0, P_I, P_cvm, p_a, p_b)
+        return PLSRE_OK, 0.0, 0.0, K_bt, 0.0, P_I, P_cvm, p_a, p_b
     if not P_cvm > 0.0:
-        raise ParameterError(
-            f"PLSRE cannot reach v_cmd={v_cmd!r} with gamma={gamma!r}: P_CVM={P_cvm!r} <= 0")
+        return PLSRE_NO_DRIVE, 0.0, 0.0, K_bt, 0.0, P_I, P_cvm, p_a, p_b
     K_cvm = A_b * v / math.sqrt(P_cvm)
     if not K_cvm < K_bt:
-        raise ParameterError(f"PLSRE needs K_CVM={K_cvm!r} < K_bt={K_bt!r}: open K_bt more")
+        return PLSRE_KBT_SMALL, 0.0, 0.0, K_bt, K_cvm, P_I, P_cvm, p_a, p_b
     K_at = R ** 1.5 * K_cvm * K_bt / math.sqrt((g2 + 1.0) * (K_bt * K_bt - K_cvm * K_cvm))
-    return PLSREOpening(gamma * K_at, K_at, K_bt, K_cvm, P_I, P_cvm, p_a, p_b)
+    return PLSRE_OK, gamma * K_at, K_at, K_bt, K_cvm, P_I, P_cvm, p_a, p_b
+
+
+@jitable
+def plsre_supply_setpoint(p_a, p_b, p_r, R, P_min):
+    """Eq. 8.39 (see :func:`cvm_supply_setpoint`; unchecked floats, for compiled callers)."""
+    return ((2.0 * R + 1.0) * P_min + 2.0 * R * p_a - p_b - (R - 1.0) * p_r) / R
 
 
 def cvm_openings(mode, ratio, K_max) -> dict:
@@ -245,7 +267,7 @@ def cvm_supply_setpoint(mode, *, p_a, p_b, p_r, R, P_min) -> float:
         return phsre_supply_setpoint(p_a, p_b, p_r, R, P_min)
     if m is Mode.PLSRR:
         return plsrr_supply_setpoint(p_a, p_b, p_r, R, P_min)
-    return ((2.0 * R + 1.0) * P_min + 2.0 * R * p_a - p_b - (R - 1.0) * p_r) / R
+    return plsre_supply_setpoint(p_a, p_b, p_r, R, P_min)
 
 
 @jitable
