@@ -12,7 +12,7 @@ Wiring (see docs/interfaces.md, "Two actuators on one pump"): controller k's
 -> ``Q_s_k``; ``p_s_k`` (pressure after actuator k's reducing valve) ->
 actuator k's ``p_s_cmd``.
 """
-from fmu_src.fmubase import ModelFmu, Var
+from fmu_src.fmubase import ModelFmu, Var, _compiled, _tuple_getter
 from fmu_src.resources import machine_for
 from models.hydraulics.multi import PumpStation
 from models.machines import ParameterError
@@ -75,19 +75,20 @@ class Pump(ModelFmu):
         self.model = PumpStation.from_machine(m, names=self._names, **kw)
         # only the used slots are inputs that matter (NaN checks in ModelFmu.do_step)
         self._real_inputs = [f"{p}_{k}" for k in self._names for p, _, _ in _SLOT_IN]
-        # the FMI call path's names, made once: inputs read per step, (variable, output key) published
-        self._p_in = tuple(f"p_s_cmd_{k}" for k in self._names)
-        self._q_in = tuple(f"Q_s_{k}" for k in self._names)
-        self._pub = tuple((name, key) for name, key, _, _ in _OUT) + tuple(
-            (f"{n}_{k}", f"{n}_{k}" if k <= len(self._names) else None)
-            for k in range(1, N_SLOTS + 1) for n, _, _ in _SLOT_OUT)
-        self._publish(self.model.outputs())
-
-    def _publish(self, o):
-        for name, key in self._pub:
-            setattr(self, name, float(o[key]) if key is not None else 0.0)
+        # the FMI call path, made once: the used slots' inputs read per step, and one compiled
+        # assignment list publishing the model's output array (unused slots' outputs stay 0)
+        self._p_in = _tuple_getter([f"p_s_cmd_{k}" for k in self._names])
+        self._q_in = _tuple_getter([f"Q_s_{k}" for k in self._names])
+        index = {key: j for j, key in enumerate(self.model.output_names)}
+        pub = [(name, index[key]) for name, key, _, _ in _OUT]
+        pub += [(f"{n}_{k}", index[f"{n}_{k}"]) for k in self._names for n, _, _ in _SLOT_OUT]
+        self._publish = _compiled("def publish(f, a):\n    L = a.tolist()\n"
+                                  + "".join(f"    f.{name} = L[{j}]\n" for name, j in pub), "publish")
+        for k in range(n + 1, N_SLOTS + 1):
+            for name, _, _ in _SLOT_OUT:
+                setattr(self, f"{name}_{k}", 0.0)
+        self._publish(self, self.model.output_array())
 
     def step(self, t, dt):
-        p = [getattr(self, n) for n in self._p_in]
-        q = [getattr(self, n) for n in self._q_in]
-        self._publish(self.model.step(dt, p, q))
+        self.model.advance(dt, self._p_in(self), self._q_in(self))
+        self._publish(self, self.model.output_array())
