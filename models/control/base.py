@@ -59,11 +59,11 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, fields
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from models.hydraulics.valve import current_for_conductance
+from models.hydraulics.valve import inverse_current, inverse_table
 from models.machines import Machine, ParameterError, require_nonnegative, require_positive
 
 __all__ = [
@@ -111,9 +111,10 @@ _F_TEXT = {
 }
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """One sample of the controller inputs (SI, pressures gauge)."""
+class Measurement(NamedTuple):
+    """One sample of the controller inputs (SI, pressures gauge); an immutable named tuple
+    (a controller samples at 100 Hz: a named tuple is built in a quarter of a frozen dataclass's
+    time)."""
 
     v_cmd: float
     p_a: float
@@ -135,12 +136,16 @@ class Measurement:
         return cls(*(getattr(m, k) for k in MEAS_NAMES))
 
     def as_tuple(self) -> tuple[float, ...]:
-        return tuple(getattr(self, k) for k in MEAS_NAMES)
+        return tuple(self)
 
 
-@dataclass(frozen=True)
-class ControllerOutput:
-    """Held controller output; the first eight fields are the FMU outputs."""
+#: number of fields of ControllerOutput (its state vector part)
+_N_OUT = 13
+
+
+class ControllerOutput(NamedTuple):
+    """Held controller output (an immutable named tuple); the first eight fields are the FMU
+    outputs."""
 
     i_sa: float
     i_sb: float
@@ -158,8 +163,6 @@ class ControllerOutput:
     K_bt: float = 0.0
     #: rate-limited, saturated reference velocity [m/s]
     v_ref: float = 0.0
-
-    _N = 13
 
     def as_array(self) -> np.ndarray:
         return np.array([self.i_sa, self.i_sb, self.i_at, self.i_bt, self.p_s_cmd,
@@ -255,6 +258,9 @@ class Controller:
         #: below the pump's highest pressure
         self.p_r_max = max(self.p_crack, self.p_max - self.P_min)
         self.K_max = tuple(v.K_max for v in machine.valves.as_tuple())
+        #: inverse steady maps (K_max, fractions, currents, i_max) per valve, forward and reverse
+        self._inverse = tuple({f: (v.K_max,) + inverse_table(v, f) + (v.map.i_max,) for f in (True, False)}
+                              for v in machine.valves.as_tuple())
         self.reset()
 
     # ------------------------------------------------------------ public API
@@ -334,7 +340,7 @@ class Controller:
     def set_state(self, state: Any) -> None:
         """Restore memory saved by :meth:`get_state` (of the same controller kind)."""
         s = np.asarray(state, dtype=np.float64).ravel()
-        n = 6 + ControllerOutput._N + self._n_extra
+        n = 6 + _N_OUT + self._n_extra
         if s.shape != (n,):
             raise ParameterError(f"state must have {n} values for {type(self).__name__}, "
                                  f"got shape {s.shape}")
@@ -344,12 +350,22 @@ class Controller:
         self._fault_var = int(s[3])
         self._fault_value = float(s[4])
         self._fault_count = int(s[5])
-        self._out = ControllerOutput.from_array(s[6:6 + ControllerOutput._N])
-        self._set_extra_state(tuple(float(v) for v in s[6 + ControllerOutput._N:]))
+        self._out = ControllerOutput.from_array(s[6:6 + _N_OUT])
+        self._set_extra_state(tuple(float(v) for v in s[6 + _N_OUT:]))
 
     # ------------------------------------------------------------ internals
     def _validate(self, m: Measurement) -> tuple[int, int, float]:
-        vals = m.as_tuple()
+        vals = tuple(m)
+        try:  # fast screen: a sum of numbers is finite only if every one is (else: look closer)
+            fast = math.isfinite(sum(vals))
+        except TypeError:
+            fast = False
+        if fast:
+            lo = -self.p_atm
+            if vals[1] >= lo and vals[2] >= lo and vals[3] >= lo and vals[4] >= lo:
+                tol = self.params.x_tol
+                if -tol <= vals[5] <= self.stroke + tol:
+                    return _F_NONE, -1, 0.0
         for i, v in enumerate(vals):
             if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
                 return _F_NONFINITE, i, v if isinstance(v, float) else math.nan
@@ -389,7 +405,7 @@ class Controller:
                 self._fault_count += 1
                 return self._safe_output(fault=True)
             self._fault_code, self._fault_var, self._fault_value = _F_NONE, -1, 0.0
-        meas = Measurement(*(float(v) for v in m.as_tuple()))
+        meas = Measurement._make(map(float, m))
         p = self.params
         if abs(meas.v_cmd) < p.v_stop:
             # stop command: close everything, standby pressure, policies restart
@@ -405,24 +421,26 @@ class Controller:
         v_ref = min(max(v_target, v_lo), v_hi)
         self._v_ref = v_ref
         K4, p_s_cmd, mode, p_r_cmd = self._compute(meas, v_ref, dt)
-        K4 = tuple(min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max))
+        K4 = [min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max)]
         p_r_cmd = min(max(float(p_r_cmd), self.p_crack), self.p_r_max)
         # the pump must be able to feed the makeup through the reducing valve
         p_s_cmd = min(max(float(p_s_cmd), self.p_standby, p_r_cmd + self.P_min), self.p_max)
-        if (not all(math.isfinite(k) for k in K4) or not math.isfinite(p_s_cmd)
-                or not math.isfinite(p_r_cmd)):
+        if not math.isfinite(K4[0] + K4[1] + K4[2] + K4[3] + p_s_cmd + p_r_cmd):
             return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
         cur = self._currents(K4, mode)
         return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, p_r_cmd, int(mode),
                                 False, K4[0], K4[1], K4[2], K4[3], v_ref)
 
     def _currents(self, K4: Sequence[float], mode: int) -> tuple[float, float, float, float]:
+        """Currents of the wanted conductances (:func:`models.hydraulics.valve.inverse_current`,
+        the inverse steady map of :func:`current_for_conductance`)."""
         fwd = FLOW_FORWARD[int(mode)]
-        valves = self.machine.valves.as_tuple()
-        out = []
-        for k, valve, f in zip(K4, valves, fwd):
-            out.append(0.0 if k <= 0.0 else current_for_conductance(valve, k, forward=f))
-        return tuple(out)  # type: ignore[return-value]
+        out = [0.0, 0.0, 0.0, 0.0]
+        for i in range(4):
+            k = K4[i]
+            if k > 0.0:
+                out[i] = inverse_current(k, *self._inverse[i][fwd[i]])
+        return out[0], out[1], out[2], out[3]
 
     # ------------------------------------------------ subclass hooks (defaults)
     def _reset_extra(self) -> None:

@@ -82,7 +82,7 @@ def steady_conductance(valve: Valve, i: float, forward: bool = True, name: str =
 
 
 @functools.lru_cache(maxsize=256)
-def _inverse_table(valve: Valve, forward: bool) -> tuple[tuple, tuple]:
+def inverse_table(valve: Valve, forward: bool) -> tuple[tuple, tuple]:
     """(fractions, currents) of the inverse map, once per valve (a controller asks every sample)."""
     cur = np.asarray(valve.map.current, dtype=float)
     fr = np.asarray(valve.map.forward if forward else valve.map.reverse, dtype=float)
@@ -108,12 +108,18 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
         raise ParameterError(f"{name} K_wanted must be a number, got {K_wanted!r}") from None
     if math.isnan(k):
         raise ParameterError(f"{name} K_wanted must not be NaN, got {K_wanted!r}")
-    fr, cur = _inverse_table(valve, forward)
+    fr, cur = inverse_table(valve, forward)
+    return inverse_current(k, valve.K_max, fr, cur, valve.map.i_max)
+
+
+def inverse_current(k: float, K_max: float, fr, cur, i_max: float) -> float:
+    """The inverse map of :func:`current_for_conductance` on its table ``(fr, cur)`` of
+    :func:`inverse_table` (``k`` a float, not NaN)."""
     if len(fr) == 1:
-        return float(cur[0]) if k <= 0.0 else valve.map.i_max
-    frac = k / valve.K_max
+        return float(cur[0]) if k <= 0.0 else i_max
+    frac = k / K_max
     if frac >= fr[-1]:
-        return float(cur[-1]) if frac <= fr[-1] else valve.map.i_max
+        return float(cur[-1]) if frac <= fr[-1] else i_max
     return table_interp(max(frac, 0.0), fr, cur)
 
 
