@@ -13,6 +13,7 @@ Run: .venv/bin/python benchmarks/bench_kernels.py [--cython] [--n 2000]
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -135,11 +136,28 @@ def cython_step() -> tuple[float, float] | str:
         return build, float(r.stdout.split()[-1])
 
 
+def _controllers_plain(n: int) -> dict:
+    """Controller sample medians of the plain-Python path (a child process, IMHYD_KERNELS=python)."""
+    env = dict(os.environ, IMHYD_KERNELS="python")
+    r = subprocess.run([sys.executable, __file__, "--controllers-only", "--n", str(4 * n)], capture_output=True,
+                       text=True, env=env, timeout=900)
+    return json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else {}
+
+
+def _controller_rows(args) -> int:
+    n = max(200, args.n // 4)
+    print(json.dumps({k: median_us(controller_sample(k), n) for k in ("pe", "pcls", "plsrr", "plsre", "phsre")}))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=2000, help="calls per median (default 2000)")
     ap.add_argument("--cython", action="store_true", help="also build and time the Cython alternative")
+    ap.add_argument("--controllers-only", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.controllers_only:
+        return _controller_rows(args)
     print(f"kernels: {compiled.backend()}; cache {compiled.cache_dir()}")
     if not compiled.COMPILED:
         print("the compiled path is not in force: only plain-Python figures below")
@@ -151,9 +169,13 @@ def main(argv=None) -> int:
         slow = median_us(make(False), max(200, args.n // 10))
         print(f"{name:44s} {fast:12.1f} {slow:10.1f} {slow / fast:8.1f}x {target:10.1f}")
     print(f"{'RigidMass.step (plain Python; no kernel)':44s} {median_us(rigid_step(), args.n):12.1f}")
-    for kind in ("pe", "pcls", "plsrr", "plsre", "phsre"):
-        print(f"{'controller sample ' + kind:44s} {median_us(controller_sample(kind), max(200, args.n // 4)):12.1f}"
-              f" {'':10s} {'':9s} {10.0:10.1f}")
+    kinds = ("pe", "pcls", "plsrr", "plsre", "phsre")
+    n_ctrl = max(200, args.n // 4)
+    plain = _controllers_plain(n_ctrl) if compiled.COMPILED else {}
+    for kind in kinds:
+        fast = median_us(controller_sample(kind), n_ctrl)
+        slow = plain.get(kind, float("nan"))
+        print(f"{'controller sample ' + kind:44s} {fast:12.1f} {slow:10.1f} {slow / fast:8.1f}x {10.0:10.1f}")
     if compiled.COMPILED:
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, IMHYD_CACHE_DIR=cache)

@@ -128,6 +128,11 @@ def warm() -> float:
 
         FourValveActuator(load_machine("backhoe_crowd"))  # binds (compiles) every actuator entry
         FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"))  # ... and the beam's (pin linkage)
+        from models.control import make_controller
+
+        for kind, v_cmd in (("phsre", 0.1), ("plsrr", -0.1), ("plsre", 0.1)):  # the CVM searches
+            c = make_controller(kind, "backhoe_crowd")
+            c.step(c.params.sample_time, (v_cmd, 5e6, 3e6, 12e6, 0.7e6, 0.3, 0.0))
     return time.perf_counter() - t0
 
 

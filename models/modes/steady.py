@@ -9,7 +9,8 @@ conductances given, the steady state solves (signed orifice law sg(x) = sign(x) 
 
 Eliminating p_b = R p_a - F_eff/A_b and v leaves one equation in p_a whose left side
 (head inflow / A_a minus rod outflow / A_b) strictly decreases with p_a, so the root is
-unique and a bracketed scalar iteration finds it.  Pure Python floats (called at 100 Hz).
+unique and a bracketed scalar iteration finds it (compiled, :mod:`models.compiled`: the CVM
+controllers call it about fifty times per sample).
 """
 from __future__ import annotations
 
