@@ -226,3 +226,56 @@ def test_duty_cycle_lookup_equals_np_interp(t, k):
     d = DutyCycle.from_text("0 0 5000 0; 1 0.1 5000 0; 3 0.1 8000 10; 5 -0.1 2000 0; 7 0 0 0")
     for x in (t, d.t[k]):
         assert d.at(x) == tuple(float(np.interp(x, d.t, c)) for c in (d.v_cmd, d.F_ext, d.M_ext))
+
+
+_CONTROLLER_RUN = textwrap.dedent("""
+    import json, logging, math, sys
+    import numpy as np
+    logging.disable(logging.WARNING)
+    from models.control import make_controller
+    from models.machines import load_machine
+    out = {}
+    for mach in ("backhoe_crowd", "telehandler_boom"):
+        m = load_machine(mach)
+        rng = np.random.default_rng(7)
+        for kind in ("phsre", "plsrr", "plsre", "ch9_4", "pe"):
+            c = make_controller(kind, m)
+            rows = []
+            for k in range(300):
+                ph = k / 300
+                v_cmd = 0.25 * math.sin(4 * math.pi * ph) + 0.02 * rng.standard_normal()
+                F = 3e4 * math.sin(2 * math.pi * 3.3 * ph) + 8e3
+                p_b = 1e6 + 2e6 * (1 + math.sin(7 * ph))
+                p_a = max((F + p_b * m.cylinder.A_b) / m.cylinder.A_a, 2e5)
+                meas = (v_cmd, p_a, p_b, max(p_a, p_b) + 2e6 * rng.random(), 0.7e6 + 3e5 * rng.random(),
+                        m.cylinder.stroke * (0.5 + 0.45 * math.sin(2 * math.pi * ph)), 0.9 * v_cmd)
+                o = c.step((k + 1) * c.params.sample_time, meas)
+                rows.append(list(o) + c.get_state().tolist())
+            out[mach + "/" + kind] = rows
+    print(json.dumps(out))
+""")
+
+
+@pytest.mark.skipif(not compiled.COMPILED, reason="numba not in force")
+def test_controllers_compiled_equal_plain_path():
+    """The CVM controllers' compiled searches (and the discrete controller beside them) give the
+    outputs and states of the plain-Python path of the same source within 1e-12 relative (measured:
+    2e-16, one rounding: libm's hypot/pow in the compiled code, CPython's own in the plain) over 300 samples per kind and machine that move through every split w in [0, 1],
+    stop commands and both directions."""
+    runs = []
+    for kernels in ("compiled", "python"):
+        r = subprocess.run([sys.executable, "-c", _CONTROLLER_RUN], capture_output=True, text=True, timeout=600,
+                           env=dict(os.environ, IMHYD_KERNELS=kernels, PYTHONPATH=str(ROOT)))
+        assert r.returncode == 0, r.stderr[-2000:]
+        runs.append(__import__("json").loads(r.stdout.strip().splitlines()[-1]))
+    fast, slow = runs
+    worst = 0.0
+    for key in slow:
+        a, b = np.array(fast[key]), np.array(slow[key])
+        assert a.shape == b.shape, key
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0.0, err_msg=key)
+        worst = max(worst, float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))))
+        if "plsre" in key or "phsre" in key:  # the trajectories reach the blended CVM (0 < w < 1)
+            w = a[:, 13 + 6 + 13]
+            assert np.any((w > 0.0) & (w < 1.0)), key
+    print(f"\ncontrollers compiled vs plain: worst relative difference {worst:.3g}")
