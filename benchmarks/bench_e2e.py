@@ -20,7 +20,9 @@ cache is warm; one run first, then ``--rounds`` timed rounds, minimum and median
                fmu_src's thin step; its final outputs are compared with the FMU run (bit-identical);
   call floor   the fmpy low-level call floor of benchmarks/bench_master.py (a trivial FMU,
                fmi2SetReal + fmi2DoStep + fmi2GetReal on the FMU2Slave's ctypes functions), per
-               call; times the calls per step it is the FMI floor of the system.
+               call; times the calls per step it is the FMI floor of the system;
+  alone        the Actuator and the Pump FMU each by itself (fmpy's ctypes functions): us per
+               fmi2GetReal of its outputs, fmi2SetReal of its inputs, fmi2DoStep.
 
 So: stepping = direct + FMI calls (about floor x calls) + the master's own cost.
 
@@ -283,21 +285,31 @@ def call_floor(rounds: int) -> float:
     return 1e6 * best / 3
 
 
-def actuator_calls(n: int = 20000, rounds: int = 5) -> dict[str, float]:
-    """us per call of the Actuator FMU alone (fmpy FMU2Slave's ctypes functions, preallocated
-    arrays): fmi2GetReal of all its Real outputs, fmi2SetReal of its inputs, an empty
-    fmi2GetReal, fmi2DoStep (valves open, 1 ms)."""
+#: per FMU timed alone: its inputs' values (the rest at their start values) and the step's change
+#: of one input (a new value every doStep, as in a run: the Pump FMU's drawn flow), or None
+FMU_ALONE = {
+    "Actuator": ({"i_sa": 1.0, "i_bt": 1.2, "p_s_cmd": 12e6}, None),
+    "Pump": ({"p_s_cmd_1": 6e6, "Q_s_1": 2e-4, "p_s_cmd_2": 15e6, "Q_s_2": 5e-4}, "Q_s_2"),
+}
+
+
+def fmu_calls(name: str, n: int = 20000, rounds: int = 5) -> dict[str, float]:
+    """us per call of one FMU alone (fmpy FMU2Slave's ctypes functions, preallocated arrays):
+    fmi2GetReal of all its Real outputs, fmi2SetReal of its inputs, an empty fmi2GetReal,
+    fmi2DoStep (1 ms, after the inputs of :data:`FMU_ALONE`; with a changing input its
+    fmi2SetReal is part of the figure)."""
     import ctypes
     import shutil
 
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    path = str(ROOT / "build" / "fmu" / "Actuator.fmu")
+    path = str(ROOT / "build" / "fmu" / f"{name}.fmu")
     md = read_model_description(path)
     d = extract(path)
     s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                  instanceName="bench_actuator")
+                  instanceName=f"bench_{name.lower()}")
+    start, moving = FMU_ALONE[name]
     try:
         s.instantiate()
         s.setupExperiment(startTime=0.0)
@@ -306,31 +318,36 @@ def actuator_calls(n: int = 20000, rounds: int = 5) -> dict[str, float]:
         vr = {v.name: v.valueReference for v in md.modelVariables}
         outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
         ins = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
-        s.setReal([vr["i_sa"], vr["i_bt"], vr["p_s_cmd"]], [1.0, 1.2, 12e6])
+        s.setReal([vr[k] for k in start], list(start.values()))
         f, c = s._functions, s.component
         go, bo = (ctypes.c_uint * len(outs))(*outs), (ctypes.c_double * len(outs))()
         gi, bi = (ctypes.c_uint * len(ins))(*ins), (ctypes.c_double * len(ins))()
         f["fmi2GetReal"](c, gi, len(ins), bi)
         get, set_, step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
         clock = [0.0]
+        mv = (ctypes.c_uint * 1)(vr[moving]) if moving else None
+        mb = (ctypes.c_double * 1)(start[moving]) if moving else None
 
         def do_step():
+            if mv is not None:
+                mb[0] = start[moving] * (1.0 + 1e-9 * (clock[0] % 1.0))
+                set_(c, mv, 1, mb)
             step(c, clock[0], 1e-3, 1)
             clock[0] += 1e-3
 
         calls = {f"fmi2GetReal of {len(outs)} outputs": (lambda: get(c, go, len(outs), bo), n),
                  f"fmi2SetReal of {len(ins)} inputs": (lambda: set_(c, gi, len(ins), bi), n),
                  "fmi2GetReal of none": (lambda: get(c, go, 0, bo), n),
-                 "fmi2DoStep": (do_step, n // 10)}
+                 "fmi2DoStep" + (f" (after fmi2SetReal of {moving})" if moving else ""): (do_step, n // 10)}
         out = {}
-        for name, (fn, m) in calls.items():
+        for what, (fn, m) in calls.items():
             best = math.inf
             for _ in range(rounds):
                 t0 = time.perf_counter()
                 for _ in range(m):
                     fn()
                 best = min(best, (time.perf_counter() - t0) / m)
-            out[name] = 1e6 * best
+            out[what] = 1e6 * best
         s.terminate()
     finally:
         s.freeInstance()
@@ -356,7 +373,8 @@ def main() -> int:
     print(f"end to end through the FMUs, warm (pool, numba cache), {a.rounds} rounds: min (median); physics: {backend()}")
     if floor is not None:
         print(f"fmpy low-level call floor (trivial FMU, bench_master.py): {floor:.2f} us per FMI call")
-    print("Actuator FMU alone, us per call: " + ", ".join(f"{k} {v:.2f}" for k, v in actuator_calls().items()))
+    for fmu in FMU_ALONE:
+        print(f"{fmu} FMU alone, us per call: " + ", ".join(f"{k} {v:.2f}" for k, v in fmu_calls(fmu).items()))
     summary = []
     for name in a.only:
         _run(name)  # warm-up

@@ -2,6 +2,7 @@
 
 Prints, all measured in this run:
   * median wall of one call: FourValveActuator.step(1 ms), FlexibleBeamLoad.step(1 ms, 2 modes),
+    PumpStation.advance(1 ms, two actuators on one pump),
     RigidMass.step, one controller sample per kind family; compiled and plain Python side by side
     (the plain path is the baseline: the same source run by the interpreter);
   * start-up of a fresh process (import, build, first step of an actuator and a beam) with an
@@ -33,6 +34,7 @@ from models.beam.loads import FlexibleBeamLoad, RigidMass  # noqa: E402
 from models.control import make_controller  # noqa: E402
 from models.control.base import Measurement  # noqa: E402
 from models.hydraulics import FourValveActuator, current_for_conductance  # noqa: E402
+from models.hydraulics.multi import PumpStation  # noqa: E402
 from models.machines import load_machine  # noqa: E402
 
 
@@ -59,6 +61,18 @@ def beam_step(compiled_: bool):
     b = FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"), x0=0.3, n_modes=2, compiled=compiled_)
     F = b.reset_hold(0.3)
     return lambda: b.step(1e-3, 1.01 * F)
+
+
+def pump_step(compiled_: bool):
+    """PumpStation.advance(1 ms), two actuators, a new drawn flow every step (as in the Pump FMU:
+    the context is evaluated again every step)."""
+    s = PumpStation.from_machine(load_machine("telehandler_extender"), names=("ext", "boom"), compiled=compiled_)
+    k = [0]
+
+    def step():
+        k[0] += 1
+        s.advance(1e-3, (6e6, 15e6), (2e-4, 5e-4 + 1e-12 * (k[0] % 1000)))
+    return step
 
 
 def rigid_step():
@@ -163,11 +177,13 @@ def main(argv=None) -> int:
         print("the compiled path is not in force: only plain-Python figures below")
     print(f"\n{'call':44s} {'compiled us':>12s} {'python us':>10s} {'speed-up':>9s} {'target us':>10s}")
     rows = [("FourValveActuator.step(1 ms)", actuator_step, 15.0),
-            ("FlexibleBeamLoad.step(1 ms, 2 modes)", beam_step, 10.0)]
+            ("FlexibleBeamLoad.step(1 ms, 2 modes)", beam_step, 10.0),
+            ("PumpStation.advance(1 ms, 2 actuators)", pump_step, None)]
     for name, make, target in rows:
         fast = median_us(make(True), args.n) if compiled.COMPILED else float("nan")
         slow = median_us(make(False), max(200, args.n // 10))
-        print(f"{name:44s} {fast:12.1f} {slow:10.1f} {slow / fast:8.1f}x {target:10.1f}")
+        print(f"{name:44s} {fast:12.1f} {slow:10.1f} {slow / fast:8.1f}x "
+              + (f"{target:10.1f}" if target is not None else f"{'-':>10s}"))
     print(f"{'RigidMass.step (plain Python; no kernel)':44s} {median_us(rigid_step(), args.n):12.1f}")
     kinds = ("pe", "pcls", "plsrr", "plsre", "phsre")
     n_ctrl = max(200, args.n // 4)
