@@ -170,7 +170,9 @@ def test_boom_pe_on_flexible_beam_no_stall_no_surge():
 
 @pytest.mark.slow  # > 1 s: not in `make test-fast`
 def test_boom_pe_unfiltered_stalls():
-    x, v, ps_cmd, _ = run_boom(**{k: UNFILTERED[k] for k in ("load_tau", "open_omega")})
+    """The mechanism the filters fix, shown with the sizing of that time (lag_sizing=False: the
+    openings at the measured pressures; sizing them at the request also keeps this boom moving)."""
+    x, v, ps_cmd, _ = run_boom(lag_sizing=False, **{k: UNFILTERED[k] for k in ("load_tau", "open_omega")})
     t = np.arange(len(v)) * 1e-3
     assert np.min(v[t > 0.5]) < 0.1 * 0.06  # stalls (and sinks)
     assert np.ptp(ps_cmd[t > 0.5]) > 4e6  # the pump request chases the bounce

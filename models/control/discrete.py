@@ -111,6 +111,27 @@ measured pressures still drive the load the openings take the continuous limit
 of the opening-limited branch as P_eq(F_open) -> 0+, the largest openings
 (:meth:`DiscreteController._drive_limited_load`).  The CVM controllers do the
 same (models.control.cvm).
+
+Pressure lag (start-up against a load, issue 13)
+------------------------------------------------
+The quasi-static inverse sizes the openings for v_ref at the *measured* node
+pressures.  While the pump is still rising to the request (from standby, tau
+0.05 s, or flow-limited), the measured drop across the inlet is small, so the
+openings come out large (up to K_max); when the pressure arrives a sample or
+two later they pass far more than A v_ref before the next samples close them
+down: on the 63 mm / 20 kN machine of issue 13, PE reached 227 mm/s on a
+150 mm/s command (51 %), and across the family test (docs/family.md) overshoot
+was the most common failure (pe 17 % of 24 machine-load runs passing).  The
+openings' common scale (K_eq) is therefore sized at the node pressures the last
+sample *requested* where they are above the measured ones (the pump will get
+there; a smaller opening meanwhile only slows the start), while their ratio
+alpha stays the one chosen at the measured pressures: the chamber pressures of
+the quasi-static solution depend on alpha only (eq. 2.13-2.25), so the
+cavitation and maximum-pressure limits of section 2.4 keep holding at the
+pressures actually present (sizing both at the request made the head chamber
+cavitate on 4 more family runs).  Measured: the 63 mm machine's PE peak 187
+mm/s, the family's pe 75 % and ch9_2 62 % passing on the first 12 machines
+(were 17 % and 12 %).  ``lag_sizing=False`` restores the old sizing.
 """
 from __future__ import annotations
 
@@ -156,6 +177,10 @@ class DiscreteParams(LoadFilterParams):
     load_band: 1 kN, *assumed*: PE -> LSRE again only when F < switch_load -
         load_band (hysteresis; chapter 9 switches once per stroke).
     load_low_mode / load_high_mode: LSRE / PE (chapter 9).
+    lag_sizing: True, *designed* (module docstring, "Pressure lag"): while the pump (or
+        the return valve) has not yet reached the last sample's request, the openings'
+        common scale is sized at the request, their ratio at the measured pressures.
+        False sizes both at the measured pressures (the behaviour before issue 13).
     """
 
     policy: str = "fixed"
@@ -168,9 +193,12 @@ class DiscreteParams(LoadFilterParams):
     load_band: float = 1.0e3
     load_low_mode: int = MODE_LSRE
     load_high_mode: int = MODE_PE
+    lag_sizing: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not isinstance(self.lag_sizing, bool):
+            raise ParameterError(f"lag_sizing must be a bool, got {self.lag_sizing!r}")
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         for name in ("mode_extend", "load_low_mode", "load_high_mode"):
@@ -312,9 +340,22 @@ class DiscreteController(LoadEstimating, Controller):
             if F_drive is not None:
                 vo = modes.valve_openings(mode, v_ref, F=F_drive, p_s=p_s, p_r=meas.p_r,
                                           machine=self.machine, v_max=10.0 * abs(v_ref) + 1.0)
+        K_a, K_b = vo.K_a, vo.K_b
+        # pressure lag: the speed is sized at the requests of the last sample where the pump (or
+        # the return valve) has not reached them yet, the ratio at the measured pressures (see
+        # "Pressure lag" in the module docstring)
+        p_s_req, p_r_req = max(p_s, self._out.p_s_cmd), max(meas.p_r, self._out.p_r_cmd)
+        if self.params.lag_sizing and vo.K_eq > 0.0 and (p_s_req > p_s or p_r_req > meas.p_r):
+            if mode not in (MODE_LSRE, MODE_LSRR):
+                p_s_req = max(p_s_req, p_r_req)
+            vo_req = modes.valve_openings(mode, v_ref, F=F, p_s=p_s_req, p_r=p_r_req, machine=self.machine,
+                                          v_max=10.0 * abs(v_ref) + 1.0)
+            if vo_req.limit != "no_drive" and 0.0 < vo_req.K_eq < vo.K_eq:
+                scale = vo_req.K_eq / vo.K_eq
+                K_a, K_b = scale * K_a, scale * K_b
         va, vb = modes.open_valves(mode)
-        K4[_VALVE_INDEX[va]] = vo.K_a
-        K4[_VALVE_INDEX[vb]] = vo.K_b
+        K4[_VALVE_INDEX[va]] = K_a
+        K4[_VALVE_INDEX[vb]] = K_b
         return K4, vo
 
     def _drive_limited_load(self, mode: int, F: float, p_s: float, meas: Measurement) -> float | None:
