@@ -105,7 +105,8 @@ def reducing_valve_outlet(p_sys: float, p_set: float, Q: float, p_set_system: fl
 @jitable
 def exact_sum(a, i0, n, partials):
     """``math.fsum(a[i0:i0 + n])``: the correctly rounded sum (Shewchuk's partials with CPython's
-    final rounding, the same floating-point operations as CPython's fsum for finite values);
+    final rounding, the same floating-point operations as CPython's fsum for finite values whose
+    partial sums do not overflow);
     ``partials``: scratch of at least n floats."""
     m = 0
     for k in range(i0, i0 + n):
