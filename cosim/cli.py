@@ -12,10 +12,16 @@
     python -m cosim export-ssp SCENARIO OUT.ssp|OUT.ssd [--controller KIND|FMU]
     python -m cosim check-controller FMU [--scenario crowd_air]   may a vendor's controller FMU be compared?
     python -m cosim table61 --out DIR [--calibrate]      thesis Table 6.1 (extender, PE/HSRE switch)
+    python -m cosim optimize-switching [--machine telehandler_extender] [--weights w1,w2] [--no-cosim] --out DIR
+                                                         optimal PE -> HSRE switching, thesis ch. 6 (docs/optimal_switching.md)
     python -m cosim boom --out DIR                       boom PE -> HSRE at 400 mm: abrupt vs PHSRE
     python -m cosim multi --out DIR [--controller pe] [--boom-load rigid|beam] [--stop-time 3]
     python -m cosim machine new [FILE]                   the documented machine-file template
     python -m cosim machine check FILE                   problems, or R, omega_h, mode capability (docs/machines.md)
+    python -m cosim family [--n 50] [--seed S] [--controller KIND ...] [--workers 2] --out DIR
+                                                         generated machines x controllers x loads (docs/family.md)
+    python -m cosim sweep SWEEP.toml|NAME --out DIR [--workers N | --scheduler ADDRESS] [--resume]
+                                                         parameter sweep on Dask (docs/sweeps.md)
 
 Exit codes (the same for every command; cosim/errors.py):
     0    success; every rule passed
@@ -306,6 +312,12 @@ def cmd_multi(args) -> int:
     return EXIT_OK
 
 
+def cmd_family(args) -> int:
+    from cosim.family import cmd_family as family
+
+    return family(args)
+
+
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     def options(suppress: bool) -> argparse.ArgumentParser:
@@ -411,6 +423,23 @@ def build_parser() -> argparse.ArgumentParser:
     from cosim.machine_cmd import add_parser as add_machine_parser
 
     add_machine_parser(sub, common)  # machine new [FILE], machine check FILE
+
+    from cosim.optimize_cmd import add_parser as add_optimize_parser
+
+    add_optimize_parser(sub, common)  # optimize-switching (cosim/optimize_cmd.py)
+
+    fa = sub.add_parser("family", help="family test: generated machines x shipped controllers (docs/family.md)",
+                        parents=[common])
+    fa.add_argument("--n", type=int, default=50, help="number of machines (default 50)")
+    fa.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    fa.add_argument("--controller", action="append", help="shipped controller kind (repeatable; default: all)")
+    fa.add_argument("--workers", type=int, help="worker processes (default: the machine's cores)")
+    fa.add_argument("--out", required=True, help="result folder (replaced)")
+    fa.add_argument("--force", action="store_true", help="replace --out even if it is not one of our results")
+    fa.set_defaults(fn=cmd_family)
+    from cosim.sweep.command import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub, common)  # sweep SWEEP.toml --out DIR (docs/sweeps.md)
     return p
 
 
