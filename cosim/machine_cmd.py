@@ -101,6 +101,14 @@ def cmd_machine_check(args) -> int:
         print(f"PE -> HSRE switching point (chapter VI): F = {s.switch[0] / 1e3:.4g} kN, v = {s.switch[1]:.4g} m/s")
     else:
         print(f"PE -> HSRE switching point: none ({s.switch_note})")
+    from models.control import tuning
+
+    F_1, F_2 = tuning.interp_band(m)
+    stated = m.control.regen_load is not None
+    print(f"controller tuning (docs/tuning.md): LSRE force capability {tuning.lsre_force_capability(m) / 1e3:.4g} kN; "
+          f"regen_load {tuning.regen_load(m) / 1e3:.4g} kN ({'control.regen_load of the file' if stated else 'rule'}); "
+          f"ch9_3 band {F_1 / 1e3:.4g} .. {F_2 / 1e3:.4g} kN; "
+          f"start-up search {tuning.search_rate(m) / 1e6:.3g} MPa/s; load_bandwidth {m.control.load_bandwidth:g} rad/s")
     for w in s.warnings:
         print(f"warning: {w}")
     print(f"ok: {args.file} loads" + (f" ({len(s.warnings)} warning{'s' if len(s.warnings) != 1 else ''})"

@@ -84,6 +84,8 @@ class ControllerFmu(ModelFmu):
     #: extra tuning parameters: (name, unit or None, description); start values
     #: come from the kind's parameter dataclass
     tuning: ClassVar[Sequence[tuple]] = ()
+    #: tuning parameters whose value 0 means "derived from the machine" (their default is None)
+    derived_when_zero: ClassVar[frozenset] = frozenset()
     bad_input_policy = "safe"
 
     def __init_subclass__(cls, **kwargs):
@@ -92,10 +94,13 @@ class ControllerFmu(ModelFmu):
             return
         defaults = kind_defaults(cls.kind)
         extra = []
+        cls.derived_when_zero = frozenset(name for name, _, _ in cls.tuning if defaults.get(name, 0.0) is None)
         for name, unit, desc in cls.tuning:
             if name not in defaults:
                 raise ValueError(f"{cls.__name__}: {name!r} is not a parameter of kind {cls.kind!r}")
             start = defaults[name]
+            if start is None:  # derived from the machine (models.control.tuning): 0 says "derive"
+                start, desc = 0.0, f"{desc}; 0 = derived from the machine (docs/tuning.md)"
             if isinstance(start, bool) or not isinstance(start, (int, float)):
                 raise ValueError(f"{cls.__name__}: tuning parameter {name!r} must be a number")
             extra.append(Var(name, "parameter", "fixed", float(start) if unit else start, unit, desc))
@@ -114,6 +119,9 @@ class ControllerFmu(ModelFmu):
     def build(self):
         machine = machine_for(self)
         params = {name: getattr(self, name) for name, _, _ in self.tuning}
+        for name in self.derived_when_zero:
+            if params[name] == 0.0:
+                params[name] = None
         self.model = make_controller(self.kind, machine, log=self._on_fault,
                                      sample_time=float(self.sample_time), **params)
         self._publish(self.model.output)

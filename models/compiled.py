@@ -45,6 +45,7 @@ import collections.abc
 import dataclasses
 import functools
 import hashlib
+import math
 import os
 import sys
 import tempfile
@@ -133,6 +134,9 @@ def warm() -> float:
         for kind, v_cmd in (("phsre", 0.1), ("plsrr", -0.1), ("plsre", 0.1)):  # the CVM searches
             c = make_controller(kind, "backhoe_crowd")
             c.step(c.params.sample_time, (v_cmd, 5e6, 3e6, 12e6, 0.7e6, 0.3, 0.0))
+        from models.hydraulics.multi import PumpStation
+
+        PumpStation.from_machine(load_machine("telehandler_extender")).advance(1e-3)  # the pump station's entries
     return time.perf_counter() - t0
 
 
@@ -157,9 +161,9 @@ def _record_type(obj) -> type:
 def record(obj):
     """A named-tuple mirror of a frozen parameter dataclass (recursively).
 
-    Numbers become floats (``bool`` stays ``bool``), tuples of numbers tuples
-    of floats, nested dataclasses records; strings and mappings (names,
-    provenance) are left out.  Physics functions read records and dataclasses
+    Numbers become floats (``bool`` stays ``bool``, an unset optional number ``None`` NaN),
+    tuples of numbers tuples of floats, nested dataclasses records; strings and mappings
+    (names, provenance) are left out.  Physics functions read records and dataclasses
     alike (attribute access); numba compiles them for records.
     """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
@@ -172,6 +176,8 @@ def record(obj):
 
 
 def _value(v):
+    if v is None:  # an optional number left unset (e.g. control.regen_load): NaN keeps the type
+        return math.nan
     if isinstance(v, bool):
         return v
     if isinstance(v, (int, float)):
@@ -207,14 +213,30 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
+def _module_level(tree):
+    """The statements a module runs at import: its body and the bodies of module-level
+    if/try/with blocks, not the bodies of functions and classes (an import inside a function is
+    not a global a compiled function can call: numba compiles no import statement)."""
+    import ast
+
+    todo = list(tree.body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            continue
+        yield node
+        for field in ("body", "orelse", "finalbody", "handlers"):
+            todo.extend(getattr(node, field, ()) or ())
+
+
 def _imported_modules(name: str, path: Path) -> set[str]:
-    """``models`` modules that the source of module ``name`` imports (anywhere in the file)."""
+    """``models`` modules that module ``name`` imports at module level."""
     import ast
 
     is_pkg = path.name == "__init__.py"
     pkg = name if is_pkg else name.rpartition(".")[0]
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+    for node in _module_level(ast.parse(path.read_bytes(), str(path))):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):

@@ -33,11 +33,15 @@ def test_the_actuator_sensitivity_is_the_chamber_spring():
 def test_crowd_air_at_5_ms(fmu_dir):
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
     # zero-order hold at 5 ms: the end-cap impact is not resolved, the piston bounces back from the cap
-    # (measured: to 7.8 cm below it; where it comes to rest after the bounce varies with round-off)
+    # (measured: to 1.3 cm below it, 7.8 cm before issue 13's controller changes; how far varies with
+    # round-off), the 1 ms run stays within 2 mm, the interface-Jacobian run at 5 ms too
     zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
-    after = zoh.result.time > 6.0
-    assert ref.metrics["x_end"] - np.min(zoh.result["load.x"][after]) > 0.05
-    assert ref.metrics["x_end"] - np.min(ref.result["load.x"][ref.result.time > 6.0]) < 2e-3  # 1 ms: held
+
+    def after_arrival(res):  # the piston's positions from its first arrival at the cap on
+        x = res.result["load.x"]
+        return x[int(np.argmax(x >= ref.metrics["x_end"] - 1e-3)):]
+    assert ref.metrics["x_end"] - np.min(after_arrival(zoh)) > 5e-3
+    assert ref.metrics["x_end"] - np.min(after_arrival(ref)) < 2e-3  # 1 ms: held
     r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
     assert abs(r.metrics["x_end"] - ref.metrics["x_end"]) < 2e-3  # held at the cap
     assert [c.name for c in r.system.components] == ["duty", "controller", "load", "actuator"]

@@ -25,7 +25,8 @@ from models.machines import load_machine
 CROWD = load_machine("backhoe_crowd")
 A_a, A_b, R = CROWD.cylinder.A_a, CROWD.cylinder.A_b, CROWD.cylinder.R
 P_MIN = CROWD.control.P_min
-UNFILTERED = dict(load_tau=0.0, open_omega=1.0e3, p_r_rate=1.0e12, makeup_margin=0.0)
+UNFILTERED = dict(load_tau=0.0, open_omega=1.0e3, p_r_rate=1.0e12, makeup_margin=0.0,
+                  inertia_compensation=False)  # the conditioning of that time (issue 13 added the last)
 V9 = 0.1389  # chapter 9's 0.5 km/h
 
 
@@ -172,7 +173,8 @@ def test_boom_pe_on_flexible_beam_no_stall_no_surge():
 def test_boom_pe_unfiltered_stalls():
     """The mechanism the filters fix, shown with the sizing of that time (lag_sizing=False: the
     openings at the measured pressures; sizing them at the request also keeps this boom moving)."""
-    x, v, ps_cmd, _ = run_boom(lag_sizing=False, **{k: UNFILTERED[k] for k in ("load_tau", "open_omega")})
+    x, v, ps_cmd, _ = run_boom(lag_sizing=False, **{k: UNFILTERED[k] for k in ("load_tau", "open_omega",
+                                                                           "inertia_compensation")})
     t = np.arange(len(v)) * 1e-3
     assert np.min(v[t > 0.5]) < 0.1 * 0.06  # stalls (and sinks)
     assert np.ptp(ps_cmd[t > 0.5]) > 4e6  # the pump request chases the bounce

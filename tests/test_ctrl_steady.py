@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from models.control import make_controller
+from models.control import kind_defaults, make_controller
 from models.control.base import FLOW_FORWARD
 from models.hydraulics.valve import steady_conductance
 from models.machines import load_machine
@@ -30,6 +30,15 @@ Q_MAX = M.pump.q_max
 
 def sg(x):
     return math.copysign(math.sqrt(abs(x)), x)
+
+
+def qs_controller(kind, machine, **params):
+    """A controller for the quasi-static plant below: that plant has no mass (the speed jumps to
+    its steady value within a sample), so the controllers' inertia compensation
+    (models.control.estimation) would subtract the inertia of a mass that is not there: off."""
+    if "inertia_compensation" in kind_defaults(kind):
+        params.setdefault("inertia_compensation", False)
+    return make_controller(kind, machine, **params)
 
 
 def plant(K, F, p_s, p_r):
@@ -122,7 +131,7 @@ INSIDE = [
 
 @pytest.mark.parametrize("kind,params,v_cmd,F,mode", INSIDE)
 def test_reaches_commanded_velocity_within_1pct(kind, params, v_cmd, F, mode):
-    ctrl = make_controller(kind, M, **params)
+    ctrl = qs_controller(kind, M, **params)
     res = settle(ctrl, v_cmd, F)
     _check(res, kind, v_cmd, mode)
 
@@ -131,7 +140,7 @@ def test_powered_modes_request_the_check_cracking_pressure():
     for kind, v, F in (("pe", 0.1, 30e3), ("phsre", 0.2, 25e3), ("plsrr", -0.1, 3e3),
                        ("pcls", 0.1, 30e3), ("ch9_2", 0.139, 20e3), ("discrete_rt", 0.2, 5e3),
                        ("ch9_4", 0.139, 30e3), ("ch9_3", 0.139, 20e3)):
-        res = settle(make_controller(kind, M), v, F)
+        res = settle(qs_controller(kind, M), v, F)
         assert res["out"].p_r_cmd == M.return_line.p_crack, kind
 
 
@@ -145,7 +154,7 @@ def test_chapter9_lsre_carries_loads_up_to_the_switching_load(kind, F, mode):
     13.5 kN; with the 0.7 MPa check alone it could not move anything above
     (R - 1) A_b p_crack - (R + 1) P_min A_b = -3 kN."""
     assert (R - 1) * A_b * P_R - (R + 1) * M.control.P_min * A_b < 0.0
-    res = settle(make_controller(kind, M), 0.139, F)
+    res = settle(qs_controller(kind, M), 0.139, F)
     _check(res, kind, 0.139, mode)
     p_r = res["p_r"]
     assert p_r > 2.0 * P_R  # the return line really was raised
@@ -163,7 +172,7 @@ def test_lsre_return_setpoint_eq_2_45_on_raw_equations(F):
     P_eq,min = (R + 1) P_min (eq. 2.37/2.45).  Checked on the brentq solution of the
     raw orifice equations with p_r = p_r_cmd; the speed branch (A_b v / K_eq)^2 is
     below it here, checked with the equivalent opening of the solved valves."""
-    ctrl = make_controller("discrete", M, mode_extend=4)
+    ctrl = qs_controller("discrete", M, mode_extend=4)
     res = settle(ctrl, 0.139, F)
     assert res["out"].mode == 4
     p_r, p_a, p_b = res["p_r"], res["p_a"], res["p_b"]
@@ -180,7 +189,7 @@ def test_lsre_return_setpoint_speed_branch():
     fig. 2.13: alpha_opt = 1.46 > K_at,max/K_bt,max = 1, so the line leaves the box at
     K_a = K_at,max, K_b = K_a / alpha_opt; K_eq = K_a K_b / sqrt(K_a^2 + R^3 K_b^2))."""
     F, v = 6e3, 0.3
-    res = settle(make_controller("discrete", M, mode_extend=4), v, F)
+    res = settle(qs_controller("discrete", M, mode_extend=4), v, F)
     a = R ** 0.75
     assert a > M.valves.at.K_max / M.valves.bt.K_max
     K_a = M.valves.at.K_max
@@ -194,7 +203,7 @@ def test_lsre_return_setpoint_speed_branch():
 
 
 def test_lsrr_requests_the_minimum_return_pressure():
-    res = settle(make_controller("discrete", M, mode_retract=5), -0.1, 10e3)
+    res = settle(qs_controller("discrete", M, mode_retract=5), -0.1, 10e3)
     assert res["out"].mode == 5 and res["out"].p_r_cmd == M.return_line.p_crack
 
 
@@ -221,7 +230,7 @@ SATURATE = [
 
 @pytest.mark.parametrize("kind,v_cmd,F,v_env", SATURATE)
 def test_saturates_at_the_envelope(kind, v_cmd, F, v_env):
-    ctrl = make_controller(kind, M)
+    ctrl = qs_controller(kind, M)
     res = settle(ctrl, v_cmd, F, n=200)
     assert abs(res["v"] - v_env) <= 0.01 * v_env, (res["v"], v_env)
     assert res["Q_s"] + res["Q_mk"] <= Q_MAX * 1.01
@@ -232,7 +241,7 @@ def test_saturates_at_pressure_limit():
     request never exceeds p_max; the envelope velocity is recomputed here from
     the raw orifice equations (fully open K_sa on the alpha_opt line at p_max)."""
     F = 180e3
-    ctrl = make_controller("pe", M)
+    ctrl = qs_controller("pe", M)
     res = settle(ctrl, 0.3, F, n=200)
     assert res["p_s"] <= M.pump.p_max
     # envelope: K_eq of the controller's set-point opening (90 % of the largest on the
@@ -257,7 +266,7 @@ def pcls_ps_eq416(F):
 
 @pytest.mark.parametrize("F,v", [(30e3, 0.1), (60e3, 0.2), (15e3, 0.05)])
 def test_pcls_reproduces_eq_4_16(F, v):
-    res = settle(make_controller("pcls", M, P_m=P_M), v, F)
+    res = settle(qs_controller("pcls", M, P_m=P_M), v, F)
     assert res["p_s"] == pytest.approx(pcls_ps_eq416(F), rel=1e-4)
     assert res["p_s"] - res["p_a"] == pytest.approx(P_M, rel=1e-4)
     assert res["v"] == pytest.approx(v, rel=1e-3)
@@ -267,8 +276,8 @@ def test_pcls_reproduces_eq_4_16(F, v):
 def test_independent_metering_saving_eq_4_63(F, v):
     """Discrete PE controller (set point 2 dominates at these speeds) against the
     spool at the same alpha: Delta p_s = (alpha^2 + R^3)/R^3 P_m - (R + 1) P_min / R."""
-    spool = settle(make_controller("pcls", M, P_m=P_M), v, F)
-    im = settle(make_controller("pe", M), v, F)
+    spool = settle(qs_controller("pcls", M, P_m=P_M), v, F)
+    im = settle(qs_controller("pe", M), v, F)
     dp = (ALPHA ** 2 + R ** 3) / R ** 3 * P_M - (R + 1.0) * M.control.P_min / R
     assert spool["p_s"] - im["p_s"] == pytest.approx(dp, rel=1e-3)
     assert im["v"] == pytest.approx(spool["v"], rel=1e-2)
@@ -279,8 +288,8 @@ def test_independent_metering_saving_eq_4_63(F, v):
 @pytest.mark.parametrize("P_0", [1.0e6, 1.4e6])
 def test_back_pressure_saving_eq_4_29(P_0):
     F, v = 30e3, 0.1
-    spool = settle(make_controller("pcls", M, P_m=P_M), v, F)
-    im = settle(make_controller("pcls_im", M, P_m=P_M, back_pressure=P_0), v, F)
+    spool = settle(qs_controller("pcls", M, P_m=P_M), v, F)
+    im = settle(qs_controller("pcls_im", M, P_m=P_M, back_pressure=P_0), v, F)
     assert im["p_b"] == pytest.approx(P_0, rel=1e-4)
     dp = ALPHA ** 2 / R ** 3 * P_M + (P_R - P_0) / R
     assert spool["p_s"] - im["p_s"] == pytest.approx(dp, rel=1e-3)
@@ -292,7 +301,7 @@ def test_anti_cavitation_ratio_with_overrunning_load():
     opens K_sa relative to K_bt beyond the critical ratio of eq. 3.17 and the
     head pressure stays at or above p_cav."""
     F = -60e3
-    res = settle(make_controller("pe", M), 0.15, F)
+    res = settle(qs_controller("pe", M), 0.15, F)
     p_s = res["p_s"]
     F_cav_opt = (ALPHA / R) ** 2 * A_b * p_s + P_R * A_b  # eq. 3.16, F_f = 0
     assert F_cav_opt < 60e3
@@ -355,7 +364,7 @@ def test_plsre_return_request_keeps_the_regeneration_margin(F):
     """PLSRE below regen_load: the return request makes the raw-equation solution's
     K_at drop p_r - p_a equal to the full-regeneration margin d_hi (here P_min =
     0.4 MPa: min(3 P_min, 0.8 (p_crack - p_cav))), so the CVM runs as LSRE (K_sa closed)."""
-    ctrl = make_controller("plsre", M)
+    ctrl = qs_controller("plsre", M)
     res = settle(ctrl, 0.139, F)
     assert ctrl.d_hi == pytest.approx(min(3 * M.control.P_min, 0.8 * (P_R - M.control.p_cav)))
     assert res["p_r"] - res["p_a"] == pytest.approx(ctrl.d_hi, rel=1e-6)

@@ -62,8 +62,10 @@ def test_table61_switching_earlier_is_faster_and_costs_more(fmu_dir):
     assert early["energy"] > late["energy"] * 1.05
     # the co-simulation of the FMUs and the plain models agree (calibration used the latter)
     plain = ex.plain_stroke("telehandler_extender", rows[0])
-    # measured -0.024 % and -0.030 % (docs/experiments.md quotes this test); bounds about twice that
-    assert late["stroke_time"] == pytest.approx(plain["stroke_time"], rel=5e-4)
+    # measured -0.024 % and -0.030 % (docs/experiments.md quotes this test); since the controllers'
+    # start-up search (models.control.base) lift-off depends on the sample at which each model's
+    # piston first moves (load-side vs actuator-side end stop): stroke time -0.13 %, within a sample
+    assert late["stroke_time"] == pytest.approx(plain["stroke_time"], rel=2e-3)
     assert late["energy"] == pytest.approx(plain["energy"], rel=6e-4)
 
 
@@ -86,6 +88,9 @@ def test_boom_phsre_has_no_velocity_dip_and_less_tip_oscillation(fmu_dir):
     assert ph["w_tip_osc_p2p"] < ab["w_tip_osc_p2p"]
     assert ph["w_tip_flex_rms"] < 0.2 * ab["w_tip_flex_rms"]
     # the switch is what excites it: the abrupt run's oscillation grows several-fold at the event,
-    # PHSRE's (left over from its own start of motion) does not
+    # PHSRE's (left over from its own start of motion) stays small: measured p2p 2.8 mm against the
+    # abrupt run's 14 mm, growth 1.55 over a start-of-motion oscillation that the PE-end set point
+    # (issue 13: eq. 8.37 only while K_sb regenerates) made 4x smaller than before (then 12 mm, 0.8)
     assert ab["w_tip_osc_growth"] > 3.0 and ab["w_tip_flex_rms"] > 5 * ab["w_tip_flex_rms_before"]
-    assert ph["w_tip_osc_growth"] < 1.2
+    assert ph["w_tip_osc_p2p"] < 0.3 * ab["w_tip_osc_p2p"]
+    assert ph["w_tip_osc_growth"] < 2.0

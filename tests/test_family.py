@@ -172,12 +172,17 @@ def test_cavitation_outside_counts_only_unpermitted_steps():
 # ----------------------------------------------------------------------------- the family run
 ALL = ("steady", "overshoot", "oscillation", "cavitation")
 #: (controller, check) failing on some machine of seed 0, n = 50, today (docs/family.md has the
-#: table): the shipped tunings are the four thesis machines'.  Item 2 of issue 13 must shrink this.
+#: table); issue 13 item 2 (docs/tuning.md) shrank the pass-rate gap, not yet the set of checks.
 KNOWN_FAILURES = {
     "pe": ALL, "discrete_rt": ALL, "position_switch": ALL, "ch9_1": ALL,
-    "load_switch": ALL + ("energy",), "ch9_2": ALL + ("energy",), "ch9_3": ALL + ("energy",),
-    "ch9_4": ALL + ("energy", "run"),
-    "phsre": ALL + ("energy",), "plsrr": ALL + ("energy",), "pcls": ALL + ("energy",),
+    "load_switch": ALL, "ch9_2": ALL, "ch9_3": ALL,
+    "ch9_4": ALL + ("energy",),
+    "phsre": ALL + ("energy",), "plsrr": ALL + ("energy",), "pcls": ALL + ("energy", "run"),
+}
+#: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
+MIN_PASS = {
+    "pe": 0.72, "discrete_rt": 0.36, "position_switch": 0.71, "load_switch": 0.73, "ch9_1": 0.72,
+    "ch9_2": 0.73, "ch9_3": 0.73, "ch9_4": 0.80, "phsre": 0.48, "plsrr": 0.40, "pcls": 0.06,
 }
 
 
@@ -200,6 +205,9 @@ def test_family_run_through_the_fmus(fmu_dir, tmp_path, capsys):
                                   f"{bad[0]['checks'][k]['detail']} (rerun: {bad[0].get('rerun')})")
             if known and not r["failures"][k]:
                 now_passing.append(f"{c} {k}")
+        rate = r["rate"]
+        if (n, seed) == (50, 0) and rate < MIN_PASS.get(c, 0.0):
+            unexpected.append(f"{c}: pass rate {rate:.0%} below its floor {MIN_PASS[c]:.0%} (MIN_PASS)")
     with capsys.disabled():
         print("\n" + fam.table())
         print("known failures (KNOWN_FAILURES, to be removed by the tuning work): "

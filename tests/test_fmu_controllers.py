@@ -171,6 +171,7 @@ def test_lsre_return_request_reaches_the_fmu_output(built_fmus):
     sig["p_r"] = p_r
     sig["p_b"] = p_r + 0.3e6
     sig["p_a"] = (F + sig["p_b"] * A_b) / A_a
+    sig["v"] = 0.12  # steady motion: the pressures carry the 8 kN and no inertia force (inertia compensation)
     res = simulate(built_fmus["ControllerCh9Abrupt"], sig)
     assert res["mode"][-1] == 4
     assert res["p_r_cmd"][-1] == pytest.approx(p_r, rel=1e-9)

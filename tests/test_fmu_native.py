@@ -84,9 +84,9 @@ def _read_csv(path):
     return data
 
 
-def _close(a, b):
+def _close(a, b, rtol=1e-6):
     a, b = np.asarray(a, float), np.asarray(b, float)
-    return np.abs(a - b) <= 1e-6 * np.maximum(1.0, np.abs(b)) + 5e-7
+    return np.abs(a - b) <= rtol * np.maximum(1.0, np.abs(b)) + 5e-7
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -290,7 +290,9 @@ def test_exported_ssp_runs_in_ecos_like_the_jacobi_master(ecos, built_fmus, tmp_
     assert np.max(ref["load.v"]) > 0.1  # the loop moves the load
     worst = {}
     for k in EXPORT_KEYS:
-        ok = _close(got[k], ref[k][:n])
+        # the engines' ulp time differences, amplified at crowd_air's end-cap impact (6.07 s) to 2.4e-6
+        # relative since the controllers' pressure-lag sizing (see the libcosim test below)
+        ok = _close(got[k], ref[k][:n], rtol=5e-6)
         assert ok.all(), f"{k}: first mismatch at step {np.argmin(ok)}: ecos {np.array(got[k])[~ok][0]} " \
                          f"master {ref[k][:n][~ok][0]}"
         worst[k] = float(np.max(np.abs(np.array(got[k]) - ref[k][:n])))
@@ -312,8 +314,10 @@ def test_exported_ssp_runs_in_libcosim_like_the_jacobi_master(libcosim, built_fm
     ref = _jacobi(system, name)
     worst = {k: float(np.max(np.abs(np.array(got[k]) - ref[k][1:m + 1]))) for k in EXPORT_KEYS}
     print(f"\nlibcosim vs jacobi master, {name} 0..{stop} s, max |diff|: {worst}")
-    # ulp time differences (below), amplified in 7 s of crowd_air to 1.5e-9, by boom_switch's mode switch to 2e-5
-    rtol = 1e-8 if name == "crowd_air" else 1e-4
+    # ulp time differences (below), amplified in 7 s of crowd_air to 1.2e-8 (1.5e-9 before the controllers'
+    # pressure-lag sizing, issue 13: max(p_s, last p_s_cmd) switches its source as the pump tracks the
+    # request, and the end-cap impact at 6.07 s amplifies that), by boom_switch's mode switch to 2e-5
+    rtol = 3e-8 if name == "crowd_air" else 1e-4
     for k in EXPORT_KEYS:
         scale = max(1.0, float(np.max(np.abs(ref[k]))))
         assert worst[k] <= rtol * scale, f"{k}: {worst[k]} > {rtol} x {scale}"

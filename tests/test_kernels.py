@@ -133,7 +133,7 @@ def test_cache_key_covers_exactly_the_imported_sources(tmp_path):
     file of the closure changes the key (checked on a copy of the package)."""
     closure = {p.relative_to(compiled._PKG).as_posix() for p in compiled.source_closure("models.hydraulics.actuator")}
     for f in ("hydraulics/actuator.py", "hydraulics/chamber.py", "hydraulics/integrator.py", "hydraulics/valve.py",
-              "hydraulics/orifice.py", "compiled.py", "units.py", "machines/schema.py"):
+              "hydraulics/orifice.py", "compiled.py", "units.py", "machines/__init__.py"):
         assert f in closure, f
     assert not any(f.startswith(("control/", "modes/")) for f in closure), closure
     assert "control/cvm.py" in {p.relative_to(compiled._PKG).as_posix()

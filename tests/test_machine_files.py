@@ -125,6 +125,9 @@ def test_derived_values_are_in_sources_and_sources_are_complete():
 
     for part in ("cylinder", "fluid", "friction", "end_stop", "pump", "return_line", "load", "control"):
         for f in fields(getattr(m, part)):
+            if getattr(getattr(m, part), f.name) is None:  # an optional entry the file leaves out
+                assert f"{part}.{f.name}" not in m.sources, (part, f.name)
+                continue
             assert f"{part}.{f.name}" in m.sources, (part, f.name)
     for vn in ("sa", "sb", "at", "bt"):
         assert f"valve.K_max.{vn}" in m.sources

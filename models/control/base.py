@@ -31,6 +31,17 @@ number, sampled like a valve ECU:
   With ``fault_latch`` the safe output stays until :meth:`Controller.reset`;
   otherwise the controller restarts from standstill (``v_ref = 0``, initial
   mode) at the first good sample.
+* **Start-up search** (issue 13).  Standing still under a motion command (``|v| <
+  v_stop``, the mode unchanged since the last sample), the pressure-based load estimate
+  is only a lower bound: an end stop or static friction carries the rest of the load, and
+  the set points that follow the estimate would climb only as fast as the pressure they
+  themselves raise (the 63 mm machine of issue 13 on its end stop against 20 kN: PHSRE
+  0.15 MPa/s, LSRE 5 MPa/s, 2.5 s without moving).  The request of the mode's driving
+  node (the return line in LSRE/PLSRE while raised, else the supply) then rises at
+  ``search_rate`` = (p_max - p_standby) / (10 tau_pump) per second until the piston moves;
+  the pressure that moves the load then keeps the estimate.  Not within
+  ``SEARCH_END_FRACTION`` of the stroke end the motion heads for: a piston held by its end
+  cap at the end of a stroke is not a load to search for.
 * **State.**  :meth:`get_state` returns one flat float64 array with *all* the
   memory (sample index, v_ref, mode, policy/hysteresis state, last output,
   fault code and value); :meth:`set_state` restores it, so an FMU can
@@ -63,6 +74,8 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from models.control.tuning import resolve as resolve_tuning
+from models.control.tuning import search_rate as tuning_search_rate
 from models.hydraulics.valve import inverse_current, inverse_table
 from models.machines import Machine, ParameterError, require_nonnegative, require_positive
 
@@ -100,6 +113,10 @@ FLOW_FORWARD: dict[int, tuple[bool, bool, bool, bool]] = {
 }
 
 MEAS_NAMES = ("v_cmd", "p_a", "p_b", "p_s", "p_r", "x", "v")
+
+#: the start-up search stays off within this fraction of the stroke from the end the motion heads
+#: for (there the cap, not an unknown load, stops the piston), *assumed*: 2 %
+SEARCH_END_FRACTION = 0.02
 
 # fault codes (stored in the state vector; the reason text is rebuilt from them)
 _F_NONE, _F_NONFINITE, _F_PRESSURE, _F_POSITION, _F_INTERNAL = 0, 1, 2, 3, 4
@@ -241,8 +258,8 @@ class Controller:
         if not isinstance(machine, Machine):
             raise ParameterError(f"machine must be a Machine, got {type(machine).__name__}")
         self.machine = machine
-        self.params = _check_params_type(params if params is not None else self.params_class(),
-                                         self.params_class)
+        self.params = resolve_tuning(_check_params_type(params if params is not None else self.params_class(),
+                                                        self.params_class), machine)
         self.log = log
         cyl = machine.cylinder
         self.A_a, self.A_b, self.R = cyl.A_a, cyl.A_b, cyl.R
@@ -258,6 +275,8 @@ class Controller:
         #: below the pump's highest pressure
         self.p_r_max = max(self.p_crack, self.p_max - self.P_min)
         self.K_max = tuple(v.K_max for v in machine.valves.as_tuple())
+        #: start-up search rate of the driving node's request [Pa/s] (module docstring)
+        self.search_rate = tuning_search_rate(machine)
         #: inverse steady maps (K_max, fractions, currents, i_max) per valve, forward and reverse
         self._inverse = tuple({f: (v.K_max,) + inverse_table(v, f) + (v.map.i_max,) for f in (True, False)}
                               for v in machine.valves.as_tuple())
@@ -422,9 +441,22 @@ class Controller:
         self._v_ref = v_ref
         K4, p_s_cmd, mode, p_r_cmd = self._compute(meas, v_ref, dt)
         K4 = [min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max)]
-        p_r_cmd = min(max(float(p_r_cmd), self.p_crack), self.p_r_max)
+        p_s_cmd, p_r_cmd = float(p_s_cmd), float(p_r_cmd)
+        prev = self._out
+        end = SEARCH_END_FRACTION * self.stroke  # no search against the stroke's far end
+        ahead = meas.x < self.stroke - end if v_ref > 0.0 else meas.x > end
+        if abs(meas.v) < p.v_stop and v_ref != 0.0 and ahead and int(mode) == prev.mode != MODE_OFF:
+            # start-up search (module docstring): standing still under a motion command, the
+            # load estimate is only a lower bound (an end stop or friction carries the rest):
+            # the request of the mode's driving node rises at search_rate until the piston moves
+            rise = self.search_rate * dt
+            if int(mode) in (MODE_LSRE, MODE_PLSRE) and prev.p_r_cmd > self.p_crack:
+                p_r_cmd = max(p_r_cmd, prev.p_r_cmd + rise)
+            else:
+                p_s_cmd = max(p_s_cmd, prev.p_s_cmd + rise)
+        p_r_cmd = min(max(p_r_cmd, self.p_crack), self.p_r_max)
         # the pump must be able to feed the makeup through the reducing valve
-        p_s_cmd = min(max(float(p_s_cmd), self.p_standby, p_r_cmd + self.P_min), self.p_max)
+        p_s_cmd = min(max(p_s_cmd, self.p_standby, p_r_cmd + self.P_min), self.p_max)
         if not math.isfinite(K4[0] + K4[1] + K4[2] + K4[3] + p_s_cmd + p_r_cmd):
             return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
         cur = self._currents(K4, mode)

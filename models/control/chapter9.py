@@ -55,17 +55,20 @@ __all__ = ["InterpParams", "InterpolatingController"]
 
 @dataclass(frozen=True)
 class InterpParams(DiscreteParams):
-    """Controller 3: F_1, F_2 the interpolation range [N]; normalise the blend."""
+    """Controller 3: F_1, F_2 the interpolation range [N] (None = derived from the machine,
+    models.control.tuning.interp_band: 10 and 17 kN on the backhoe crowd, 9.3); normalise the
+    blend."""
 
-    F_1: float = 10.0e3
-    F_2: float = 17.0e3
+    F_1: float | None = None
+    F_2: float | None = None
     normalise: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require_finite("F_1", self.F_1)
-        require_finite("F_2", self.F_2)
-        if not self.F_2 > self.F_1:
+        for name in ("F_1", "F_2"):
+            if getattr(self, name) is not None:
+                require_finite(name, getattr(self, name))
+        if self.F_1 is not None and self.F_2 is not None and not self.F_2 > self.F_1:
             raise ParameterError(f"F_2 must be > F_1, got F_1={self.F_1!r}, F_2={self.F_2!r}")
 
 

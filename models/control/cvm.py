@@ -22,10 +22,13 @@ PLSRE - the valve control of section 8.6 (:func:`models.modes.plsre_valve_contro
   q_sa = w A_a v, q_at = (1 - w) A_a v, so gamma = [w / sg(p_s - p_a)] /
   [(1 - w) / sg(p_r - p_a)] at the measured p_s; K_CVM (8.31) and K_at (8.34)
   from the thesis algebra, K_sa = gamma K_at;
-* supply set point: standby when w = 0 (pure LSRE); otherwise the larger of
-  eq. 8.39 (:func:`models.modes.cvm_supply_setpoint`, at the desired pressures)
-  and p_a,Des + max(P_min, (q_sa / (margin K_sa,max))^2) so that K_sa can pass
-  its share of the flow; always at least p_r_cmd + P_min (makeup, see below).
+* supply set point: standby when w = 0 (pure LSRE); otherwise
+  p_a,Des + max(P_min, (q_sa / (margin K_sa,max))^2) so that K_sa can pass its
+  share of the flow, and while K_at still regenerates (w < 1) at least eq. 8.39
+  (:func:`models.modes.cvm_supply_setpoint`, at the desired pressures; at w = 1
+  K_at is closed and eq. 8.39's regeneration drop R (p_r - p_a) < 0 would raise
+  the supply for nothing: 14.4 instead of 7.5 MPa on the 63 mm machine of
+  issue 13); always at least p_r_cmd + P_min (makeup, see below).
 * return request (contract v2).  The return-side drops of eq. 8.39 are
   P_2 = p_r - p_a (K_at) and P_3 = p_b - p_r (K_bt); regeneration needs the
   margin d = P_2 >= d_hi.  With P_a,Des = (F/A_b + P_b,Des)/R and P_b,Des =
@@ -98,9 +101,11 @@ class CVMParams(LoadFilterParams):
         *assumed*: the margin can never exceed p_r - p_cav (K_bt keeps p_a >=
         p_cav), which is only 0.5 MPa with the 0.7 MPa return check of the
         backhoe, so the band must fit below it.
-    regen_load: 13.5 kN, PLSRE only: the highest load for which the return line is
-        raised to keep full regeneration (chapter 9's switching load, 9.3, so that
-        controllers 2, 3 and 4 regenerate over the same load range).
+    regen_load: PLSRE only: the highest load for which the return line is raised to keep
+        full regeneration [N]; None = derived from the machine
+        (models.control.tuning.regen_load: the backhoe crowd's 13.5 kN of 9.3, the switching
+        load of chapter 9, so that controllers 2, 3 and 4 regenerate over the same load
+        range; else 0.19 of LSRE's force capability).
     F_lo, F_hi: PHSRE/PLSRR split band on the load [N]; None = *assumed*:
         PHSRE 0.2 and 0.5 of HSRE's largest force p_max (A_a - A_b) (eq. 4.65),
         where the regeneration valve still sees P_min; PLSRR: the load LSRR
@@ -114,12 +119,13 @@ class CVMParams(LoadFilterParams):
     d_hi: float | None = None
     F_lo: float | None = None
     F_hi: float | None = None
-    regen_load: float = 13.5e3
+    regen_load: float | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require_range("margin", self.margin, 0.05, 1.0)
-        require_finite("regen_load", self.regen_load)
+        if self.regen_load is not None:
+            require_finite("regen_load", self.regen_load)
         for n in ("d_lo", "d_hi", "F_lo", "F_hi"):
             if getattr(self, n) is not None:
                 require_finite(n, getattr(self, n))
@@ -249,8 +255,9 @@ def plsre_plan(c, v, F, p_s, p_r, w_min):
         ps_cmd = c.p_standby
     else:
         q_sa = w * q_a
-        ps_cmd = max(plsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min),
-                     p_a + max(c.P_min, (q_sa / c.Kmax_sa) ** 2))
+        ps_cmd = p_a + max(c.P_min, (q_sa / c.Kmax_sa) ** 2)
+        if w < 1.0:  # eq. 8.39 balances three valves' drops; at w = 1 K_at is closed (PE)
+            ps_cmd = max(plsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min), ps_cmd)
     return True, K_sa, K_at, K_bt, ps_cmd, w, p_a, p_b
 
 
@@ -356,7 +363,10 @@ class PLSREController(_CVMBase):
         if v_ref <= 0.0:
             self.w = 0.0
             return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self._limit_return(self.p_crack, dt)
-        ok, K_sa, K_at, K_bt, ps_cmd, w, p_r_req = plsre_compute(self._c, self._F, self._F_open, meas.p_s,
+        # the supply the openings are sized for: the measured one, or the last request while the
+        # pump has not reached it (models.control.discrete, "Pressure lag")
+        p_s = max(meas.p_s, self._out.p_s_cmd)
+        ok, K_sa, K_at, K_bt, ps_cmd, w, p_r_req = plsre_compute(self._c, self._F, self._F_open, p_s,
                                                                  meas.p_r, v_ref)
         p_r_cmd = self._limit_return(p_r_req, dt)
         if not ok:
@@ -446,7 +456,8 @@ def _setpoint_ok(c, K4u, v, F, p_s, p_r):
 @jitable
 def scaled_setpoint(c, K4u, v, F, p_r):
     """Smallest p_s giving speed v within the opening margin (and the regeneration valve's P_min
-    while it is open), by bisection on the steady solve; at least eq. 8.37/8.38."""
+    while it is open), by bisection on the steady solve; at least eq. 8.37/8.38 while the
+    regenerating valve (PHSRE K_sb, PLSRR K_bt) is open."""
     lo, hi = max(c.p_standby, p_r), c.p_max
     if not _setpoint_ok(c, K4u, v, F, hi, p_r):
         ps = hi
@@ -462,10 +473,19 @@ def scaled_setpoint(c, K4u, v, F, p_r):
         ps = hi
     found, _, p_a, p_b, _, _ = _steady_scaled(c, K4u, _scale_max(c, K4u), F, ps, p_r)
     if found:
+        # eq. 8.37/8.38 balance the drops of all three valves (w = 0: the regenerative mode);
+        # with the regenerating valve closed (w = 1: PE or PR) two remain, and the powered
+        # mode's own floor keeps P_min across both, P_eq = (R + 1) P_min (eq. 2.37 in eq. 2.38
+        # PE / eq. 2.41 PR); in between the floor moves with the split w (PHSRE: w = K_bt;
+        # PLSRR: w = K_sb of the unit openings)
+        peq2 = (c.R + 1.0) * c.P_min
         if c.phsre:
-            ps = max(ps, phsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min))
+            w, floor3 = K4u[3], phsre_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min)
+            floor2 = (peq2 + p_r + F / c.A_b) / c.R
         else:
-            ps = max(ps, plsrr_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min))
+            w, floor3 = K4u[1], plsrr_supply_setpoint(p_a, p_b, p_r, c.R, c.P_min)
+            floor2 = peq2 + c.R * p_r - F / c.A_b
+        ps = min(max(ps, (1.0 - w) * floor3 + w * floor2), c.p_max)
     return ps
 
 
@@ -512,8 +532,10 @@ def _scaled_capability(c, F, p_s, p_r, v_target):
 def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed, w, v_sp, ps_sp):
     """(K4, p_s_cmd, w) for speed > 0 and this sample's split w: the openings' common scale
     speed / v(unit openings), v from the steady solve at the measured pressures with the
-    ramp-tracking load F_open; the set point is ps_sp when speed == v_sp (the capability's search
-    with the same arguments)."""
+    ramp-tracking load F_open (not at the last request as the discrete controllers' "Pressure
+    lag": measured on the family test, that made PHSRE/PLSRR fall short of the command in the
+    powered end: pass rate 45 / 20 % against 57 / 48 % on 20 machines); the set point is ps_sp when
+    speed == v_sp (the capability's search with the same arguments)."""
     K4u = scaled_unit_openings(c, w)
     ps_cmd = ps_sp if speed == v_sp else scaled_setpoint(c, K4u, speed, F, p_r)
     found, v, _, _, _, _ = _steady_scaled(c, K4u, 1.0, F_open, max(p_s, p_r), p_r)  # openings' scale

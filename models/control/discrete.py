@@ -173,7 +173,9 @@ class DiscreteParams(LoadFilterParams):
         around the transition line r_mode (6.5.1 asks for one, gives no value).
     switch_fraction: 0.5: PE -> HSRE at this fraction of the stroke (Table 6.1
         uses 1/4, 1/2, 3/4).
-    switch_load: 13.5 kN (9.3 controller 2): LSRE -> PE when F >= switch_load.
+    switch_load: LSRE -> PE when F >= switch_load [N]; None = derived from the machine
+        (models.control.tuning.regen_load: the machine file's control.regen_load, the
+        backhoe crowd's 13.5 kN of 9.3 controller 2, else 0.19 of LSRE's force capability).
     load_band: 1 kN, *assumed*: PE -> LSRE again only when F < switch_load -
         load_band (hysteresis; chapter 9 switches once per stroke).
     load_low_mode / load_high_mode: LSRE / PE (chapter 9).
@@ -189,7 +191,7 @@ class DiscreteParams(LoadFilterParams):
     keq_margin: float = 0.9
     hysteresis: float = 0.1
     switch_fraction: float = 0.5
-    switch_load: float = 13.5e3
+    switch_load: float | None = None
     load_band: float = 1.0e3
     load_low_mode: int = MODE_LSRE
     load_high_mode: int = MODE_PE
@@ -210,7 +212,8 @@ class DiscreteParams(LoadFilterParams):
         require_range("keq_margin", self.keq_margin, 0.05, 1.0)
         require_range("hysteresis", self.hysteresis, 0.0, 0.9)
         require_range("switch_fraction", self.switch_fraction, 0.0, 1.0)
-        require_finite("switch_load", self.switch_load)
+        if self.switch_load is not None:
+            require_finite("switch_load", self.switch_load)
         require_range("load_band", self.load_band, 0.0, 1.0e7)
 
 
@@ -271,7 +274,9 @@ class DiscreteController(LoadEstimating, Controller):
                  policy=None) -> None:
         from models.control import policies as _pol
 
-        p = params if params is not None else DiscreteParams()
+        from models.control.tuning import resolve
+
+        p = resolve(params if params is not None else DiscreteParams(), machine)
         self._policy = policy if policy is not None else _pol.make_policy(p, machine)
         self._n_extra = 1 + LoadEstimate.n_state + self._policy.n_state
         self._keq_sp = {m: keq_line_max(machine, m) * p.keq_margin

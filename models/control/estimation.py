@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 
 from models.control.base import ControllerParams
-from models.machines import require_nonnegative, require_positive
+from models.machines import ParameterError, require_nonnegative, require_positive
 
 __all__ = ["LoadFilterParams", "LoadEstimate", "lowpass", "rate_limit", "track"]
 
@@ -81,15 +81,26 @@ class LoadFilterParams(ControllerParams):
         makeup (A_a - A_b) v would come through the tank's anti-cavitation check with
         the return line below tank pressure: with an overrunning load the head chamber
         then cavitates.  Twice the fade-in band puts the reducer fully in.
+    inertia_compensation: True, *designed* (issue 13): the estimate is the external load
+        p_a A_a - p_b A_b - M dv/dt with M the machine's equivalent load mass
+        (``load.mass``) and dv/dt the measured speed's change over the sample; without
+        it the estimate carries the inertia force of every speed change, so a
+        quasi-static inverse of it opens the valves further the harder the load
+        accelerates and keeps them open after the acceleration ends: the speed
+        overshoots (family test, docs/family.md; 63 mm machine of issue 13: 23 %).
+        False: F = p_a A_a - p_b A_b (eq. 3.2, friction and inertia lumped in).
     """
 
     load_tau: float = 0.25
     p_r_rate: float = 5.0e6
     open_omega: float = 2.0
     makeup_margin: float = 0.1e6
+    inertia_compensation: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not isinstance(self.inertia_compensation, bool):
+            raise ParameterError(f"inertia_compensation must be a bool, got {self.inertia_compensation!r}")
         require_nonnegative("load_tau", self.load_tau)
         require_positive("p_r_rate", self.p_r_rate)
         require_positive("open_omega", self.open_omega)
@@ -108,7 +119,7 @@ class LoadEstimate:
     sees no filter transient.  State: 6 floats (:meth:`get_state`).
     """
 
-    n_state = 6
+    n_state = 7
 
     def __init__(self, params: LoadFilterParams, p_r_lo: float, p_r_hi: float) -> None:
         self.params = params
@@ -119,6 +130,7 @@ class LoadEstimate:
         self.F = self.F_raw = self.F_open = self.trend = 0.0
         self.p_r_last = self.p_r_lo
         self.started = False
+        self.v_last = 0.0  #: measured speed of the last sample (inertia compensation)
 
     def update(self, F_raw: float, p_r_meas: float, dt: float, moving: bool = True) -> float:
         """New sample: returns the filtered estimate F.  While the piston stands still
@@ -148,11 +160,12 @@ class LoadEstimate:
         return self.p_r_last
 
     def get_state(self) -> tuple[float, ...]:
-        return (self.F, self.F_raw, self.F_open, self.trend, self.p_r_last, float(self.started))
+        return (self.F, self.F_raw, self.F_open, self.trend, self.p_r_last, float(self.started), self.v_last)
 
     def set_state(self, s) -> None:
         self.F, self.F_raw, self.F_open, self.trend, self.p_r_last = (float(v) for v in s[:5])
         self.started = bool(s[5])
+        self.v_last = float(s[6])
 
 
 class LoadEstimating:
@@ -181,9 +194,15 @@ class LoadEstimating:
         return m.p_a * self.A_a - m.p_b * self.A_b
 
     def _update_load(self, meas) -> float:
-        """Raw, filtered and ramp-tracking load estimates of this sample (models.control.discrete)."""
-        return self._est.update(self.load_estimate(meas), meas.p_r, self._dt,
-                                abs(meas.v) >= self.params.v_stop)
+        """Raw, filtered and ramp-tracking load estimates of this sample (models.control.discrete);
+        the raw one less the inertia force M dv/dt of the measured speed change
+        (``inertia_compensation``, LoadFilterParams)."""
+        est = self._est
+        F = self.load_estimate(meas)
+        if self.params.inertia_compensation and est.started and self._dt > 0.0:
+            F -= self.machine.load.mass * (meas.v - est.v_last) / self._dt
+        est.v_last = meas.v
+        return est.update(F, meas.p_r, self._dt, abs(meas.v) >= self.params.v_stop)
 
     def _limit_return(self, p_r: float, dt: float) -> float:
         """Slew-limited return request (p_r_rate), remembered for the next sample."""

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
@@ -313,8 +313,13 @@ class ControlLimits:
     #: calibration per machine (below the load's lowest lightly damped mode on a
     #: flexible load, high on a rigid one); see models.control.estimation
     load_bandwidth: float
+    #: optional ECU calibration: the load up to which low-side regeneration (LSRE, PLSRE) is used
+    #: [N]; None = derived from the machine (models.control.tuning.regen_load)
+    regen_load: float | None = None
 
     def __post_init__(self) -> None:
+        if self.regen_load is not None:
+            require_finite("control.regen_load", self.regen_load)
         require_positive("control.P_min", self.P_min)
         require_positive("control.load_bandwidth", self.load_bandwidth)
         require_nonnegative("control.p_cav", self.p_cav)
@@ -480,8 +485,9 @@ def _section(data: dict, name: str, prefix: str, sources: dict[str, Source], col
 
 def _build(cls, values: dict[str, Any], prefix: str, sources: dict[str, Source] | None = None, col=_RAISE):
     names = {f.name for f in fields(cls)}
+    required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
     failed = {k for k in names if f"{prefix}.{k}" in col.failed}
-    missing = names - set(values) - failed
+    missing = required - set(values) - failed
     unknown = set(values) - names
     if missing:
         raise ParameterError(f"[{prefix}] lacks {sorted(missing)}")

@@ -1,0 +1,105 @@
+"""Controller tuning derived from the machine (issue 13): the rules behind the defaults.
+
+A tuning value that the thesis gives for one machine (chapter 9's 13.5 kN switching load of the
+backhoe crowd) is turned into a rule that gives that value on that machine and a value of the
+same meaning on any other one.  A machine file may still state the value itself
+(``control.regen_load``, with its provenance: the two backhoe functions state the thesis's
+13.5 kN, seed 9.3), and an explicit controller parameter overrides both.  docs/tuning.md lists
+every rule with its numbers on the shipped machines.
+
+LSRE's force capability with a raised return line
+--------------------------------------------------
+In LSRE the head chamber is fed from the return line through K_at and the rod chamber drains to
+it through K_bt; with the drops P_2 = p_r - p_a and P_3 = p_b - p_r the force balance
+p_a A_a - p_b A_b = F (eq. 3.2) gives
+
+    F = (R - 1) A_b p_r - R A_b P_2 - A_b P_3 .
+
+With both drops at the controllable minimum P_min (eq. 2.37) and the return line at the highest
+request the makeup can hold, p_r,max = p_max - P_min (the reducing valve needs P_min below the
+pump, contract v2), the largest load LSRE moves is
+
+    F_LSRE,max = A_b [(R - 1) p_r,max - (R + 1) P_min]                       (eq. 2.44-2.46)
+
+(independent of the speed: the pump supplies only the makeup (A_a - A_b) v; the valves'
+capacity limits the speed, not the force).  Backhoe crowd: A_b = 4737 mm^2, R = 1.658,
+p_max = 25 MPa, P_min = 0.4 MPa: 71.7 kN.
+
+Regeneration load (switch LSRE -> PE, PLSRE's regeneration range)
+---------------------------------------------------------------
+Chapter 9 (9.3) switches the crowd from LSRE to PE at 13.5 kN, "since the remaining part of the
+motion needs higher force capability": a switch well before LSRE's capability, keeping reserve
+for the load that keeps rising while the filtered estimate and the switch catch up.  As a share
+of the capability that is 13.5 / 71.7 = 0.19 (:data:`REGEN_FRACTION`, reconstructed from 9.3),
+and the rule is ``regen_load = REGEN_FRACTION x F_LSRE,max``.  Chapter 9's controller 3
+interpolates over [10, 17] kN around it: the band is kept in proportion
+(:data:`INTERP_BAND`, reconstructed from 9.3).
+"""
+from __future__ import annotations
+
+from models.machines import Machine, ParameterError
+
+__all__ = ["REGEN_FRACTION", "INTERP_BAND", "lsre_force_capability", "regen_load", "interp_band", "search_rate", "resolve"]
+
+#: regeneration load as a share of LSRE's force capability: 13.5 kN / 71.7 kN of the backhoe
+#: crowd (9.3), *reconstructed*
+REGEN_FRACTION = 0.19
+#: chapter 9 controller 3's interpolation band [F_1, F_2] relative to the regeneration load:
+#: [10, 17] kN / 13.5 kN (9.3), *reconstructed*
+INTERP_BAND = (10.0 / 13.5, 17.0 / 13.5)
+
+
+def lsre_force_capability(machine: Machine) -> float:
+    """Largest load resisting extension that LSRE moves, F_LSRE,max [N] (module docstring)."""
+    cyl, P_min = machine.cylinder, machine.control.P_min
+    p_r_max = max(machine.return_line.p_crack, machine.pump.p_max - P_min)
+    return cyl.A_b * ((cyl.R - 1.0) * p_r_max - (cyl.R + 1.0) * P_min)
+
+
+def regen_load(machine: Machine) -> float:
+    """The load up to which low-side regeneration is used [N]: the machine file's
+    ``control.regen_load`` where it states one, else REGEN_FRACTION x F_LSRE,max."""
+    stated = machine.control.regen_load
+    if stated is not None:
+        return float(stated)
+    return REGEN_FRACTION * lsre_force_capability(machine)
+
+
+def interp_band(machine: Machine) -> tuple[float, float]:
+    """Chapter 9 controller 3's interpolation range (F_1, F_2) [N] around :func:`regen_load`.
+
+    A regeneration load <= 0 (a machine whose LSRE cannot hold a resisting load) gives a band
+    1 kN wide above it, so that F_2 > F_1 always."""
+    F = regen_load(machine)
+    if F <= 0.0:
+        return F, F + 1.0e3
+    return INTERP_BAND[0] * F, INTERP_BAND[1] * F
+
+
+def search_rate(machine: Machine) -> float:
+    """Start-up search rate of the driving node's request [Pa/s] (models.control.base, "Start-up
+    search"): standby to p_max in ten pump time constants (0.5 s for tau = 0.05 s), *assumed*."""
+    pump = machine.pump
+    return (pump.p_max - pump.p_min) / (10.0 * max(pump.tau, 0.01))
+
+
+def resolve(params, machine: Machine):
+    """``params`` (a controller parameter dataclass) with every machine-derived tuning value left
+    at None filled in: ``switch_load`` and ``regen_load`` by :func:`regen_load`, ``F_1``/``F_2`` by
+    :func:`interp_band` (fields the dataclass does not have are skipped)."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(params)}
+    new = {}
+    for name in ("switch_load", "regen_load"):
+        if name in names and getattr(params, name) is None:
+            new[name] = regen_load(machine)
+    if "F_1" in names and (params.F_1 is None or params.F_2 is None):
+        F_1, F_2 = interp_band(machine)
+        F_1 = F_1 if params.F_1 is None else params.F_1
+        F_2 = F_2 if params.F_2 is None else params.F_2
+        if not F_2 > F_1:
+            raise ParameterError(f"F_2 must be > F_1, got F_1={F_1!r}, F_2={F_2!r} (the unset one derived from "
+                                 f"machine {machine.name!r}: models.control.tuning.interp_band)")
+        new.update(F_1=F_1, F_2=F_2)
+    return dataclasses.replace(params, **new) if new else params

@@ -1,0 +1,113 @@
+"""Controller tuning derived from the machine (models/control/tuning.py, docs/tuning.md).
+
+The rules are checked against the force balance written independently (chamber pressures at
+p_r -+ P_min, not the closed form), reproduce the thesis's own value on the machine it was given
+for, hold over generated machines, and give way to explicit values in the documented order.  The
+start-up search and the inertia-compensated load estimate are checked on the controller itself.
+"""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from models.control import make_controller, tuning
+from models.machines import ParameterError, load_machine
+from models.machines.family import generate_one, to_machine
+
+CROWD = load_machine("backhoe_crowd")
+
+
+def _lsre_force_by_pressures(m):
+    """LSRE at the highest return request: head at p_r - P_min (fed through K_at), rod at
+    p_r + P_min (draining through K_bt), force = p_a A_a - p_b A_b (eq. 3.2)."""
+    P_min = m.control.P_min
+    p_r = m.pump.p_max - P_min
+    return (p_r - P_min) * m.cylinder.A_a - (p_r + P_min) * m.cylinder.A_b
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_lsre_capability_is_the_force_balance_at_the_highest_return_request(i):
+    m = to_machine(generate_one(3, i % 400))
+    assert tuning.lsre_force_capability(m) == pytest.approx(_lsre_force_by_pressures(m), rel=1e-12)
+    F_1, F_2 = tuning.interp_band(m)
+    assert F_2 > F_1
+    assert tuning.regen_load(m) == pytest.approx(tuning.REGEN_FRACTION * tuning.lsre_force_capability(m))
+
+
+def test_rule_reproduces_chapter_9_on_the_crowd():
+    """9.3: 13.5 kN on the backhoe crowd; its machine file states it (seed), the rule gives it
+    within 1 % (the rule's fraction is reconstructed from it)."""
+    assert CROWD.control.regen_load == 13.5e3 and CROWD.source("control.regen_load").kind == "seed"
+    assert tuning.REGEN_FRACTION * tuning.lsre_force_capability(CROWD) == pytest.approx(13.5e3, rel=0.01)
+    assert tuning.interp_band(CROWD) == pytest.approx((10e3, 17e3))
+    assert tuning.lsre_force_capability(CROWD) == pytest.approx(71.6e3, rel=2e-3)  # docs/tuning.md
+
+
+def test_explicit_values_win_in_the_documented_order():
+    m63 = load_machine("datasheet_63mm")
+    assert m63.control.regen_load is None
+    derived = tuning.regen_load(m63)
+    assert derived == pytest.approx(3.394e3, rel=1e-3)
+    assert make_controller("ch9_2", m63).params.switch_load == pytest.approx(derived)
+    assert make_controller("ch9_4", m63).params.regen_load == pytest.approx(derived)
+    assert make_controller("ch9_2", m63, switch_load=9e3).params.switch_load == 9e3  # parameter wins
+    assert make_controller("ch9_2", CROWD).params.switch_load == 13.5e3  # machine file over rule
+    c3 = make_controller("ch9_3", m63, F_2=5e3)
+    assert c3.params.F_2 == 5e3 and c3.params.F_1 == pytest.approx(tuning.interp_band(m63)[0])
+
+
+def test_a_band_that_cannot_hold_names_both_ends():
+    with pytest.raises(ParameterError) as exc:
+        make_controller("ch9_3", CROWD, F_2=5e3)  # below the derived F_1 = 10 kN
+    assert "F_1=10000" in str(exc.value) and "F_2=5000" in str(exc.value)
+
+
+def test_controller_fmu_parameter_zero_means_derived():
+    """The FMU's tuning start value 0 stands for "derived" (docs/tuning.md)."""
+    import fmu_src.imhyd_ctrl_ch9_2 as ch92
+
+    cls = next(v for v in vars(ch92).values() if isinstance(v, type) and getattr(v, "kind", "") == "ch9_2")
+    assert "switch_load" in cls.derived_when_zero
+    var = next(v for v in cls.variables if v.name == "switch_load")
+    assert var.start == 0.0 and "derived from the machine" in var.description
+
+
+def _meas(v_cmd, p_a, p_b, p_s, v, x=0.2):
+    return dict(v_cmd=v_cmd, p_a=p_a, p_b=p_b, p_s=p_s, p_r=0.7e6, x=x, v=v)
+
+
+def test_start_up_search_raises_the_supply_request_until_the_piston_moves():
+    """Standing still under a command (an end stop carries the load): the supply request rises by
+    search_rate x sample time per sample; once the piston moves it follows the estimate again."""
+    c = make_controller("pe", CROWD)
+    Ts = c.params.sample_time
+    rate = tuning.search_rate(CROWD)
+    assert rate == pytest.approx((25e6 - 3e6) / 0.5)
+    ps = []
+    for k in range(12):  # the piston does not move, pressures stay at a light hold
+        ps.append(c.step(k * Ts, _meas(0.1, 1.0e6, 0.0, 3.0e6, 0.0)).p_s_cmd)
+    steps = np.diff(ps[3:])
+    assert np.all(steps >= rate * Ts * (1 - 1e-9)), steps
+    moving = c.step(12 * Ts, _meas(0.1, 1.0e6, 0.0, ps[-1], 0.05)).p_s_cmd
+    assert moving < ps[-1]  # the estimate's set point again (the search has stopped)
+
+
+def test_load_estimate_subtracts_the_inertia_of_the_measured_speed_change():
+    """p_a A_a - p_b A_b = F_ext + M a: with the speed rising 0.01 m/s per 10 ms sample (a = 1
+    m/s^2) the raw estimate is the hydraulic force less M a = 2000 N; without the compensation it
+    is the hydraulic force."""
+    A_a, A_b, M = CROWD.cylinder.A_a, CROWD.cylinder.A_b, CROWD.load.mass
+    p_a, p_b = 8e6, 1e6
+    F_hyd = p_a * A_a - p_b * A_b
+    raw = {}
+    for comp in (True, False):
+        c = make_controller("pe", CROWD, inertia_compensation=comp)
+        for k in range(6):
+            c.step(k * 0.01, _meas(0.3, p_a, p_b, 12e6, 0.05 + 0.01 * k))
+        raw[comp] = c._est.F_raw
+    assert raw[False] == pytest.approx(F_hyd, rel=1e-12)
+    assert raw[True] == pytest.approx(F_hyd - M * 1.0, rel=1e-9)
+    assert M == 2000.0 and math.isclose(raw[False] - raw[True], 2000.0, rel_tol=1e-9)
