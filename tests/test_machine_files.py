@@ -353,3 +353,21 @@ def test_machine_check_exit_2_lists_every_problem(tmp_path, capsys):
     assert main(["machine", "check", str(tmp_path / "junk.toml")]) == 2
     assert "not valid TOML" in capsys.readouterr().err
     assert main(["machine"]) == 2 and main(["machine", "check"]) == 2
+
+
+def test_a_machine_file_is_parsed_once_per_name_and_content(tmp_path):
+    """load_machine keeps what it parsed by (file name, bytes): the repository's file and an FMU's
+    resources copy of it give the same Machine object; an edited file is parsed again."""
+    from models.machines import MACHINE_DIR
+
+    a = load_machine("backhoe_crowd")
+    copy = tmp_path / "res" / "backhoe_crowd.toml"
+    copy.parent.mkdir()
+    copy.write_bytes((MACHINE_DIR / "backhoe_crowd.toml").read_bytes())
+    assert load_machine(copy) is a and load_machine("backhoe_crowd", search=[copy.parent]) is a
+    text = copy.read_text().replace('mass = { value = 2000,', 'mass = { value = 2100,')
+    assert text != copy.read_text()
+    copy.write_text(text)
+    b = load_machine(copy)
+    assert b is not a and b.load.mass == 2100.0 and a.load.mass == 2000.0
+    assert load_machine(copy) is b  # and kept again

@@ -17,7 +17,7 @@ import dataclasses
 
 from typing import Any
 
-from models.control.base import (MODE_NAMES, Controller, ControllerOutput, ControllerParams,  # noqa: F401
+from models.control.base import (MODE_NAMES, MODE_PE, Controller, ControllerOutput, ControllerParams,  # noqa: F401
                                  Measurement, params_from_kwargs)
 from models.control.chapter9 import InterpolatingController, InterpParams
 from models.control.cvm import CVMParams, PHSREController, PLSREController, PLSRRController
@@ -31,7 +31,7 @@ __all__ = ["make_controller", "KINDS", "kind_defaults", "Controller", "Controlle
 
 #: kind -> (controller class, params class, fixed parameter values, description)
 _KINDS: dict[str, tuple[type, type, dict, str]] = {
-    "pe": (DiscreteController, DiscreteParams, {"policy": "fixed", "mode_extend": 1},
+    "pe": (DiscreteController, DiscreteParams, {"policy": "fixed", "mode_extend": MODE_PE},
            "discrete modes, PE extension / PR retraction"),
     "discrete": (DiscreteController, DiscreteParams, {},
                  "discrete modes, policy and modes as parameters"),
@@ -41,7 +41,7 @@ _KINDS: dict[str, tuple[type, type, dict, str]] = {
                         "PE, HSRE from switch_fraction of the stroke (Table 6.1)"),
     "load_switch": (DiscreteController, DiscreteParams, {"policy": "load"},
                     "LSRE, PE from switch_load (chapter 9 controller 2)"),
-    "ch9_1": (DiscreteController, DiscreteParams, {"policy": "fixed", "mode_extend": 1},
+    "ch9_1": (DiscreteController, DiscreteParams, {"policy": "fixed", "mode_extend": MODE_PE},
               "chapter 9 controller 1: all PE"),
     "ch9_2": (DiscreteController, DiscreteParams, {"policy": "load"},
               "chapter 9 controller 2: LSRE, abrupt switch to PE at 13.5 kN"),

@@ -33,7 +33,7 @@ K_at); 4 for w = 0, 1 for w = 1.
 Chapter 9 gives no numbers for the range: F_1 = 10 kN, F_2 = 17 kN are
 *assumed* (centred on controller 2's 13.5 kN switching load).
 
-Load estimates (:mod:`models.control.discrete`, "Load estimate"): the weight w,
+Load estimates (docs/discrete_controller.md, "Load estimate"): the weight w,
 the set points and the capability use the filtered estimate (load_tau), the
 openings and the normalising steady solve the ramp-tracking one (open_omega);
 the return request is slew-limited (p_r_rate).  With the raw estimate the

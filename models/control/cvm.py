@@ -51,7 +51,7 @@ Load estimates (all three): the split schedule, the return plan and the
 capability use the filtered estimate (``load_tau``), the openings the
 ramp-tracking one (``open_omega``), and the return request is slew-limited
 (``p_r_rate``): the return plan above with the raw estimate of the same sample
-is the unity-gain loop explained in :mod:`models.control.discrete` ("Load
+is the unity-gain loop explained in docs/discrete_controller.md ("Load
 estimate"), which made PLSRE oscillate with a growing amplitude on the dynamic
 plant.  While regenerating the request stays ``makeup_margin`` above p_crack
 (the makeup reducing valve is off at p_crack, contract v2).
@@ -364,7 +364,7 @@ class PLSREController(_CVMBase):
             self.w = 0.0
             return (0.0, 0.0, 0.0, 0.0), self.p_standby, MODE_PLSRE, self._limit_return(self.p_crack, dt)
         # the supply the openings are sized for: the measured one, or the last request while the
-        # pump has not reached it (models.control.discrete, "Pressure lag")
+        # pump has not reached it (docs/discrete_controller.md, "Pressure lag")
         p_s = max(meas.p_s, self._out.p_s_cmd)
         ok, K_sa, K_at, K_bt, ps_cmd, w, p_r_req = plsre_compute(self._c, self._F, self._F_open, p_s,
                                                                  meas.p_r, v_ref)
@@ -548,7 +548,7 @@ def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed, w, v_sp, ps_sp):
             return (0.0, 0.0, 0.0, 0.0), ps_cmd, w
         # the estimate says no drive, the measured pressures say the flow goes the mode's way:
         # the continuous limit v_unit -> 0+ (full scale), not closed valves (see
-        # models.control.discrete, "Drive limit")
+        # docs/discrete_controller.md, "Drive limit")
         s = _scale_max(c, K4u)
     else:
         s = min(speed / v_unit, _scale_max(c, K4u))

@@ -5,7 +5,7 @@ faults):
 
 1. load estimate from the measured pressures, ``F = p_a A_a - p_b A_b``
    (eq. 3.2: the hydraulic force that balances load plus friction in steady
-   state; positive resists extension), conditioned (see "Load estimate" below):
+   state; positive resists extension), conditioned (see "Load estimate" in docs/discrete_controller.md):
    a first-order low-pass ``F`` (``load_tau``) for the set points, the mode
    decisions and the capability, a ramp-tracking estimate ``F_open``
    (``open_omega``) for the valve openings;
@@ -45,93 +45,8 @@ faults):
    use the *measured* return pressure, so while the return line is still
    rising (P_eq <= 0 at the measured p_r) the valves stay closed for that sample.
 
-Load estimate (why it is filtered; dynamic plant, issue 4)
-----------------------------------------------------------
-*Return loop of eq. 2.45.*  In LSRE both chambers ride on the return pressure:
-p_a = p_r - dp_at, p_b = p_r + dp_bt (K_at: return -> head, K_bt: rod ->
-return), so the estimate splits into a part set by p_r itself and a part that
-is not:
-
-    F_est = p_a A_a - p_b A_b = (R - 1) A_b p_r - A_b P_eq,meas,
-    P_eq,meas = R dp_at + dp_bt       (the mode's weighted valve drop, eq. 2.22)
-
-and eq. 2.45 evaluated with the estimate of the same sample becomes
-
-    p_r,cmd = p_r + (P_eq,des - P_eq,meas) / (R - 1),   P_eq,des = max((A_b v/K_eq)^2, P_eq,min).
-
-That is not a set point but a dead-beat integrator on the valve drops: a
-change of p_r moves the estimate by (A_a - A_b) dp_r before the load moves and
-the request by exactly dp_r (loop gain 1), closed around the return-line and
-makeup (pump tau = 50 ms) lags and the 10 ms sampling - a growing pressure-
-speed oscillation on the dynamic plant (PLSRE at 8 kN: velocity standard
-deviation 8 % of the command in the second second, 13 % in the third,
-tests/test_ctrl_closedloop.py).  The p_r-independent information
-is P_eq,meas (or, in steady state, the true load); filtering F with the time
-constant ``load_tau`` turns the same law into an integrator with integral time
-load_tau on the drop error, p_r,cmd' ~ (P_eq,des - P_eq,meas) / ((R - 1) load_tau),
-whose crossover 1/load_tau = 4 rad/s is well below the 20 rad/s pump lag and
-the 10 ms sample: stable, and the steady state (P_eq,meas = P_eq,des, i.e. eq.
-2.45 with the true load) is unchanged.  The same loop exists for the PE supply
-request of eq. 2.38 (p_s moves p_a), and the same filter serves it.
-
-*Inertia and switching.*  The estimate also carries M a: the 2000 kg crowd at
-the 2 m/s^2 command ramp adds 4 kN for 0.07 s, enough to cross chapter 9's
-13.5 kN switching load from 10 kN; through the 0.25 s filter it is < 1 kN.
-The load switch keeps its hysteresis band (``load_band``) on the filtered
-estimate, and the return request is slew-limited (``p_r_rate``): the step of
-the request at a mode change (LSRE -> PE: to p_crack) becomes a ramp.
-
-Valve openings
---------------
-The openings invert the quasi-static flow equations for the load.  With the
-instantaneous estimate the inverse cancels the orifices' own pressure-flow
-damping (dq/dp_load < 0) at every frequency: a load mode that swings the
-chamber pressure (the telehandler boom on its oil column, ~1 Hz, 2 % structural
-damping) is then driven by a near-ideal flow source and the supply request
-chases it with the pump lag - the boom stalls (p_s ~ p_a), sinks and surges.
-A low-pass estimate would keep the damping but lag a rising load (chapter 9
-digging: 0.25 s x 4 kN/s = 1 kN, 7 % speed error), so the openings use the
-type-2 tracking estimate (:func:`models.control.estimation.track`, bandwidth
-``open_omega``): ramps without lag, the 1 Hz bounce and faster attenuated.
-
-Drive limit (boom chatter)
---------------------------
-The openings combine the smooth ``F_open`` with the *measured* supply pressure.
-When the pump is at its flow limit (PE on the telehandler boom: v_ref =
-q_max / A_a = 0.162 m/s) p_s is not regulated: it rides on p_a, which swings
-with the boom on its oil column (p_a 11.1 -> 7.7 MPa in 0.45 s), while
-F_open lags that swing by up to 17 kN.  P_eq(F_open) at the measured p_s then
-went <= 0 although the measured drop P_eq,meas was 1-4 MPa, and
-:func:`models.modes.valve_openings` returned "no_drive" = closed valves; closed,
-the pump recharged p_s within a sample or two and the valves opened fully
-again - a bang-bang of the openings every 2-4 samples (velocity 90-200 mm/s,
-~10 Hz, boom experiment).  Closed valves are right only when the flow through
-them would reverse (P_eq,meas <= 0, the load would push oil back); while the
-measured pressures still drive the load the openings take the continuous limit
-of the opening-limited branch as P_eq(F_open) -> 0+, the largest openings
-(:meth:`DiscreteController._drive_limited_load`).  The CVM controllers do the
-same (models.control.cvm).
-
-Pressure lag (start-up against a load, issue 13)
-------------------------------------------------
-The quasi-static inverse sizes the openings for v_ref at the *measured* node
-pressures.  While the pump is still rising to the request (from standby, tau
-0.05 s, or flow-limited), the measured drop across the inlet is small, so the
-openings come out large (up to K_max); when the pressure arrives a sample or
-two later they pass far more than A v_ref before the next samples close them
-down: on the 63 mm / 20 kN machine of issue 13, PE reached 227 mm/s on a
-150 mm/s command (51 %), and across the family test (docs/family.md) overshoot
-was the most common failure (pe 17 % of 24 machine-load runs passing).  The
-openings' common scale (K_eq) is therefore sized at the node pressures the last
-sample *requested* where they are above the measured ones (the pump will get
-there; a smaller opening meanwhile only slows the start), while their ratio
-alpha stays the one chosen at the measured pressures: the chamber pressures of
-the quasi-static solution depend on alpha only (eq. 2.13-2.25), so the
-cavitation and maximum-pressure limits of section 2.4 keep holding at the
-pressures actually present (sizing both at the request made the head chamber
-cavitate on 4 more family runs).  Measured: the 63 mm machine's PE peak 187
-mm/s, the family's pe 75 % and ch9_2 62 % passing on the first 12 machines
-(were 17 % and 12 %).  ``lag_sizing=False`` restores the old sizing.
+Design notes (why the load estimate is filtered, how the openings are sized, the drive limit,
+the pressure lag): docs/discrete_controller.md; the sections there are the names cited below.
 """
 from __future__ import annotations
 
@@ -179,7 +94,7 @@ class DiscreteParams(LoadFilterParams):
     load_band: 1 kN, *assumed*: PE -> LSRE again only when F < switch_load -
         load_band (hysteresis; chapter 9 switches once per stroke).
     load_low_mode / load_high_mode: LSRE / PE (chapter 9).
-    lag_sizing: True, *designed* (module docstring, "Pressure lag"): while the pump (or
+    lag_sizing: True, *designed* (docs/discrete_controller.md, "Pressure lag"): while the pump (or
         the return valve) has not yet reached the last sample's request, the openings'
         common scale is sized at the request, their ratio at the measured pressures.
         False sizes both at the measured pressures (the behaviour before issue 13).
@@ -348,7 +263,7 @@ class DiscreteController(LoadEstimating, Controller):
         K_a, K_b = vo.K_a, vo.K_b
         # pressure lag: the speed is sized at the requests of the last sample where the pump (or
         # the return valve) has not reached them yet, the ratio at the measured pressures (see
-        # "Pressure lag" in the module docstring)
+        # "Pressure lag" in docs/discrete_controller.md)
         p_s_req, p_r_req = max(p_s, self._out.p_s_cmd), max(meas.p_r, self._out.p_r_cmd)
         if self.params.lag_sizing and vo.K_eq > 0.0 and (p_s_req > p_s or p_r_req > meas.p_r):
             if mode not in (MODE_LSRE, MODE_LSRR):
@@ -371,8 +286,8 @@ class DiscreteController(LoadEstimating, Controller):
         P_eq is ``DRIVE_EPS`` of P_min, i.e. the openings at their largest (the
         continuous limit of the opening-limited branch as P_eq(F) -> 0+).  None when
         the measurement agrees that there is no drive (then the valves stay closed:
-        open, they would let the load push oil back).  See "Drive limit" in the
-        module docstring."""
+        open, they would let the load push oil back).  See "Drive limit" in
+        docs/discrete_controller.md."""
         cyl = self.machine.cylinder
         peq_meas = modes.p_eq_measured(mode, p_a=meas.p_a, p_b=meas.p_b, p_s=p_s, p_r=meas.p_r,
                                        R=cyl.R)

@@ -52,7 +52,7 @@ def rate_limit(prev: float, target: float, dt: float, rate: float) -> float:
 class LoadFilterParams(ControllerParams):
     """Load-estimate conditioning (controllers that estimate the load, eq. 3.2).
 
-    load_tau: 0.25 s, *designed* (models.control.discrete, "Load estimate"): time
+    load_tau: 0.25 s, *designed* (docs/discrete_controller.md, "Load estimate"): time
         constant of the first-order filter on F = p_a A_a - p_b A_b used for the
         set points and the mode decisions.  In LSRE/PLSRE it is the integral time
         of the return-pressure loop (eq. 2.45 with the measured estimate is an
@@ -66,7 +66,7 @@ class LoadFilterParams(ControllerParams):
         (1/((R - 1) A_b) = 0.32 MPa/kN): 5 MPa/s follows it with reserve; it
         keeps the request slower than the pump (tau 0.05 s) can feed the makeup
         above it (p_s >= p_r_cmd + P_min).
-    open_omega: 2 rad/s, *designed* (models.control.discrete, "Valve openings"):
+    open_omega: 2 rad/s, *designed* (docs/discrete_controller.md, "Valve openings"):
         bandwidth of the ramp-tracking load estimate (:func:`track`) with which
         the valve openings are computed.  Below it the openings follow the load
         (a slowly rising chapter-9 load is tracked without lag, so the speed

@@ -16,7 +16,7 @@ its memory as floats (part of the controller state vector).
   a load threshold (13.5 kN), with a hysteresis band.
 
 The load F the policies see is the controller's *filtered* estimate
-(:mod:`models.control.discrete`, "Load estimate"; ``load_tau``): the raw
+(docs/discrete_controller.md, "Load estimate"; ``load_tau``): the raw
 p_a A_a - p_b A_b carries the inertia M a (4 kN for the 2000 kg crowd at the
 2 m/s^2 ramp, more than the distance from 10 kN to the 13.5 kN switch) and the
 pressure transient of the switch itself (K_at swapped for K_sa), which the

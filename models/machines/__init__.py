@@ -158,7 +158,7 @@ class Friction:
 
     The pressure terms are seal friction and act against the motion; the model
     multiplies them by a smooth sign of v (width ``v_smooth``) so that friction
-    always dissipates (see models.hydraulics.cylinder).
+    always dissipates (models.hydraulics.chamber.friction_force).
     """
 
     a1: float  #: [m^2]
@@ -759,21 +759,46 @@ def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...
         raise ParameterError(f"machine file {str(p)!r} not found; available: {available()}")
     if not p.is_file():
         raise ParameterError(f"machine file {str(p)!r} is not a file")
-    data = _read(p)
     try:
-        return machine_from_dict(data, name=p.stem)
-    except ParameterError as exc:
-        raise ParameterError(f"machine file {str(p)!r}: {exc}") from None
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"machine file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
+    key = (p.stem, raw)
+    machine = _LOADED.get(key)
+    if machine is None:
+        data = _parse(p, raw)
+        try:
+            machine = machine_from_dict(data, name=p.stem)
+        except ParameterError as exc:
+            raise ParameterError(f"machine file {str(p)!r}: {exc}") from None
+        if len(_LOADED) >= _MAX_LOADED:
+            _LOADED.pop(next(iter(_LOADED)))
+        _LOADED[key] = machine
+    return machine
+
+
+#: machines by (file name stem, file bytes): a scenario run names the same machine file from the
+#: repository and from every FMU's resources copy, and every FMU build() (each instantiation, each
+#: fmi2Reset of a pooled instance) names it again; parsing costs ~1.5 ms, reading the bytes ~20 us.
+#: Exact: the machine is a function of the name and the bytes alone, and a Machine is immutable
+#: (frozen dataclasses, read-only mappings)
+_LOADED: dict[tuple[str, bytes], Machine] = {}
+_MAX_LOADED = 64
+
+
+def _parse(p: Path, raw: bytes) -> dict:
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"machine file {str(p)!r} is not a machine file (not valid TOML: {exc})") from None
 
 
 def _read(p: Path) -> dict:
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        raw = p.read_bytes()
     except OSError as exc:
         raise ParameterError(f"machine file {str(p)!r} cannot be read: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"machine file {str(p)!r} is not a machine file (not valid TOML: {exc})") from None
+    return _parse(p, raw)
 
 
 def machine_problems(data: dict, name: str = "machine") -> tuple[Machine | None, list[str]]:
