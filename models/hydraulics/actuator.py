@@ -92,8 +92,8 @@ import numpy as np
 
 from models.compiled import COMPILED, entry, jitable, pure, record, specialize
 from models.hydraulics import chamber as ch
-from models.hydraulics.integrator import (OK, S_JAC, S_NEWJ, IntegrationError, failure_message, make_integrator,
-                                          memory_layout, pack_memory, reset_memory, unpack_memory)
+from models.hydraulics.integrator import (OK, S_JAC, IntegrationError, KernelStepper, make_integrator, memory_layout,
+                                          pack_memory, reset_memory, unpack_memory)
 from models.hydraulics.orifice import orifice_flow_scalar
 from models.hydraulics.pump import RELIEF_DP_FULL, RELIEF_K_FACTOR, pressure_setpoint, pump_flow, relief_flow, relief_law
 from models.hydraulics.return_line import (MakeupCheck, MakeupReducer, back_pressure_setting, check_flow,
@@ -495,7 +495,7 @@ def state_for_pressure(fluid, p: float, name: str = "p") -> float:
     return w
 
 
-class FourValveActuator:
+class FourValveActuator(KernelStepper):
     """Four-valve actuator plant (eq. 5.22) with an implicit TR-BDF2 stepper.
 
     Parameters
@@ -792,31 +792,13 @@ class FourValveActuator:
                 new[j] = self._checked(j, val)
             if new is not None:
                 self._u = new
-        u = self._u
-        status = self._step_k(self.P, u, self._y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
-                              self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
-                              self._ctx, self._uc, self._out)
-        if self._S[S_NEWJ]:
-            self._uJ[:] = u  # the Jacobian's context, for the saved stepper memory
-            self._S[S_NEWJ] = 0.0
-        if status != OK:
-            self._out_valid = False
-            if status < 0:
-                j = -1 - status
-                raise IntegrationError(f"non-finite state {STATE_NAMES[j]} = {self._ynew[j]!r} "
-                                       f"at t = {self._ynew[-1]:.6g} s")
-            raise IntegrationError(failure_message(status, self._S))
-        self._y, self._ynew = self._ynew, self._y
-        self._out_valid = True
+        self._kernel_step(dt)
+
+    def _nonfinite_message(self, j: int) -> str:
+        return f"non-finite state {STATE_NAMES[j]} = {self._ynew[j]!r} at t = {self._ynew[-1]:.6g} s"
 
     # ---------------------------------------------------------------- outputs
-    def output_array(self) -> np.ndarray:
-        """The algebraic outputs at the current state, in the order of :data:`OUTPUT_NAMES`
-        (a view: copy it to keep it)."""
-        if not self._out_valid:
-            self._outputs_k(self.P, self._u, self._y, self._ctx, self._uc, self._out)
-            self._out_valid = True
-        return self._out
+    # output_array(): KernelStepper's, in the order of OUTPUT_NAMES
 
     def outputs(self) -> dict:
         """Named outputs at the current state (SI), :data:`OUTPUT_NAMES`."""

@@ -43,8 +43,8 @@ import numpy as np
 
 from models.compiled import jitable
 
-__all__ = ["TRBDF2", "IntegrationError", "make_integrator", "lu_factor", "lu_solve", "memory_layout",
-           "OK", "NEWTON_UNDERFLOW", "ERROR_UNDERFLOW"]
+__all__ = ["TRBDF2", "IntegrationError", "KernelStepper", "make_integrator", "lu_factor", "lu_solve",
+           "memory_layout", "OK", "NEWTON_UNDERFLOW", "ERROR_UNDERFLOW"]
 
 _G = 2.0 - math.sqrt(2.0)
 _D = _G / 2.0
@@ -353,6 +353,42 @@ def failure_message(status: int, S) -> str:
     """The IntegrationError message for a non-OK status of integrate()."""
     what = " in Newton" if status == NEWTON_UNDERFLOW else ""
     return f"step size underflow (h = {S[S_HFAIL]:.3g} s){what}"
+
+
+class KernelStepper:
+    """The Python side of a model stepped by a compiled step entry of :func:`make_integrator`
+    (the actuator, the pump station): one step through ``self._step_k`` with the stepper memory,
+    the state buffers swapped on success, :class:`IntegrationError` on failure (the model words a
+    non-finite state in :meth:`_nonfinite_message`), and the outputs through ``self._outputs_k``,
+    kept until a step or an input change invalidates them.  The model binds the kernels and owns
+    the arrays (``P``, ``_u``, ``_y``, ``_ynew``, ``_S``, ...)."""
+
+    def _kernel_step(self, dt: float) -> None:
+        u = self._u
+        status = self._step_k(self.P, u, self._y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
+                              self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
+                              self._ctx, self._uc, self._out)
+        if self._S[S_NEWJ]:
+            self._uJ[:] = u  # the Jacobian's context, for the saved stepper memory
+            self._S[S_NEWJ] = 0.0
+        if status != OK:
+            self._out_valid = False
+            if status < 0:
+                raise IntegrationError(self._nonfinite_message(-1 - status))
+            raise IntegrationError(failure_message(status, self._S))
+        self._y, self._ynew = self._ynew, self._y
+        self._out_valid = True
+
+    def _nonfinite_message(self, j: int) -> str:
+        return f"non-finite state {j} = {self._ynew[j]!r} at t = {self._ynew[-1]:.6g} s"
+
+    def output_array(self) -> np.ndarray:
+        """The outputs at the current state and held inputs, in the model's output order (a view:
+        copy it to keep it)."""
+        if not self._out_valid:
+            self._outputs_k(self.P, self._u, self._y, self._ctx, self._uc, self._out)
+            self._out_valid = True
+        return self._out
 
 
 class TRBDF2:

@@ -77,8 +77,8 @@ import numpy as np
 from models.compiled import COMPILED, entry, jitable, pure, record, specialize
 from models.hydraulics.actuator import _buffer, _snapshot
 from models.hydraulics.chamber import bulk_modulus
-from models.hydraulics.integrator import (OK, S_JAC, S_NEWJ, IntegrationError, failure_message, make_integrator,
-                                          memory_layout, pack_memory, reset_memory, unpack_memory)
+from models.hydraulics.integrator import (OK, S_JAC, KernelStepper, make_integrator, memory_layout, pack_memory,
+                                          reset_memory, unpack_memory)
 from models.hydraulics.pump import pressure_setpoint, pump_flow, relief_flow
 from models.machines import Fluid, Machine, ParameterError, Pump, require_finite, require_positive
 
@@ -281,7 +281,7 @@ _COMPILED_ENTRIES = (entry(_step), entry(_outputs), entry(_jacobian))
 _PURE_ENTRIES = tuple(pure(e) for e in _COMPILED_ENTRIES)
 
 
-class PumpStation:
+class PumpStation(KernelStepper):
     """One pressure-controlled pump, a system node and one reducing valve per actuator.
 
     Parameters
@@ -477,28 +477,12 @@ class PumpStation:
             raise ParameterError(f"dt must be > 0, got {dt!r}")
         if p_s_cmd is not None or Q_s is not None:
             self.set_inputs(p_s_cmd, Q_s)
-        u = self._u
-        status = self._step_k(self.P, u, self._y, self._ynew, dt, self._atol, self.rtol, self._fd, self.H_INIT,
-                              self.H_MIN, self.MAX_NEWTON, self._S, self._J, self._LU, self._piv, self._zJ,
-                              self._ctx, self._uc, self._out)
-        if self._S[S_NEWJ]:
-            self._uJ[:] = u  # the Jacobian's context, for the saved stepper memory
-            self._S[S_NEWJ] = 0.0
-        if status != OK:
-            self._out_valid = False
-            if status < 0:
-                raise IntegrationError(f"non-finite pump station state at t = {self._ynew[-1]:.6g} s")
-            raise IntegrationError(failure_message(status, self._S))
-        self._y, self._ynew = self._ynew, self._y
-        self._out_valid = True
+        self._kernel_step(dt)
 
-    def output_array(self) -> np.ndarray:
-        """The outputs at the current state and held inputs, in the order of :attr:`output_names`
-        (a view: copy it to keep it)."""
-        if not self._out_valid:
-            self._outputs_k(self.P, self._u, self._y, self._ctx, self._uc, self._out)
-            self._out_valid = True
-        return self._out
+    def _nonfinite_message(self, j: int) -> str:
+        return f"non-finite pump station state at t = {self._ynew[-1]:.6g} s"
+
+    # output_array(): KernelStepper's, in the order of output_names
 
     def outputs(self) -> dict:
         """p_sys, p_set, p_s_<name>, Q_total, Q_pump, Q_relief, P_pump, P_prv_<name>, energies;
