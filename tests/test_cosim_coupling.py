@@ -5,6 +5,8 @@ resolve the end-cap impact."""
 from __future__ import annotations
 
 import numpy as np
+
+from cosim.errors import DivergenceError
 import pytest
 
 from cosim.runs import run
@@ -32,15 +34,21 @@ def test_the_actuator_sensitivity_is_the_chamber_spring():
 
 def test_crowd_air_at_5_ms(fmu_dir):
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
-    # zero-order hold at 5 ms: the end-cap impact is not resolved, the piston bounces back from the cap
-    # (measured: to 1.3 cm below it, 7.8 cm before issue 13's controller changes; how far varies with
-    # round-off), the 1 ms run stays within 2 mm, the interface-Jacobian run at 5 ms too
-    zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
-
+    # zero-order hold at 5 ms: the end-cap impact (contact stiffness 1e8 N/m on 2000 kg: a 28 ms
+    # period, 5.6 steps) is not resolved: the piston bounces back from the cap (7.8 cm before issue
+    # 13's controller changes) and, with the pressure the controller then builds against the cap,
+    # the bounce grows until the run diverges at 6.9 s (measured with today's controllers; which of
+    # the two happens varies with round-off); the 1 ms run stays within 2 mm, the interface-Jacobian
+    # run at 5 ms too
     def after_arrival(res):  # the piston's positions from its first arrival at the cap on
         x = res.result["load.x"]
         return x[int(np.argmax(x >= ref.metrics["x_end"] - 1e-3)):]
-    assert ref.metrics["x_end"] - np.min(after_arrival(zoh)) > 5e-3
+    try:
+        zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
+    except DivergenceError as exc:
+        assert exc.time > 6.0  # after the impact
+    else:
+        assert ref.metrics["x_end"] - np.min(after_arrival(zoh)) > 5e-3
     assert ref.metrics["x_end"] - np.min(after_arrival(ref)) < 2e-3  # 1 ms: held
     r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
     assert abs(r.metrics["x_end"] - ref.metrics["x_end"]) < 2e-3  # held at the cap
@@ -49,7 +57,11 @@ def test_crowd_air_at_5_ms(fmu_dir):
     sel = t < 5.8  # the stroke (the end-cap impact at 6 s is a sharp event both resolve differently)
     v = np.interp(t, r.result.time, r.result["load.v"])
     err = np.sqrt(np.mean((v - ref.result["load.v"])[sel] ** 2)) / np.max(np.abs(ref.result["load.v"]))
-    assert err < 0.01  # measured 0.72 % against this 1 ms run, 0.69 % against the 0.1 ms one (docs)
+    # measured 0.72 % against this 1 ms run before issue 13's controllers; 1.39 % now: the
+    # anti-cavitation follow-up (models/control/discrete.py) acts in the 5 ms run's start-up
+    # transient (the piston 5 % faster than the ramping reference with the head chamber near
+    # p_cav) and not in the 1 ms run's; 0.77 % without it
+    assert err < 0.02
     assert r.metrics["E_pump_stroke"] == pytest.approx(ref.metrics["E_pump_stroke"], rel=0.005)
     assert r.metrics["stroke_time"] == pytest.approx(ref.metrics["stroke_time"], abs=0.01)
 

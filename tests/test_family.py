@@ -181,8 +181,8 @@ KNOWN_FAILURES = {
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
-    "pe": 0.72, "discrete_rt": 0.36, "position_switch": 0.71, "load_switch": 0.73, "ch9_1": 0.72,
-    "ch9_2": 0.73, "ch9_3": 0.73, "ch9_4": 0.80, "phsre": 0.48, "plsrr": 0.40, "pcls": 0.06,
+    "pe": 0.83, "discrete_rt": 0.42, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
+    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.50, "plsrr": 0.40, "pcls": 0.06,
 }
 
 
@@ -241,3 +241,38 @@ def test_family_command_and_rerun(fmu_dir, tmp_path, capsys):
         assert cmd[:4] == ["python", "-m", "cosim", "run"]
         assert main(cmd[3:-2] + ["--out", str(tmp_path / "rerun"), "--fmu-dir", str(fmu_dir), "--no-plots",
                                  "-q"]) == 0
+
+
+#: (controller, load) runs of the 63 mm machine that fail the family checks today (docs/tuning.md)
+M63_KNOWN = {("discrete_rt", "opposing"), ("plsrr", "opposing"), ("pcls", "opposing"), ("pcls", "assisting")}
+
+
+def test_the_63mm_datasheet_machine(fmu_dir, capsys):
+    """Issue 13's done-when: the 63 mm / 36 mm / 500 mm, 20 MPa / 40 L/min machine written from its
+    datasheet numbers, through the FMUs with every shipped controller, the family's duty cycle
+    and checks, both loads.  Every run not in M63_KNOWN passes; a listed run that passes is
+    printed (remove it)."""
+    from cosim.family import RECORD_EXTRA, duty_cycle, evaluate, scenario_for
+    from cosim.runs import run
+    from cosim.scenarios import CONTROLLER_FMUS, default_record
+    from models.machines import MACHINE_DIR
+
+    mfile = str(MACHINE_DIR / "datasheet_63mm.toml")
+    m = load_machine(mfile)
+    bad, fixed = [], []
+    for kind in CONTROLLER_FMUS:
+        for load in ("opposing", "assisting"):
+            cyc = duty_cycle(m, load)
+            sc = scenario_for(mfile, cyc, f"m63_{load}")
+            r = run(sc, controller=kind, progress=False, jacobian=True, fmu_dir=fmu_dir,
+                    record=default_record(sc) + list(RECORD_EXTRA))
+            failed = {k: c["detail"] for k, c in evaluate(m, cyc, r.result.time, r.result.data).items()
+                      if not c["passed"]}
+            if failed and (kind, load) not in M63_KNOWN:
+                bad.append(f"{kind} {load}: {failed}")
+            if not failed and (kind, load) in M63_KNOWN:
+                fixed.append(f"{kind} {load}")
+    with capsys.disabled():
+        if fixed:
+            print("\n63 mm machine: runs in M63_KNOWN that pass now: " + ", ".join(fixed))
+    assert not bad, "\n".join(bad)

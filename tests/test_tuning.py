@@ -111,3 +111,34 @@ def test_load_estimate_subtracts_the_inertia_of_the_measured_speed_change():
     assert raw[False] == pytest.approx(F_hyd, rel=1e-12)
     assert raw[True] == pytest.approx(F_hyd - M * 1.0, rel=1e-9)
     assert M == 2000.0 and math.isclose(raw[False] - raw[True], 2000.0, rel_tol=1e-9)
+
+
+def test_anti_cavitation_follow_up_feeds_the_inlet_at_the_measured_speed():
+    """PE with an overrunning load (the cavitation limit of section 2.4 active) and the piston
+    faster than the reference: the inlet K_sa grows by |v| / |v_ref|, the outlet K_bt does not."""
+    from models.control.discrete import DiscreteController
+
+    c = make_controller("pe", CROWD)
+    assert isinstance(c, DiscreteController)
+    F = -40e3  # assists extension: the head chamber needs the anti-cavitation ratio
+    p_b = (-F + 0.5e6 * CROWD.cylinder.A_a) / CROWD.cylinder.A_b
+    from models.control.base import Measurement
+
+    from models.control.base import follow_up_gain
+
+    slow = Measurement(0.1, 0.3e6, p_b, 10e6, 0.7e6, 0.3, 0.1)  # head chamber near p_cav + P_min
+    fast = slow._replace(v=0.15)
+    K_slow, vo = c.openings(1, 0.1, F, slow)
+    K_fast, _ = c.openings(1, 0.1, F, fast)
+    assert "cavitation" in vo.limits
+    gain = follow_up_gain(0.15, 0.1)
+    assert gain == pytest.approx(1.5)
+    assert K_fast[0] == pytest.approx(min(gain * K_slow[0], CROWD.valves.sa.K_max), rel=1e-12)
+    assert K_fast[3] == K_slow[3]
+    K_high, _ = c.openings(1, 0.1, F, fast._replace(p_a=2e6))  # the head chamber well filled: none
+    assert K_high[0] == c.openings(1, 0.1, F, slow._replace(p_a=2e6))[0][0]
+    # an opposing load (the inlet drives the motion): no follow-up
+    opp = Measurement(0.1, 8e6, 1e6, 12e6, 0.7e6, 0.3, 0.15)
+    K_o, vo_o = c.openings(1, 0.1, 30e3, opp)
+    K_o2, _ = c.openings(1, 0.1, 30e3, opp._replace(v=0.1))
+    assert "cavitation" not in vo_o.limits and K_o == K_o2

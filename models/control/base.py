@@ -114,9 +114,22 @@ FLOW_FORWARD: dict[int, tuple[bool, bool, bool, bool]] = {
 
 MEAS_NAMES = ("v_cmd", "p_a", "p_b", "p_s", "p_r", "x", "v")
 
-#: the start-up search stays off within this fraction of the stroke from the end the motion heads
-#: for (there the cap, not an unknown load, stops the piston), *assumed*: 2 %
+#: the start-up search and the anti-cavitation follow-up stay off within this fraction of the
+#: stroke from the end the motion heads for (there the cap, not the load, stops the piston),
+#: *assumed*: 2 %
 SEARCH_END_FRACTION = 0.02
+#: the anti-cavitation follow-up opens an inlet by at most this factor over its v_ref sizing,
+#: *assumed*: a deceleration of an overrunning load from twice the reference at most; more would
+#: feed an oscillation (crowd_air at a 5 ms zero-order hold diverged at the end cap without it)
+FOLLOW_UP_MAX = 2.0
+
+
+def follow_up_gain(v: float, v_ref: float) -> float:
+    """The factor by which the anti-cavitation follow-up opens an inlet (1 = none): the piston's
+    speed over the reference, at most FOLLOW_UP_MAX; 1 unless both move the same way."""
+    if v * v_ref <= 0.0:
+        return 1.0
+    return min(max(abs(v) / abs(v_ref), 1.0), FOLLOW_UP_MAX)
 
 # fault codes (stored in the state vector; the reason text is rebuilt from them)
 _F_NONE, _F_NONFINITE, _F_PRESSURE, _F_POSITION, _F_INTERNAL = 0, 1, 2, 3, 4
@@ -275,6 +288,9 @@ class Controller:
         #: below the pump's highest pressure
         self.p_r_max = max(self.p_crack, self.p_max - self.P_min)
         self.K_max = tuple(v.K_max for v in machine.valves.as_tuple())
+        #: the anti-cavitation follow-up acts while the fed chamber is below this pressure [Pa]: the
+        #: cavitation guard plus the controllable drop, p_cav + P_min (eq. 2.32, 2.37)
+        self.p_follow_up = machine.control.p_cav + self.P_min
         #: start-up search rate of the driving node's request [Pa/s] (module docstring)
         self.search_rate = tuning_search_rate(machine)
         #: inverse steady maps (K_max, fractions, currents, i_max) per valve, forward and reverse
@@ -443,9 +459,8 @@ class Controller:
         K4 = [min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max)]
         p_s_cmd, p_r_cmd = float(p_s_cmd), float(p_r_cmd)
         prev = self._out
-        end = SEARCH_END_FRACTION * self.stroke  # no search against the stroke's far end
-        ahead = meas.x < self.stroke - end if v_ref > 0.0 else meas.x > end
-        if abs(meas.v) < p.v_stop and v_ref != 0.0 and ahead and int(mode) == prev.mode != MODE_OFF:
+        if (abs(meas.v) < p.v_stop and v_ref != 0.0 and self.stroke_ahead(meas.x, v_ref)
+                and int(mode) == prev.mode != MODE_OFF):
             # start-up search (module docstring): standing still under a motion command, the
             # load estimate is only a lower bound (an end stop or friction carries the rest):
             # the request of the mode's driving node rises at search_rate until the piston moves
@@ -462,6 +477,12 @@ class Controller:
         cur = self._currents(K4, mode)
         return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, p_r_cmd, int(mode),
                                 False, K4[0], K4[1], K4[2], K4[3], v_ref)
+
+    def stroke_ahead(self, x: float, v_ref: float) -> bool:
+        """The piston is further than SEARCH_END_FRACTION of the stroke from the end that a motion
+        at v_ref heads for (there the end cap, not the load, stops it)."""
+        end = SEARCH_END_FRACTION * self.stroke
+        return x < self.stroke - end if v_ref > 0.0 else x > end
 
     def _currents(self, K4: Sequence[float], mode: int) -> tuple[float, float, float, float]:
         """Currents of the wanted conductances (:func:`models.hydraulics.valve.inverse_current`,

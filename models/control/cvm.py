@@ -79,7 +79,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from models import modes
-from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, Measurement
+from models.control.base import MODE_PHSRE, MODE_PLSRE, MODE_PLSRR, Controller, Measurement, follow_up_gain
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
 from models.compiled import entry, jitable
@@ -162,6 +162,20 @@ class _CVMBase(LoadEstimating, Controller):
 
     def _v_upper(self) -> float:
         return 4.0 * self.q_max / (self.A_a - self.A_b)
+
+    def _follow_up(self, K4, meas: Measurement, v_ref: float, inlets) -> tuple[float, ...]:
+        """Anti-cavitation follow-up (docs/discrete_controller.md): with a load that overruns the
+        motion (it assists the mode's direction: direction x F < 0) and the piston faster than the
+        reference, the valves that feed the inlet chamber pass the flow of the measured speed."""
+        grow = follow_up_gain(meas.v, v_ref)
+        p_fed = meas.p_a if self.direction > 0 else meas.p_b  # the inlet chamber
+        if not (grow > 1.0 and self.direction * self._F < 0.0 and p_fed < self.p_follow_up
+                and self.stroke_ahead(meas.x, v_ref)):
+            return K4
+        K = list(K4)
+        for i in inlets:
+            K[i] = min(grow * K[i], self.K_max[i])
+        return tuple(K)
 
 
 # ----------------------------------------------------------------------- PLSRE
@@ -374,7 +388,8 @@ class PLSREController(_CVMBase):
             # closed) and ask for the pressure the plan needs at p_max
             return (0.0, 0.0, 0.0, 0.0), ps_cmd, MODE_PLSRE, p_r_cmd
         self.w = w
-        return (K_sa, 0.0, K_at, K_bt), ps_cmd, MODE_PLSRE, p_r_cmd
+        # the head chamber's inlets: K_sa from the supply, K_at regenerating from the return line
+        return self._follow_up((K_sa, 0.0, K_at, K_bt), meas, v_ref, (0, 2)), ps_cmd, MODE_PLSRE, p_r_cmd
 
 
 # -------------------------------------------------------------- PHSRE / PLSRR
@@ -611,7 +626,9 @@ class _ScaledCVM(_CVMBase):
             w, v_sp, ps_sp = self.split(self._F, meas), math.nan, math.nan
         K4, ps_cmd, self.w = scaled_compute(self._c, self._F, self._F_open, meas.p_a, meas.p_b, meas.p_s,
                                             meas.p_r, speed, w, v_sp, ps_sp)
-        return K4, ps_cmd, self.cvm_mode, self.p_crack
+        # the inlet chamber's valves: PHSRE the head's K_sa; PLSRR the rod's K_sb and K_bt
+        return self._follow_up(K4, meas, v_ref, (0,) if self.direction > 0 else (1, 3)), ps_cmd, \
+            self.cvm_mode, self.p_crack
 
 
 class PHSREController(_ScaledCVM):

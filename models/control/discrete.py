@@ -54,7 +54,7 @@ import math
 from dataclasses import dataclass
 
 from models import modes
-from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller,
+from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller, follow_up_gain,
                                  Measurement)
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
 from models.machines import Machine, ParameterError, require_finite, require_range
@@ -274,6 +274,17 @@ class DiscreteController(LoadEstimating, Controller):
                 scale = vo_req.K_eq / vo.K_eq
                 K_a, K_b = scale * K_a, scale * K_b
         va, vb = modes.open_valves(mode)
+        grow = follow_up_gain(meas.v, v_ref)
+        p_fed = meas.p_a if mode in EXTEND_MODES else meas.p_b  # the chamber the inlet feeds
+        if (grow > 1.0 and "cavitation" in vo.limits and p_fed < self.p_follow_up
+                and self.stroke_ahead(meas.x, v_ref)):
+            # overrunning load faster than the reference (a deceleration the outlet is still
+            # braking): the inlet passes the flow of the speed the piston has, not of v_ref, or
+            # the fed chamber cavitates ("Anti-cavitation follow-up", docs/discrete_controller.md)
+            if mode in EXTEND_MODES:
+                K_a = min(grow * K_a, self.K_max[_VALVE_INDEX[va]])
+            else:
+                K_b = min(grow * K_b, self.K_max[_VALVE_INDEX[vb]])
         K4[_VALVE_INDEX[va]] = K_a
         K4[_VALVE_INDEX[vb]] = K_b
         return K4, vo
