@@ -15,6 +15,29 @@ import numpy as np
 STROKE_END = 0.98
 
 
+#: the unit of every metric (SI; "1" for counts and ratios): the one place that says it.  A name
+#: "function.metric" (cosim.multi: "ext.E_pump", "pump.E_relief") takes the unit of its last part.
+#: tests/test_results_provenance.py fails for a metric that any of the project's metric
+#: functions computes and this table does not know.
+UNITS: dict[str, str] = {
+    # actuator_metrics (below)
+    "t_end": "s", "x_end": "m", "stroke_time": "s",
+    "E_pump": "J", "E_throttle": "J", "E_pump_stroke": "J", "E_throttle_stroke": "J", "E_pump_per_m": "J/m",
+    "t_cav": "s", "P_pump_peak": "W",
+    "p_a_max": "Pa", "p_a_min": "Pa", "p_b_max": "Pa", "p_b_min": "Pa", "p_s_max": "Pa", "p_s_min": "Pa",
+    "v_peak": "m/s", "v_tracking_rms": "m/s", "v_dip": "m/s", "w_tip_peak": "m", "t_over_rated": "s",
+    "mode_changes": "1", "mode_end": "1", "fault_samples": "1",
+    # cosim.multi.metrics (the pump station of two functions)
+    "E_prv": "J", "E_relief": "J", "E_compression": "J", "E_p_sys_Q_total": "J", "E_rel_diff": "1",
+    "p_sys_max": "Pa", "Q_total_max": "m^3/s",
+}
+
+
+def unit_of(name: str) -> str | None:
+    """The unit of metric ``name`` (:data:`UNITS`, "function.metric" by its last part); None if unknown."""
+    return UNITS.get(name, UNITS.get(name.rsplit(".", 1)[-1]))
+
+
 def first_crossing(t: np.ndarray, y: np.ndarray, level: float, rising: bool = True) -> float:
     """Time at which ``y`` first reaches ``level`` (linear interpolation); NaN if never."""
     y = np.asarray(y, float)

@@ -5,7 +5,7 @@ Layout (a contract users rely on; see docs/results.md)::
     <run>/
       SystemStructure.ssd   the system description used (SSP 1.0)
       results.csv           time + every recorded variable, columns "instance.variable"
-      metrics.json          scalar metrics of the run + provenance (format version, wall time)
+      metrics.json          scalar metrics, their units and the run's provenance (format version 2)
       *.png                 plots (optional)
 
 The folder is first written under a temporary name beside the target and then
@@ -14,10 +14,12 @@ renamed, so a failed or interrupted run never leaves a folder that looks complet
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
 import shutil
+import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +30,9 @@ import numpy as np
 from cosim.errors import InputError
 from cosim.system import System, ssp
 
-FORMAT_VERSION = 1
+#: metrics.json: 2 adds "units" and "provenance" (docs/results.md); :func:`read_metrics` reads 1 and 2
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -43,6 +47,8 @@ class RunResult:
     startup_time: float = 0.0  #: load, extract, instantiate, initialize [s]
     note: str = ""  #: why the run ended before the stop time (an FMU asked to stop), else ""
     scheme: str = ""
+    #: where the run came from (:func:`provenance`), taken while its FMU files exist; None: at write time
+    provenance: dict | None = None
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
@@ -62,6 +68,127 @@ def _jsonable(v):
     if isinstance(v, (list, tuple)):
         return [_jsonable(x) for x in v]
     return v
+
+
+# ----------------------------------------------------------------------------- provenance
+def sha256_of(path: Path | str) -> str | None:
+    """Hex SHA-256 of a file's bytes; None when it cannot be read (the record says so, the run stands)."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def machine_file(name: str) -> Path | None:
+    """The file a component's ``machine`` parameter names, found as :func:`models.machines.load_machine`
+    finds it (a bare name in the package's machine folder, else a path); None when there is none."""
+    from models.machines import machine_path
+
+    p = machine_path(name)
+    return p.resolve() if p is not None and p.is_file() else None
+
+
+def project_version() -> dict:
+    """{"name", "version"} of the installed project and, in a git checkout, "git" (`git describe
+    --always --dirty`; absent elsewhere or when git is not there)."""
+    from importlib import metadata
+
+    out = {"name": "imhydraulics"}
+    try:
+        out["version"] = metadata.version("imhydraulics")
+    except metadata.PackageNotFoundError:
+        out["version"] = None
+    root = Path(__file__).resolve().parents[1]
+    if (root / ".git").exists():
+        try:  # --no-optional-locks: reading the state must not take the index lock of a working checkout
+            r = subprocess.run(["git", "--no-optional-locks", "-C", str(root), "describe", "--always", "--dirty"],
+                               capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.SubprocessError):
+            r = None
+        if r is not None and r.returncode == 0 and r.stdout.strip():
+            out["git"] = r.stdout.strip()
+    return out
+
+
+def provenance(system: System, *, scheme: str | None = None, step_size: float | None = None,
+               stop_time: float | None = None, multirate: bool | None = None, controller: str | None = None,
+               source: dict | None = None) -> dict:
+    """What a run is made of, for metrics.json (docs/results.md): every FMU by instance (file name,
+    sha256), the controller(s) (kind or FMU path, sha256), the machine files the components'
+    ``machine`` parameters name (each hashed once), the project version and how the run was
+    stepped.  Called while the FMU files exist (an .ssp's are extracted only for the run).
+    ``controller``: the kind asked for (else found from the FMU's file name)."""
+    from cosim.scenarios import CONTROLLER_FMUS
+
+    hashes: dict[Path, str | None] = {}
+
+    def digest(p: Path) -> str | None:
+        p = Path(p).resolve()
+        if p not in hashes:
+            hashes[p] = sha256_of(p)
+        return hashes[p]
+
+    kinds: dict[str, str] = {}
+    for kind, stem in CONTROLLER_FMUS.items():
+        kinds.setdefault(stem, kind)  # the first kind of an FMU shipped under two (an alias)
+    fmus, controllers, machines = {}, {}, {}
+    for c in system.components:
+        fmu = Path(c.fmu)
+        fmus[c.name] = {"file": fmu.name, "sha256": digest(fmu)}
+        if c.name == "controller" or fmu.stem in kinds:
+            asked = controller if c.name == "controller" and controller in CONTROLLER_FMUS else None
+            kind = asked or (kinds.get(fmu.stem) if fmu.stem in kinds else None)
+            controllers[c.name] = {"kind": kind, "fmu": str(fmu), "sha256": fmus[c.name]["sha256"]}
+        name = c.parameters.get("machine")
+        if isinstance(name, str) and name.strip():
+            path = machine_file(name)
+            key = str(path) if path is not None else name
+            entry = machines.setdefault(key, {"name": name, "file": None if path is None else str(path),
+                                              "sha256": None if path is None else digest(path), "used_by": []})
+            entry["used_by"].append(c.name)
+    out = {
+        "project": project_version(),
+        "fmus": fmus,
+        "controllers": controllers,
+        "machines": list(machines.values()),
+        "run": {"scheme": scheme, "step_size": system.step_size if step_size is None else step_size,
+                "stop_time": system.stop_time if stop_time is None else stop_time, "multirate": multirate},
+    }
+    if source:
+        out["source"] = source
+    return out
+
+
+def metric_units(metrics: dict) -> dict[str, str | None]:
+    """metrics.json's "units": each metric's unit (:data:`cosim.metrics.UNITS`); None for a metric of
+    one's own that the table does not know."""
+    from cosim.metrics import unit_of
+
+    return {k: unit_of(k) for k in metrics}
+
+
+def read_metrics(path: Path | str) -> dict:
+    """A metrics.json of format 1 or 2 as format 2: "units" and "provenance" are ``{}`` in a format-1
+    file (it had neither).  InputError for a file that is not one, or of a newer format."""
+    path = Path(path)
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{str(path)!r}: not a readable metrics.json ({exc})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("metrics"), dict):
+        raise InputError(f"{str(path)!r}: not a metrics.json (no \"metrics\" object)")
+    version = meta.get("format_version")
+    if version not in READABLE_VERSIONS:
+        raise InputError(f"{str(path)!r}: metrics.json format_version {version!r}; this version reads "
+                         f"{list(READABLE_VERSIONS)}")
+    meta = dict(meta)
+    meta.setdefault("units", {})
+    meta.setdefault("provenance", {})
+    return meta
 
 
 def write_csv(path: Path, result: RunResult) -> None:
@@ -167,7 +294,7 @@ def replace_folder(tmp: Path, folder: Path | str, *, force: bool = False) -> boo
     only after the new one is complete.  Returns True when an earlier result was replaced."""
     folder = Path(folder)
     (Path(tmp) / MARKER).write_text("imhydraulics result folder: may be replaced by a newer run\n")
-    os.chmod(tmp, 0o777 & ~_umask())
+    apply_umask(tmp)
     replaced = check_target(folder, force=force)
     if replaced:
         old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
@@ -183,9 +310,39 @@ def replace_folder(tmp: Path, folder: Path | str, *, force: bool = False) -> boo
 
 
 def _umask() -> int:
+    """The process umask.  Read from /proc (Linux) where it can be: the os.umask read-and-restore
+    trick sets the umask to 0 for a moment, and a file another thread creates then is
+    world-writable."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def apply_umask(tmp: Path | str) -> None:
+    """Give ``tmp`` and everything in it the modes a plain mkdir/open would have given them under
+    the process umask (mkdtemp makes 0700, mkstemp 0600: SystemStructure.ssd was 0600): folders
+    0777, files 0666 (0777 when executable by the owner), less the umask.  Symlinks are left alone."""
+    mask = _umask()
+    root = Path(tmp)
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in filenames:
+            p = os.path.join(dirpath, name)
+            if os.path.islink(p):
+                continue
+            full = 0o777 if os.stat(p).st_mode & 0o100 else 0o666
+            os.chmod(p, full & ~mask)
+        for name in dirnames:
+            p = os.path.join(dirpath, name)
+            if not os.path.islink(p):
+                os.chmod(p, 0o777 & ~mask)
+    os.chmod(root, 0o777 & ~mask)
 
 
 def write_run(
@@ -221,6 +378,9 @@ def write_run(
             "scheme": result.scheme,
             "steps": {"accepted": result.steps, "rejected": result.rejected},
             "metrics": metrics,
+            "units": metric_units(metrics),
+            "provenance": result.provenance if result.provenance is not None
+            else provenance(result.system, scheme=result.scheme),
         }
         if result.note:
             meta["note"] = result.note

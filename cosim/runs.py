@@ -22,7 +22,7 @@ from typing import Callable
 
 from cosim.errors import InputError
 from cosim.execution import DEFAULT_FMU_DIR
-from cosim.results import RunResult, write_run
+from cosim.results import RunResult, provenance, sha256_of, write_run
 from cosim.system import Component, System
 
 __all__ = ["Run", "run", "load_source", "system_metrics"]
@@ -229,6 +229,21 @@ def system_metrics(res: RunResult) -> dict:
     return m
 
 
+def _source_of(source) -> dict | None:
+    """What was asked to run, for the provenance: a scenario by name, a file by path and sha256."""
+    from cosim.scenarios import SCENARIOS, Scenario
+
+    if isinstance(source, Scenario):
+        return {"scenario": source.name}
+    if isinstance(source, (str, Path)) and not isinstance(source, System):
+        if str(source) in SCENARIOS:
+            return {"scenario": str(source)}
+        p = Path(str(source))
+        if p.is_file():
+            return {"file": str(p.resolve()), "sha256": sha256_of(p)}
+    return None
+
+
 def run(source, *, controller: str | None = None, params: dict | None = None, stop_time: float | None = None,
         step_size: float | None = None, scheme: str = "gauss-seidel", progress: bool | None = None,
         record: list[str] | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR, machine: str | None = None,
@@ -256,6 +271,10 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
         simulate_kw.setdefault("bounds", physical_bounds(src.system))
         res = simulate(src.system, record if record is not None else src.record, stop_time=stop_time,
                        step_size=step_size, scheme=scheme, progress=progress, **simulate_kw)
+        # while the FMU files exist (an .ssp's are extracted for the run only)
+        res.provenance = provenance(src.system, scheme=res.scheme, step_size=step_size, stop_time=stop_time,
+                                    multirate=simulate_kw.get("multirate", True), controller=controller,
+                                    source=_source_of(source))
     finally:
         src.cleanup()
     return Run(src.system, res, src.metrics(res), src.title, src.plotter, list(src.notes))

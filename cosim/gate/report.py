@@ -18,7 +18,8 @@ import numpy as np
 
 from cosim.gate.compare import Gate, Judged, _label
 from cosim.gate.isolate import RunOutcome
-from cosim.results import FORMAT_VERSION, _jsonable, write_csv_columns
+from cosim.metrics import unit_of
+from cosim.results import FORMAT_VERSION, _jsonable, project_version, sha256_of, write_csv_columns
 
 #: signals overlaid per scenario (what is plotted when present), with scale and unit
 PLOT_SIGNALS = (
@@ -41,6 +42,19 @@ def _fmt(v, unit: str = "") -> str:
     return f"{s} {unit}".strip()
 
 
+def _controller_provenance(controller, fmu_dir) -> dict | None:
+    """{"kind" or "path", "sha256"} of a run's controller FMU (None for none)."""
+    if controller is None:
+        return None
+    from cosim.scenarios import CONTROLLER_FMUS, controller_fmu
+    from cosim.execution import DEFAULT_FMU_DIR
+
+    if controller in CONTROLLER_FMUS:
+        path = controller_fmu(controller, fmu_dir or DEFAULT_FMU_DIR)
+        return {"kind": controller, "path": str(path), "sha256": sha256_of(path)}
+    return {"path": str(controller), "sha256": sha256_of(controller)}
+
+
 def write_run_folder(folder: Path, run, *, plots: bool = True) -> Path:
     """results.csv (possibly partial), metrics.json with the run's status, overview.png."""
     folder = Path(folder)
@@ -50,7 +64,11 @@ def write_run_folder(folder: Path, run, *, plots: bool = True) -> Path:
     meta = {"format_version": FORMAT_VERSION, "label": run.spec.label, "source": run.spec.source,
             "controller": run.spec.controller, "status": run.status, "message": run.message,
             "wall_time_s": run.wall_time, "stop_time": float(run.time[-1]) if run.time is not None and len(run.time)
-            else None, "note": run.note, "notes": run.notes, "metrics": run.metrics}
+            else None, "note": run.note, "notes": run.notes, "metrics": run.metrics,
+            "units": {k: unit_of(k) for k in (run.metrics or {})},
+            # what was compared: the controller FMU file by its hash (a kind: the shipped one), the project
+            "provenance": {"controller": _controller_provenance(run.spec.controller, run.spec.fmu_dir),
+                           "project": project_version()}}
     (folder / "metrics.json").write_text(json.dumps(_jsonable(meta), indent=2, sort_keys=True, default=str) + "\n")
     if plots and run.time is not None and len(run.time) > 1:
         from cosim.plots import plot_run

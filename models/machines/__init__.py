@@ -736,6 +736,19 @@ def available() -> list[str]:
     return sorted(p.stem for p in MACHINE_DIR.glob("*.toml"))
 
 
+def machine_path(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...]" = ()) -> Path | None:
+    """The file :func:`load_machine` reads for ``name_or_path``: a bare name (no suffix, no folder)
+    in ``search`` and then the package's machine folder (None when none has it), else the path as
+    given (whether or not it exists)."""
+    p = Path(str(name_or_path))
+    if not p.suffix and p.name == str(name_or_path):
+        for d in [*map(Path, search), MACHINE_DIR]:
+            if (Path(d) / f"{name_or_path}.toml").is_file():
+                return Path(d) / f"{name_or_path}.toml"
+        return None
+    return p
+
+
 def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...]" = ()) -> Machine:
     """Load a machine by name (``"backhoe_crowd"``) or from a TOML file path.
 
@@ -744,17 +757,12 @@ def load_machine(name_or_path: str | Path, search: "list[Path] | tuple[Path, ...
     raises :class:`ParameterError` naming it (an FMU reports it as a parameter
     error), so does a file that cannot be parsed.
     """
-    p = Path(str(name_or_path))
     if not str(name_or_path).strip():
         raise ParameterError(f"machine must name a machine file, got {name_or_path!r}")
-    if not p.suffix and p.name == str(name_or_path):
-        for d in [*map(Path, search), MACHINE_DIR]:
-            if (Path(d) / f"{name_or_path}.toml").is_file():
-                p = Path(d) / f"{name_or_path}.toml"
-                break
-        else:
-            raise ParameterError(f"machine {str(name_or_path)!r} not found; available: {available()} "
-                                 f"(or a path to a machine .toml file)")
+    p = machine_path(name_or_path, search)
+    if p is None:
+        raise ParameterError(f"machine {str(name_or_path)!r} not found; available: {available()} "
+                             f"(or a path to a machine .toml file)")
     if not p.exists():
         raise ParameterError(f"machine file {str(p)!r} not found; available: {available()}")
     if not p.is_file():
