@@ -149,14 +149,15 @@ def count_changes(modes):
     return int(np.sum(np.diff(np.asarray(modes)) != 0))
 
 
-@pytest.mark.parametrize("h,bound", [(0.1, 1), (0.0, None)])
-def test_realtime_schedule_hysteresis_no_chattering(h, bound):
+@pytest.mark.parametrize("h,dwell,bound", [(0.1, 0.0, 1), (0.0, 0.0, None), (0.0, 0.3, 13)])
+def test_realtime_schedule_hysteresis_no_chattering(h, dwell, bound):
     """Steady speed (r_switch = 1) with the load noisy around the transition line
     r_mode(F) = 1, i.e. F = p_max (A_a - A_b): with 10 % hysteresis and +-4 % noise the
-    mode changes at most once; without hysteresis it chatters."""
+    mode changes at most once; without hysteresis it chatters; the dwell (0.3 s without a new
+    decision after a switch) bounds that to one change per dwell (4 s / 0.3 s: 13)."""
     F_line = M.pump.p_max * (A_a - A_b)
     rng = np.random.default_rng(5)
-    ctrl = make_controller("discrete_rt", M, hysteresis=h)
+    ctrl = make_controller("discrete_rt", M, hysteresis=h, dwell=dwell)
     modes = []
     for k in range(400):
         F = F_line * (1.0 + 0.04 * rng.uniform(-1, 1))
@@ -170,12 +171,17 @@ def test_realtime_schedule_hysteresis_no_chattering(h, bound):
 
 def test_realtime_schedule_starts_in_pe_and_upshifts_when_fast_enough():
     # the schedule's rule on the load estimate itself (load_tau = 0: no filter)
-    ctrl = make_controller("discrete_rt", M, load_tau=0.0)
-    assert ctrl.step(0.0, meas_for(10e3, v_cmd=0.4, v=0.0)).mode == 1  # from rest: PE
-    # r_switch = 0.4/0.3 = 1.33 < r_mode(10 kN) = 7.8 * 0.9: HSRE
-    assert ctrl.step(0.01, meas_for(10e3, v_cmd=0.4, v=0.3)).mode == 3
-    # heavy load: r_mode(70 kN) = 1.11, r_switch 1.33 > 1.11 * 1.1: back to PE
-    assert ctrl.step(0.02, meas_for(70e3, v_cmd=0.4, v=0.3)).mode == 1
+    for dwell in (0.0, 0.3):
+        ctrl = make_controller("discrete_rt", M, load_tau=0.0, dwell=dwell)
+        assert ctrl.step(0.0, meas_for(10e3, v_cmd=0.4, v=0.0)).mode == 1  # from rest: PE
+        # r_switch = 0.4/0.3 = 1.33 < r_mode(10 kN) = 7.8 * 0.9: HSRE
+        assert ctrl.step(0.01, meas_for(10e3, v_cmd=0.4, v=0.3)).mode == 3
+        # heavy load: r_mode(70 kN) = 1.11, r_switch 1.33 > 1.11 * 1.1: back to PE, at once without
+        # the dwell, after 0.3 s in HSRE with it
+        assert ctrl.step(0.02, meas_for(70e3, v_cmd=0.4, v=0.3)).mode == (1 if dwell == 0.0 else 3)
+        if dwell:
+            assert ctrl.step(0.30, meas_for(70e3, v_cmd=0.4, v=0.3)).mode == 3
+            assert ctrl.step(0.32, meas_for(70e3, v_cmd=0.4, v=0.3)).mode == 1
 
 
 def test_load_switch_chapter9_abrupt_at_13_5_kN_with_band():

@@ -181,7 +181,7 @@ KNOWN_FAILURES = {
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
-    "pe": 0.83, "discrete_rt": 0.42, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
+    "pe": 0.83, "discrete_rt": 0.66, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
     "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.50, "plsrr": 0.40, "pcls": 0.06,
 }
 

@@ -86,6 +86,11 @@ class DiscreteParams(LoadFilterParams):
         (priority "physically possible openings" of 2.4).
     hysteresis: 0.1, *assumed*: relative width of the r_switch hysteresis zone
         around the transition line r_mode (6.5.1 asks for one, gives no value).
+    dwell: 0.3 s, *assumed* (issue 13): the real-time policy makes no new PE/HSRE decision
+        for this long after a switch: the switch's own transient (the pump's pressure change,
+        six time constants of 0.05 s) moves v and with it r_switch = v_cmd / v, and a
+        decision inside it chattered between the modes at 3-6 Hz on the family test's
+        machines (docs/family.md).  0: a decision every sample (6.5.1 as printed).
     switch_fraction: 0.5: PE -> HSRE at this fraction of the stroke (Table 6.1
         uses 1/4, 1/2, 3/4).
     switch_load: LSRE -> PE when F >= switch_load [N]; None = derived from the machine
@@ -105,6 +110,7 @@ class DiscreteParams(LoadFilterParams):
     mode_retract: int = MODE_PR
     keq_margin: float = 0.9
     hysteresis: float = 0.1
+    dwell: float = 0.3
     switch_fraction: float = 0.5
     switch_load: float | None = None
     load_band: float = 1.0e3
@@ -126,6 +132,7 @@ class DiscreteParams(LoadFilterParams):
             raise ParameterError(f"mode_retract must be one of {RETRACT_MODES}, got {self.mode_retract!r}")
         require_range("keq_margin", self.keq_margin, 0.05, 1.0)
         require_range("hysteresis", self.hysteresis, 0.0, 0.9)
+        require_range("dwell", self.dwell, 0.0, 60.0)
         require_range("switch_fraction", self.switch_fraction, 0.0, 1.0)
         if self.switch_load is not None:
             require_finite("switch_load", self.switch_load)

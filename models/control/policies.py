@@ -91,21 +91,40 @@ class RealTimePolicy(_Policy):
     infinite and the policy stays in PE (algorithm summary, step 1).
     """
 
-    def __init__(self, machine: Machine, hysteresis: float, r_mode_fn=None) -> None:
+    n_state = 2
+
+    def __init__(self, machine: Machine, hysteresis: float, r_mode_fn=None, dwell: float = 0.0) -> None:
         self.machine = machine
         self.h = float(hysteresis)
+        self.dwell = float(dwell)
         self.r_mode_fn = r_mode_fn if r_mode_fn is not None else r_mode_hsre_feasible
         super().__init__()
 
+    def reset(self) -> None:
+        super().reset()
+        self.held = math.inf  #: time in the present mode since the last switch [s]
+
+    def get_state(self) -> tuple[float, ...]:
+        return (float(self.mode), self.held)
+
+    def set_state(self, s) -> None:
+        self.mode, self.held = int(s[0]), float(s[1])
+
     def select(self, ctrl, meas: Measurement, F: float, v_target: float) -> int:
+        self.held += ctrl._dt
+        if self.held < self.dwell:  # the last switch's transient has not settled: no new decision
+            return self.mode
         v = meas.v
         r_switch = meas.v_cmd / v if v > ctrl.params.v_stop else math.inf
         r_mode = self.r_mode_fn(self.machine, F, meas)
+        before = self.mode
         if self.mode == MODE_PE:
             if r_switch <= r_mode * (1.0 - self.h):
                 self.mode = MODE_HSRE
         elif r_switch > r_mode * (1.0 + self.h):
             self.mode = MODE_PE
+        if self.mode != before:
+            self.held = 0.0
         return self.mode
 
 
@@ -148,7 +167,7 @@ def make_policy(p, machine: Machine):
     if p.policy == "fixed":
         return FixedPolicy(p.mode_extend)
     if p.policy == "realtime":
-        return RealTimePolicy(machine, p.hysteresis)
+        return RealTimePolicy(machine, p.hysteresis, dwell=p.dwell)
     if p.policy == "position":
         return PositionPolicy(machine, p.switch_fraction)
     if p.policy == "load":
