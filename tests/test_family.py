@@ -177,12 +177,12 @@ KNOWN_FAILURES = {
     "pe": ALL, "discrete_rt": ALL, "position_switch": ALL, "ch9_1": ALL,
     "load_switch": ALL, "ch9_2": ALL, "ch9_3": ALL,
     "ch9_4": ALL + ("energy",),
-    "phsre": ALL + ("energy",), "plsrr": ALL + ("energy",), "pcls": ALL + ("energy", "run"),
+    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL + ("energy", "run"),
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
     "pe": 0.83, "discrete_rt": 0.66, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
-    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.50, "plsrr": 0.40, "pcls": 0.06,
+    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.06,
 }
 
 
@@ -244,7 +244,7 @@ def test_family_command_and_rerun(fmu_dir, tmp_path, capsys):
 
 
 #: (controller, load) runs of the 63 mm machine that fail the family checks today (docs/tuning.md)
-M63_KNOWN = {("discrete_rt", "opposing"), ("plsrr", "opposing"), ("pcls", "opposing"), ("pcls", "assisting")}
+M63_KNOWN = {("discrete_rt", "opposing"), ("pcls", "opposing"), ("pcls", "assisting")}
 
 
 def test_the_63mm_datasheet_machine(fmu_dir, capsys):

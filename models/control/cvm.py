@@ -62,7 +62,10 @@ By analogy with cvm_openings (eq. 8.20): the two parallel valves split by w
 (PHSRE: K_bt = w K_I', K_sb = (1 - w) K_I'; PLSRR: K_sb = w K_I', K_bt = (1 - w)
 K_I'), the single valve on the alpha_opt line of the reduced PE/PR system,
 K_single = R^(3/4) sqrt(K_sb^2 + K_bt^2) (eq. 8.4/8.8 have the PE/PR form, so
-w = 1 and w = 0 are exactly the distinct modes on their alpha_opt lines).
+w = 1 and w = 0 are exactly the distinct modes on their alpha_opt lines).  Where a load that
+overruns the motion would take the inlet chamber below p_cav on that line, the single valve's
+factor moves off it as far as needed (:func:`cavitation_safe_factor`: the cavitation bound of
+section 2.4 for the CVMs; docs/tuning.md item 7).
 With the ratios fixed, the quasi-static pressures do not depend on a common
 scale of the three openings and the velocity is proportional to it; the scale
 is v_ref / v(unit openings), with v from the steady solve
@@ -409,17 +412,65 @@ class ScaledCVMConstants(NamedTuple):
     F_lo: float
     F_hi: float
     Kmax: tuple  #: margin x K_max of (sa, sb, at, bt)
+    p_cav: float  #: the chambers' cavitation guard (eq. 2.32)
+
+
+@jitable
+def scaled_unit_openings_a(c, w, a):
+    """Unit openings (K_sa, K_sb, K_at, K_bt) of split w with the single valve's factor a: PHSRE
+    K_bt = w, K_sb = 1 - w, K_sa = a sqrt(K_sb^2 + K_bt^2); PLSRR K_sb = w, K_bt = 1 - w, K_at
+    likewise."""
+    if c.phsre:
+        K_sb, K_bt = 1.0 - w, w
+        return (a * math.hypot(K_sb, K_bt), K_sb, 0.0, K_bt)
+    K_sb, K_bt = w, 1.0 - w
+    return (0.0, K_sb, a * math.hypot(K_sb, K_bt), K_bt)
 
 
 @jitable
 def scaled_unit_openings(c, w):
-    """Unit openings (K_sa, K_sb, K_at, K_bt) of split w (module docstring): PHSRE K_bt = w,
-    K_sb = 1 - w, K_sa on the alpha_opt line; PLSRR K_sb = w, K_bt = 1 - w, K_at on it."""
+    """Unit openings of split w (module docstring) with the single valve on the alpha_opt line."""
+    return scaled_unit_openings_a(c, w, c.a_opt)
+
+
+@jitable
+def _inlet_ok(c, w, a, F, p_s, p_r):
+    """The quasi-static inlet chamber (PHSRE: head, PLSRR: rod) stays at or above p_cav."""
+    found, _, p_a, p_b, _, _ = _steady_scaled(c, scaled_unit_openings_a(c, w, a), 1.0, F, max(p_s, p_r), p_r)
+    return (not found) or (p_a if c.phsre else p_b) >= c.p_cav
+
+
+@jitable
+def cavitation_safe_factor(c, w, F, p_s, p_r):
+    """The single valve's factor: alpha_opt where the inlet chamber stays above p_cav, else the
+    factor nearest to it that keeps it there (the anti-cavitation ratio of chapter 3 / the
+    cavitation bound of section 2.4 applied to the CVM's ratio; the chamber pressures of the
+    quasi-static solution depend on the ratios only): PHSRE opens its inlet K_sa more (a > alpha_opt),
+    PLSRR closes its outlet K_at further (a < alpha_opt); within a factor 100 of alpha_opt."""
+    a = c.a_opt
+    if _inlet_ok(c, w, a, F, p_s, p_r):
+        return a
     if c.phsre:
-        K_sb, K_bt = 1.0 - w, w
-        return (c.a_opt * math.hypot(K_sb, K_bt), K_sb, 0.0, K_bt)
-    K_sb, K_bt = w, 1.0 - w
-    return (0.0, K_sb, c.a_opt * math.hypot(K_sb, K_bt), K_bt)
+        lo, hi = a, 100.0 * a  # ok at hi, not at lo
+        if not _inlet_ok(c, w, hi, F, p_s, p_r):
+            return hi
+        for _ in range(30):
+            mid = math.sqrt(lo * hi)
+            if _inlet_ok(c, w, mid, F, p_s, p_r):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+    lo, hi = 0.01 * a, a  # ok at lo, not at hi
+    if not _inlet_ok(c, w, lo, F, p_s, p_r):
+        return lo
+    for _ in range(30):
+        mid = math.sqrt(lo * hi)
+        if _inlet_ok(c, w, mid, F, p_s, p_r):
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 @jitable
@@ -534,24 +585,25 @@ def _scaled_capability(c, F, p_s, p_r, v_target):
     split w of this sample; :func:`scaled_compute` reuses w and p_s_sp (same arguments, same
     result)."""
     w = scaled_split(c, F, p_s, p_r, True)
-    K4u = scaled_unit_openings(c, w)
+    a = cavitation_safe_factor(c, w, F, p_s, p_r)
+    K4u = scaled_unit_openings_a(c, w, a)
     v = _v_at(c, K4u, F, max(c.p_max, p_r), p_r)[0]
     v_sp = min(v, abs(v_target))
     ps_sp = scaled_setpoint(c, K4u, v_sp, F, p_r)
     qs_per_v = _v_at(c, K4u, F, ps_sp, p_r)[1]
     if qs_per_v > 0.0 and math.isfinite(qs_per_v):
         v = min(v, c.q_max / qs_per_v)
-    return v, w, v_sp, ps_sp
+    return v, w, a, v_sp, ps_sp
 
 
-def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed, w, v_sp, ps_sp):
+def _scaled_compute(c, F, F_open, p_a, p_b, p_s, p_r, speed, w, a, v_sp, ps_sp):
     """(K4, p_s_cmd, w) for speed > 0 and this sample's split w: the openings' common scale
     speed / v(unit openings), v from the steady solve at the measured pressures with the
     ramp-tracking load F_open (not at the last request as the discrete controllers' "Pressure
     lag": measured on the family test, that made PHSRE/PLSRR fall short of the command in the
     powered end: pass rate 45 / 20 % against 57 / 48 % on 20 machines); the set point is ps_sp when
     speed == v_sp (the capability's search with the same arguments)."""
-    K4u = scaled_unit_openings(c, w)
+    K4u = scaled_unit_openings_a(c, w, a)
     ps_cmd = ps_sp if speed == v_sp else scaled_setpoint(c, K4u, speed, F, p_r)
     found, v, _, _, _, _ = _steady_scaled(c, K4u, 1.0, F_open, max(p_s, p_r), p_r)  # openings' scale
     v_unit = c.direction * v if found else 0.0
@@ -591,8 +643,8 @@ class _ScaledCVM(_CVMBase):
             float(self.A_a), float(self.A_b), float(self.R), float(self.P_min), float(self.p_standby),
             float(self.p_max), float(self.q_max), float(self.direction), self.cvm_mode == MODE_PHSRE,
             float(self.a_opt), float(self.F_lo), float(self.F_hi),
-            tuple(float(p.margin * k) for k in self.K_max))
-        self._cap = (math.nan,) * 6
+            tuple(float(p.margin * k) for k in self.K_max), float(machine.control.p_cav))
+        self._cap = (math.nan,) * 7
 
     def split(self, F: float, meas: Measurement | None = None) -> float:
         """Split w of load F (:func:`scaled_split`); with ``meas`` raised to 1 where the
@@ -609,8 +661,8 @@ class _ScaledCVM(_CVMBase):
         return scaled_setpoint(self._c, tuple(float(k) for k in K4u), float(v), float(F), float(p_r))
 
     def _capability(self, meas: Measurement) -> tuple[float, float]:
-        v, w, v_sp, ps_sp = scaled_capability(self._c, self._F, meas.p_s, meas.p_r, self._v_target)
-        self._cap = (self._F, meas.p_s, meas.p_r, w, v_sp, ps_sp)  # for _compute of this sample
+        v, w, a, v_sp, ps_sp = scaled_capability(self._c, self._F, meas.p_s, meas.p_r, self._v_target)
+        self._cap = (self._F, meas.p_s, meas.p_r, w, a, v_sp, ps_sp)  # for _compute of this sample
         return (0.0, v) if self.direction > 0 else (-v, 0.0)
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
@@ -621,11 +673,12 @@ class _ScaledCVM(_CVMBase):
         # side; PLSRR regenerates into the rod chamber, which needs p_r > p_b, and a
         # higher p_r only raises the load LSRR needs (2.5) and the supply of eq. 8.38
         # ((R - 1) p_r term): the minimum is best
-        F, p_s, p_r, w, v_sp, ps_sp = self._cap
+        F, p_s, p_r, w, a, v_sp, ps_sp = self._cap
         if (F, p_s, p_r) != (self._F, meas.p_s, meas.p_r):  # not this sample's capability
             w, v_sp, ps_sp = self.split(self._F, meas), math.nan, math.nan
+            a = cavitation_safe_factor(self._c, w, self._F, meas.p_s, meas.p_r)
         K4, ps_cmd, self.w = scaled_compute(self._c, self._F, self._F_open, meas.p_a, meas.p_b, meas.p_s,
-                                            meas.p_r, speed, w, v_sp, ps_sp)
+                                            meas.p_r, speed, w, a, v_sp, ps_sp)
         # the inlet chamber's valves: PHSRE the head's K_sa; PLSRR the rod's K_sb and K_bt
         return self._follow_up(K4, meas, v_ref, (0,) if self.direction > 0 else (1, 3)), ps_cmd, \
             self.cvm_mode, self.p_crack
