@@ -447,30 +447,19 @@ def cavitation_safe_factor(c, w, F, p_s, p_r):
     cavitation bound of section 2.4 applied to the CVM's ratio; the chamber pressures of the
     quasi-static solution depend on the ratios only): PHSRE opens its inlet K_sa more (a > alpha_opt),
     PLSRR closes its outlet K_at further (a < alpha_opt); within a factor 100 of alpha_opt."""
-    a = c.a_opt
-    if _inlet_ok(c, w, a, F, p_s, p_r):
-        return a
-    if c.phsre:
-        lo, hi = a, 100.0 * a  # ok at hi, not at lo
-        if not _inlet_ok(c, w, hi, F, p_s, p_r):
-            return hi
-        for _ in range(30):
-            mid = math.sqrt(lo * hi)
-            if _inlet_ok(c, w, mid, F, p_s, p_r):
-                hi = mid
-            else:
-                lo = mid
-        return hi
-    lo, hi = 0.01 * a, a  # ok at lo, not at hi
-    if not _inlet_ok(c, w, lo, F, p_s, p_r):
-        return lo
-    for _ in range(30):
-        mid = math.sqrt(lo * hi)
+    bad = c.a_opt
+    if _inlet_ok(c, w, bad, F, p_s, p_r):
+        return bad
+    safe = 100.0 * bad if c.phsre else 0.01 * bad  # the end of the range on the safe side
+    if not _inlet_ok(c, w, safe, F, p_s, p_r):
+        return safe
+    for _ in range(30):  # geometric bisection between the unsafe alpha_opt and the safe end
+        mid = math.sqrt(bad * safe)
         if _inlet_ok(c, w, mid, F, p_s, p_r):
-            lo = mid
+            safe = mid
         else:
-            hi = mid
-    return lo
+            bad = mid
+    return safe
 
 
 @jitable
