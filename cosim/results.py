@@ -14,6 +14,7 @@ renamed, so a failed or interrupted run never leaves a folder that looks complet
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import math
@@ -71,16 +72,29 @@ def _jsonable(v):
 
 
 # ----------------------------------------------------------------------------- provenance
+#: file digests by (resolved path, size, mtime in ns): a sweep or the family test records the same
+#: FMU files in every one of thousands of runs
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
 def sha256_of(path: Path | str) -> str | None:
-    """Hex SHA-256 of a file's bytes; None when it cannot be read (the record says so, the run stands)."""
-    h = hashlib.sha256()
+    """Hex SHA-256 of a file's bytes; None when it cannot be read (the record says so, the run stands).
+    Kept per process for a file whose size and modification time have not changed."""
     try:
+        st = os.stat(path)
+        key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+        if key in _DIGESTS:
+            return _DIGESTS[key]
+        h = hashlib.sha256()
         with open(path, "rb") as fh:
             for block in iter(lambda: fh.read(1 << 20), b""):
                 h.update(block)
     except OSError:
         return None
-    return h.hexdigest()
+    if len(_DIGESTS) >= 256:
+        _DIGESTS.clear()
+    _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def machine_file(name: str) -> Path | None:
@@ -94,7 +108,13 @@ def machine_file(name: str) -> Path | None:
 
 def project_version() -> dict:
     """{"name", "version"} of the installed project and, in a git checkout, "git" (`git describe
-    --always --dirty`; absent elsewhere or when git is not there)."""
+    --always --dirty`; absent elsewhere or when git is not there).  Taken once per process (a git
+    subprocess costs ~6 ms, every run records it): the code a process runs is the code it imported."""
+    return dict(_project_version())
+
+
+@functools.lru_cache(maxsize=1)
+def _project_version() -> dict:
     from importlib import metadata
 
     out = {"name": "imhydraulics"}
