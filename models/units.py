@@ -33,7 +33,10 @@ LPM = LITRE / 60.0  #: m^3/s per L/min
 GPM = 3.785411784e-3 / 60.0  #: m^3/s per US gallon per minute
 KPH = 1000.0 / 3600.0  #: m/s per km/h
 INCH = 0.0254  #: m per inch (exact)
-PSI = 0.45359237 * 9.80665 / INCH**2  #: Pa per psi (pound-force per square inch, exact)
+#: pound-force and pound (mass), exact by definition: 0.45359237 kg x 9.80665 m/s^2 (NIST SP 811)
+LB = 0.45359237
+LBF = LB * 9.80665
+PSI = LBF / INCH**2  #: Pa per psi (pound-force per square inch, exact)
 RPM = 2.0 * math.pi / 60.0  #: rad/s per revolution per minute
 CM3_PER_REV = 1.0e-6 / (2.0 * math.pi)  #: m^3/rad per cm^3/rev (pump displacement)
 #: m^3/(s sqrt(Pa)) per LPH/sqrt(MPa)
@@ -105,8 +108,10 @@ _TO_SI: dict[str, float] = {
     "LPH/sqrt(MPa)": LPH_PER_SQRT_MPA,
     "m^3/(s*sqrt(Pa))": 1.0,
     "kg": 1.0,
+    "lb": LB,
     "N": 1.0,
     "kN": 1.0e3,
+    "lbf": LBF,
     "N*s/m": 1.0,
     "N/m": 1.0,
     "N*m": 1.0,
@@ -163,7 +168,7 @@ DIMENSION: dict[str, str] = {
     "m^3/s": "flow", "L/h": "flow", "L/min": "flow", "GPM": "flow", "gpm": "flow",
     "cm^3/rev": "displacement", "in^3/rev": "displacement", "m^3/rad": "displacement",
     "LPH/sqrt(MPa)": "conductance", "m^3/(s*sqrt(Pa))": "conductance",
-    "kg": "mass", "N": "force", "kN": "force", "N*s/m": "damping", "N/m": "stiffness",
+    "kg": "mass", "lb": "mass", "N": "force", "kN": "force", "lbf": "force", "N*s/m": "damping", "N/m": "stiffness",
     "N*m": "moment", "kN*m": "moment", "s": "time", "ms": "time",
     "m/s": "velocity", "mm/s": "velocity", "km/h": "velocity",
     "rad/s": "angular_velocity", "rpm": "angular_velocity", "rad": "angle", "deg": "angle",

@@ -46,6 +46,9 @@ def test_golden_machine_conversions():
     # exact by definition (231 in^3; NIST SP 811), not from the thesis
     assert units.to_si(40, "GPM") == pytest.approx(40 * 3.785411784e-3 / 60)
     assert units.to_si(40, "gpm") == units.to_si(40, "GPM")  # the other common spelling
+    # US datasheets give loads in lbf and weights in lb: exact by definition (NIST SP 811)
+    assert units.to_si(1000, "lbf") == pytest.approx(4448.2216152605, rel=1e-13)
+    assert units.to_si(2000, "lb") == pytest.approx(907.18474, rel=1e-13)
 
 
 @given(st.floats(min_value=-1e9, max_value=1e9, allow_nan=False))
