@@ -159,11 +159,19 @@ def ac_power_ratio(v, v_ref: float = 0.0) -> tuple[float, float]:
 
 def cavitation_outside(t, flag, permitted) -> float:
     """Time [s] the plant's cavitation flag is set where it is not ``permitted`` (the flag holds
-    over the step that follows a sample)."""
-    t, flag, permitted = np.asarray(t, float), np.asarray(flag), np.asarray(permitted, bool)
+    over the step that follows a sample).  A cavitation that reaches a permitted sample stays
+    permitted until the flag clears: the void it formed is refilled, or collapsed by the next
+    motion, only afterwards, and the chamber sits at the vapour floor until then (an overrun of
+    the spool valve, which has no anti-cavitation function, leaves a void that the reversal
+    collapses)."""
+    t, flag, permitted = np.asarray(t, float), np.asarray(flag) != 0, np.asarray(permitted, bool)
     if len(t) < 2:
         return 0.0
-    bad = (flag[:-1] != 0) & ~permitted[:-1]
+    ok = permitted & flag
+    for i in range(1, len(t)):  # carry the permission along each cavitating episode
+        if flag[i] and ok[i - 1]:
+            ok[i] = True
+    bad = flag[:-1] & ~ok[:-1]
     return float(np.sum(np.diff(t)[bad]))
 
 
@@ -178,7 +186,7 @@ def _majority(a) -> int:
 
 def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
     """The checks of one run (``d``: recorded signals by name).  Each: passed, value, limit, detail."""
-    from models.machines.family import cavitation_speed, mode_capability, published_energy_balance
+    from models.machines.family import cavitation_speed, expected_speed, published_energy_balance
     from models.modes.core import Mode
 
     t = np.asarray(t, float)
@@ -192,15 +200,13 @@ def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
         win = (t >= 0.5 * (t1 + t2)) & (t <= t2)
         m = _majority(mode[win])
         F_res = D * cycle.F
-        cap = mode_capability(machine, m, D, F_res)
-        v_exp = min(cycle.v, cap)
+        v_exp, why = expected_speed(machine, m, D, F_res, cycle.v)
         ref = v_exp if v_exp > 0.0 else cycle.v
         label = f"{name} in {Mode(m).name}"
         if v_exp > 0.0:
             e = steady_error(D * v[win], v_exp)
         else:  # the mode cannot move the load: it must stand still
             e = abs(float(np.mean(v[win]))) / cycle.v
-        why = "command" if cap >= cycle.v else f"{Mode(m).name}'s capability"
         steady.append((e, f"{label}: mean {D * float(np.mean(v[win])):.4g} m/s, expected {v_exp:.4g} m/s ({why})"))
         ow = (t >= t_move) & (t <= t2)
         o = overshoot(D * v[ow], ref)
@@ -221,7 +227,7 @@ def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
             continue
         key = (int(mode[i]), D)
         if key not in limits:
-            limits[key] = cavitation_speed(machine, key[0], D)
+            limits[key] = cavitation_speed(machine, key[0], D, D * cycle.F)
         permitted[i] = D * cycle.F < 0.0 and abs(v_cmd[i]) > limits[key]
     cav = np.asarray(d["actuator.cavitation"])
     tc = cavitation_outside(t, cav, permitted)

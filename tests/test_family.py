@@ -167,6 +167,11 @@ def test_cavitation_outside_counts_only_unpermitted_steps():
     permitted = np.array([0, 0, 0, 0, 0, 1, 1, 1, 0, 0], bool)
     assert cavitation_outside(t, flag, permitted) == pytest.approx(0.02)
     assert cavitation_outside(t, flag, np.ones(10, bool)) == 0.0
+    # an episode that reaches a permitted sample stays permitted until the flag clears (the void
+    # collapses later); its part before the permitted sample, and a later episode, count
+    flag = np.array([1, 1, 1, 1, 0, 0, 1, 1, 0, 0])
+    permitted = np.array([0, 1, 0, 0, 0, 0, 0, 0, 0, 0], bool)
+    assert cavitation_outside(t, flag, permitted) == pytest.approx(0.03)
 
 
 # ----------------------------------------------------------------------------- the family run
@@ -182,7 +187,7 @@ KNOWN_FAILURES = {
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
     "pe": 0.83, "discrete_rt": 0.66, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
-    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.06,
+    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.54,
 }
 
 
@@ -244,7 +249,7 @@ def test_family_command_and_rerun(fmu_dir, tmp_path, capsys):
 
 
 #: (controller, load) runs of the 63 mm machine that fail the family checks today (docs/tuning.md)
-M63_KNOWN = {("discrete_rt", "opposing"), ("pcls", "opposing"), ("pcls", "assisting")}
+M63_KNOWN = {("discrete_rt", "opposing")}
 
 
 def test_the_63mm_datasheet_machine(fmu_dir, capsys):

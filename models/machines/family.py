@@ -394,11 +394,19 @@ def _inlet_limit(machine: Machine, m: Mode) -> float:
     return min(v_valve, max_speed(m, A_a=ops["A_a"], A_b=ops["A_b"], Q_max=ops["Q_max"]))
 
 
-def cavitation_speed(machine: Machine, mode, direction: int) -> float:
+def cavitation_speed(machine: Machine, mode, direction: int, F_resist: float = -math.inf) -> float:
     """Speed [m/s] above which ``mode`` moving in ``direction`` must cavitate under an
     overrunning load: the highest :func:`_inlet_limit` of the discrete modes it is or spans
-    (inf: OFF, or a mode moving the other way, never must)."""
-    lims = [_inlet_limit(machine, m) for m in _constituents(Mode(int(mode)), direction) if m.D == direction]
+    (inf: OFF, or a mode moving the other way, never must).  The spool valve (PCLS) has no
+    anti-cavitation function: it must cavitate at any speed where its meter-out notch cannot
+    hold the load ``F_resist`` [N] (:func:`models.control.pcls.spool_steady`; the drop that
+    notch needs does not depend on the speed), so its speed is 0 there and inf elsewhere."""
+    mode = Mode(int(mode))
+    if mode is Mode.SPOOL:
+        if F_resist == -math.inf:  # no load given: an unbounded overrunning load
+            return 0.0
+        return 0.0 if _spool(machine, direction, F_resist, 1e-3).cavitating else math.inf
+    lims = [_inlet_limit(machine, m) for m in _constituents(mode, direction) if m.D == direction]
     return max(lims) if lims else math.inf
 
 
@@ -407,7 +415,31 @@ def must_cavitate(machine: Machine, mode, direction: int, speed: float, F_resist
     (``F_resist`` < 0: it drives the motion) and the commanded ``speed`` [m/s] is above
     :func:`cavitation_speed`.  A resisting load keeps the inlet above the outlet's pressure,
     so it never must."""
-    return F_resist < 0.0 and speed > cavitation_speed(machine, mode, direction)
+    return F_resist < 0.0 and speed > cavitation_speed(machine, mode, direction, F_resist)
+
+
+def _spool(machine: Machine, direction: int, F_resist: float, speed: float):
+    from models.control.pcls import PCLSParams, spool_steady  # the spool's default notches (the FMU's)
+    return spool_steady(machine, PCLSParams(), direction, direction * F_resist, speed)
+
+
+def expected_speed(machine: Machine, mode, direction: int, F_resist: float, speed: float) -> tuple[float, str]:
+    """Steady speed magnitude [m/s] that ``mode`` gives at the commanded ``speed`` moving in
+    ``direction`` against ``F_resist`` [N] (> 0 resists the motion), and why: "command", or
+    the mode's capability (:func:`mode_capability`) where it is below the command.  The spool
+    valve meters open loop: under a load that overruns its meter-out notch the notch sets the
+    speed (:func:`models.control.pcls.spool_steady`), above or below the command."""
+    mode = Mode(int(mode))
+    cap = mode_capability(machine, mode, direction, F_resist)
+    if mode is Mode.SPOOL:
+        st = _spool(machine, direction, F_resist, speed)
+        if st.cavitating:
+            return st.v, "the spool's meter-out notch under the overrunning load"
+        if st.v < speed and st.v <= cap:
+            return st.v, "the spool's full opening"
+    if cap >= speed:
+        return speed, "command"
+    return cap, f"{mode.name}'s capability"
 
 
 # ----------------------------------------------------------------------------- energy balance
