@@ -10,13 +10,12 @@ discrete modes at the pump's pressure and flow.  Every number comes from
 from __future__ import annotations
 
 import math
-import os
 import sys
-import tempfile
 from collections import Counter
 from pathlib import Path
 
 from cosim.errors import EXIT_OK, EXIT_USAGE, InputError
+from cosim.fileio import atomic_write
 
 
 def cmd_machine_new(args) -> int:
@@ -34,14 +33,7 @@ def cmd_machine_new(args) -> int:
         raise InputError(f"machine new: {str(out)!r} exists; --force replaces it")
     if not out.parent.is_dir():
         raise InputError(f"machine new: folder {str(out.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(TEMPLATE)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(out, TEMPLATE)
     print(f"wrote {out}: replace the template values by your datasheet's, then "
           f"python -m cosim machine check {out}")
     return EXIT_OK

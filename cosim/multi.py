@@ -245,8 +245,12 @@ def plot(folder: Path, res) -> list[Path]:
 
 
 def run(system: System, *, stop_time: float | None = None, progress: bool | None = None):
-    """Simulate ``system`` with :func:`default_record`; returns (RunResult, metrics)."""
+    """Simulate ``system`` with :func:`default_record` (multirate: each controller at its own
+    sample time); returns (RunResult, metrics), the result's provenance saying how it was stepped."""
     from cosim.master import simulate
+    from cosim.results import provenance
 
-    res = simulate(system, default_record(system), stop_time=stop_time, progress=progress)
+    res = simulate(system, default_record(system), stop_time=stop_time, progress=progress, multirate=True)
+    res.provenance = provenance(system, scheme=res.scheme, step_size=system.step_size,
+                                stop_time=float(res.time[-1]) if len(res.time) else stop_time, multirate=True)
     return res, metrics(res)

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from cosim.fileio import apply_umask, umask as _umask  # noqa: F401  (re-exported: cosim.results.apply_umask)
+
 import numpy as np
 
 from cosim.errors import InputError
@@ -327,42 +329,6 @@ def replace_folder(tmp: Path, folder: Path | str, *, force: bool = False) -> boo
     else:
         os.replace(tmp, folder)
     return replaced
-
-
-def _umask() -> int:
-    """The process umask.  Read from /proc (Linux) where it can be: the os.umask read-and-restore
-    trick sets the umask to 0 for a moment, and a file another thread creates then is
-    world-writable."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    m = os.umask(0)
-    os.umask(m)
-    return m
-
-
-def apply_umask(tmp: Path | str) -> None:
-    """Give ``tmp`` and everything in it the modes a plain mkdir/open would have given them under
-    the process umask (mkdtemp makes 0700, mkstemp 0600: SystemStructure.ssd was 0600): folders
-    0777, files 0666 (0777 when executable by the owner), less the umask.  Symlinks are left alone."""
-    mask = _umask()
-    root = Path(tmp)
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in filenames:
-            p = os.path.join(dirpath, name)
-            if os.path.islink(p):
-                continue
-            full = 0o777 if os.stat(p).st_mode & 0o100 else 0o666
-            os.chmod(p, full & ~mask)
-        for name in dirnames:
-            p = os.path.join(dirpath, name)
-            if not os.path.islink(p):
-                os.chmod(p, 0o777 & ~mask)
-    os.chmod(root, 0o777 & ~mask)
 
 
 def write_run(

@@ -131,6 +131,10 @@ def test_command_line_writes_a_result_folder(fmu_dir, tmp_path):
     assert {"results.csv", "metrics.json", "SystemStructure.ssd", "overview_ext.png",
             "overview_boom.png", "beam.png", "pump.png"} <= names
     assert not any(n.startswith(".") for n in names - {".imhyd-result"})  # no temporary leftovers
+    import json
+
+    prov = json.loads((out / "metrics.json").read_text())["provenance"]
+    assert prov["run"]["multirate"] is True and prov["run"]["step_size"] > 0.0  # how it was stepped (was null)
     assert main(["multi", "--out", str(tmp_path / "x"), "--fmu-dir", str(tmp_path / "none"), "-q"]) \
         == errors.EXIT_MISSING
     assert main(["multi", "--out", str(tmp_path / "y"), "--boom-load", "soft"]) == errors.EXIT_USAGE

@@ -308,3 +308,37 @@ def test_docs_links_resolve_inside_the_repository():
     assert ("docs/results.md", False) in _targets((ROOT / "README.md").read_text())
     broken = {str(d.relative_to(ROOT)): b for d in docs if (b := _broken(d))}
     assert not broken, f"links to files that are not in the repository: {broken}"
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o027])
+def test_single_files_have_the_users_umask(crowd_run, tmp_path, mask):
+    """export-ssp's .ssp and .ssd and `machine new`'s file: written atomically through a temporary
+    file (mkstemp makes 0600), then given the umask's modes (cosim.fileio.atomic_write)."""
+    from cosim.fileio import atomic_write
+    from cosim.system.ssp import write_ssd, write_ssp
+    from models.machines.template import TEMPLATE
+
+    old = os.umask(mask)
+    try:
+        files = [write_ssp(crowd_run.system, tmp_path / "a.ssp", resolve_bindings=False),
+                 write_ssd(crowd_run.system, tmp_path / "a.ssd"),
+                 atomic_write(tmp_path / "m.toml", TEMPLATE)]
+    finally:
+        os.umask(old)
+    assert {p.name: os.stat(p).st_mode & 0o777 for p in files} == dict.fromkeys(("a.ssp", "a.ssd", "m.toml"),
+                                                                               0o666 & ~mask)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.ssd", "a.ssp", "m.toml"]  # no temporary left
+
+
+def test_atomic_write_leaves_nothing_when_the_writer_fails(tmp_path):
+    from cosim.fileio import atomic_write
+
+    (tmp_path / "x.ssp").write_bytes(b"old")
+
+    def broken(tmp):
+        Path(tmp).write_bytes(b"half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_write(tmp_path / "x.ssp", writer=broken)
+    assert [p.name for p in tmp_path.iterdir()] == ["x.ssp"] and (tmp_path / "x.ssp").read_bytes() == b"old"

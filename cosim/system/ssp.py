@@ -107,7 +107,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import tempfile
 import urllib.parse
 import urllib.request
 import warnings
@@ -117,6 +116,7 @@ from pathlib import Path
 
 from lxml import etree
 
+from cosim.fileio import atomic_write
 from cosim.system import units as U
 from cosim.system import ssv, xmlsafe
 from cosim.system.model import Component, Connection, System, SystemDescriptionError
@@ -421,22 +421,6 @@ def parameter_file(comp: Component, bound: dict[str, tuple[object, str]] | None 
     return ssv.to_bytes(ssv.parameter_set_element(PARAMETER_SET, rows, used, enums))
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
 def binding_values(system: System) -> dict[str, object]:
     """The value each init binding gives its destination: the system is loaded and initialized once
     (its FMUs are needed); ``{"actuator.F_hold": 12345.6, ...}``."""
@@ -455,7 +439,7 @@ def write_ssd(system: System, path: Path | str, *, resolve_bindings: bool = Fals
     """Write ``SystemStructure.ssd`` (parameter values inline) atomically.  ``resolve_bindings``:
     also write each init binding's value computed now (see the module doc; runs the FMUs)."""
     values = binding_values(system) if resolve_bindings else None
-    return _atomic_write(Path(path), to_xml(system, binding_values=values))
+    return atomic_write(Path(path), to_xml(system, binding_values=values))
 
 
 def write_ssp(system: System, path: Path | str, *, resolve_bindings: bool = True) -> Path:
@@ -479,20 +463,15 @@ def write_ssp(system: System, path: Path | str, *, resolve_bindings: bool = True
             psources[comp.name] = parc
             pfiles[parc] = data
     ssd = to_xml(system, sources, parameter_sources=psources, binding_values=values)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".ssp-")
-    os.close(fd)
-    try:
+
+    def archive(tmp: str) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("SystemStructure.ssd", ssd)
             for arc, data in sorted(pfiles.items()):
                 zf.writestr(arc, data)
             for arc, src in sorted(fmus.items()):
                 zf.write(src, arc)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
+    return atomic_write(path, writer=archive)
 
 
 # ----------------------------------------------------------------------------- reading
