@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from cosim.results import RunResult  # noqa: E402
+from models.modes.core import MODE_LABELS  # noqa: E402
 from models.units import LPH_PER_SQRT_MPA  # noqa: E402
 
 
@@ -80,8 +81,8 @@ def plot_run(folder: Path, res: RunResult, title: str | None = None) -> list[Pat
     if y is not None and y.any():
         ax.step(t, y, where="post", label="fault", color="r")
     ax.set_ylabel("metering mode")
-    ax.set_yticks(range(10))
-    ax.set_yticklabels(["off", "PE", "PR", "HSRE", "LSRE", "LSRR", "PHSRE", "PLSRR", "PLSRE", "spool"], fontsize=7)
+    ax.set_yticks(list(MODE_LABELS))
+    ax.set_yticklabels(list(MODE_LABELS.values()), fontsize=7)
     ax = axes[4]
     y = _get(res, "actuator.P_pump")
     if y is not None:

@@ -40,6 +40,7 @@ from pythonfmu.enums import Fmi2Status
 from fmu_src.fmubase import ModelFmu, Var
 from fmu_src.resources import machine_for
 from models.control import kind_defaults, make_controller
+from models.modes.core import mode_legend
 
 __all__ = ["ControllerFmu", "CONTRACT_VARIABLES", "INPUTS", "OUTPUTS"]
 
@@ -62,7 +63,7 @@ OUTPUTS = (
     ("p_s_cmd", "Pa", "pump pressure request", "Real"),
     ("p_r_cmd", "Pa", "return-line pressure request (back-pressure valve setting; makeup "
      "from the pump through a reducing valve at this pressure)", "Real"),
-    ("mode", None, "0 off, 1 PE, 2 PR, 3 HSRE, 4 LSRE, 5 LSRR, 6 PHSRE, 7 PLSRR, 8 PLSRE, 9 spool",
+    ("mode", None, mode_legend(),
      "Integer"),
     ("fault", None, "0 normal, 1 bad measurement: safe output (currents 0, p_s_cmd standby, "
      "p_r_cmd = p_crack, mode 0)", "Integer"),

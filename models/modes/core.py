@@ -43,7 +43,7 @@ from typing import NamedTuple
 from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
 
 __all__ = [
-    "Mode", "DISCRETE_MODES", "CVM_MODES", "EXTENSION_MODES", "RETRACTION_MODES",
+    "Mode", "MODE_LABELS", "mode_legend", "DISCRETE_MODES", "CVM_MODES", "EXTENSION_MODES", "RETRACTION_MODES",
     "switching", "open_valves", "alpha_opt", "alpha_etpl", "k_eq", "k_eq_gradient_norm",
     "p_eq", "p_eq_measured", "p_eq_min", "velocity", "chamber_pressures", "ValveOpening", "valve_openings",
     "supply_setpoint", "return_setpoint", "check_positive", "check_finite",
@@ -88,6 +88,21 @@ class Mode(IntEnum):
     def valves(self) -> tuple[str, ...]:
         """Names of the valves this mode opens ("sa", "sb", "at", "bt")."""
         return open_valves(self)
+
+    @property
+    def label(self) -> str:
+        """The mode's name in plots, logs and the FMUs' descriptions: the member name, but "off"
+        and "spool" (the two that are not metering modes)."""
+        return {0: "off", 9: "spool"}.get(int(self), self.name)
+
+
+#: mode number -> label, every mode: the one table that plots, logs and FMU texts use
+MODE_LABELS = {int(m): m.label for m in Mode}
+
+
+def mode_legend() -> str:
+    """"0 off, 1 PE, ..., 9 spool": the ``mode`` variable's description in the FMUs."""
+    return ", ".join(f"{n} {label}" for n, label in MODE_LABELS.items())
 
 
 #: (S_a, S_b, D) per discrete mode, section 5.2 (signs reconstructed from eq. 5.1-5.7:
