@@ -45,7 +45,7 @@ def _f(x: float, nd: int = 4) -> str:
 
 def cmd_machine_check(args) -> int:
     from models import units
-    from models.machines import check_machine_file
+    from models.machines import ParameterError, check_machine_file
     from models.machines.derived import summary
 
     machine, problems = check_machine_file(args.file)
@@ -97,12 +97,23 @@ def cmd_machine_check(args) -> int:
 
     F_1, F_2 = tuning.interp_band(m)
     stated = m.control.regen_load is not None
+    try:
+        lb = (f"load_bandwidth {tuning.load_bandwidth(m):.4g} rad/s "
+              f"({'control.load_bandwidth of the file' if m.control.load_bandwidth is not None else 'rule'})")
+    except ParameterError as e:  # a flexible load without its calibration: no controller can be built
+        lb, missing = "load_bandwidth: none", str(e)
+    else:
+        missing = None
     print(f"controller tuning (docs/tuning.md): LSRE force capability {tuning.lsre_force_capability(m) / 1e3:.4g} kN; "
           f"regen_load {tuning.regen_load(m) / 1e3:.4g} kN ({'control.regen_load of the file' if stated else 'rule'}); "
           f"ch9_3 band {F_1 / 1e3:.4g} .. {F_2 / 1e3:.4g} kN; "
-          f"start-up search {tuning.search_rate(m) / 1e6:.3g} MPa/s; load_bandwidth {m.control.load_bandwidth:g} rad/s")
+          f"start-up search {tuning.search_rate(m) / 1e6:.3g} MPa/s; {lb}")
     for w in s.warnings:
         print(f"warning: {w}")
+    if missing is not None:
+        print(missing, file=sys.stderr)
+        print(f"1 problem in {args.file}", file=sys.stderr)
+        return EXIT_USAGE
     print(f"ok: {args.file} loads" + (f" ({len(s.warnings)} warning{'s' if len(s.warnings) != 1 else ''})"
                                       if s.warnings else ""))
     return EXIT_OK

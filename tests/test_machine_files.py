@@ -355,6 +355,25 @@ def test_machine_check_exit_2_lists_every_problem(tmp_path, capsys):
     assert main(["machine"]) == 2 and main(["machine", "check"]) == 2
 
 
+def test_machine_check_load_bandwidth_rule_and_flexible_load(tmp_path, capsys):
+    """control.load_bandwidth is optional for a rigid load (the rule, printed as such) and required
+    with a [beam] section (exit 2 naming it, no traceback)."""
+    from cosim.cli import main
+    from models.machines import MACHINE_DIR
+
+    def without(name):
+        text = (MACHINE_DIR / f"{name}.toml").read_text()
+        p = tmp_path / f"{name}.toml"
+        p.write_text("\n".join(line for line in text.splitlines() if not line.startswith("load_bandwidth")) + "\n")
+        return p
+
+    assert main(["machine", "check", str(without("backhoe_crowd"))]) == 0
+    assert "load_bandwidth 30 rad/s (rule)" in capsys.readouterr().out
+    assert main(["machine", "check", str(without("telehandler_boom"))]) == 2
+    err = capsys.readouterr().err
+    assert "control.load_bandwidth must be stated for a flexible load" in err and "Traceback" not in err
+
+
 def test_a_machine_file_is_parsed_once_per_name_and_content(tmp_path):
     """load_machine keeps what it parsed by (file name, bytes): the repository's file and an FMU's
     resources copy of it give the same Machine object; an edited file is parsed again."""

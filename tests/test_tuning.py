@@ -59,6 +59,43 @@ def test_explicit_values_win_in_the_documented_order():
     assert c3.params.F_2 == 5e3 and c3.params.F_1 == pytest.approx(tuning.interp_band(m63)[0])
 
 
+def _without_load_bandwidth(m):
+    import dataclasses
+
+    return dataclasses.replace(m, control=dataclasses.replace(m.control, load_bandwidth=None))
+
+
+def test_load_bandwidth_rule_on_a_rigid_load():
+    """Without control.load_bandwidth a rigid-load machine gets LOAD_BANDWIDTH_FRACTION x omega_h at
+    mid stroke: the crowd's own 30 rad/s (the fraction is reconstructed from it; omega_h of the
+    crowd computed here from eq. 5.13-5.14 by hand, not by the function the rule calls), a
+    heavier load a proportionally slower estimate (omega_h ~ 1/sqrt(M)); the file's value and
+    an explicit open_omega win."""
+    import dataclasses
+
+    m = _without_load_bandwidth(CROWD)
+    cyl, B = m.cylinder, m.fluid.bulk_modulus
+    x = 0.5 * cyl.stroke
+    V_a, V_b = cyl.V0_a + cyl.A_a * x, cyl.V0_b + cyl.A_b * (cyl.stroke - x)
+    omega_h = math.sqrt(B * (cyl.A_a ** 2 / V_a + cyl.A_b ** 2 / V_b) / m.load.mass)
+    assert omega_h == pytest.approx(98.7044, rel=1e-5)  # `python -m cosim machine check backhoe_crowd`
+    assert tuning.load_bandwidth(m) == pytest.approx(30.0, rel=1e-5)
+    heavy = dataclasses.replace(m, load=dataclasses.replace(m.load, mass=4.0 * m.load.mass))
+    assert tuning.load_bandwidth(heavy) == pytest.approx(15.0, rel=1e-5)
+    assert make_controller("pe", heavy).params.open_omega == pytest.approx(15.0, rel=1e-5)
+    assert make_controller("pe", CROWD).params.open_omega == 30.0  # the file's calibration
+    assert make_controller("pe", heavy, open_omega=7.0).params.open_omega == 7.0  # parameter wins
+
+
+def test_a_flexible_load_must_state_its_load_bandwidth():
+    boom = load_machine("telehandler_boom")
+    assert tuning.load_bandwidth(boom) == 2.0
+    with pytest.raises(ParameterError, match="control.load_bandwidth must be stated for a flexible load"):
+        tuning.load_bandwidth(_without_load_bandwidth(boom))
+    with pytest.raises(ParameterError, match="telehandler_boom"):
+        make_controller("pe", _without_load_bandwidth(boom))
+
+
 def test_a_band_that_cannot_hold_names_both_ends():
     with pytest.raises(ParameterError) as exc:
         make_controller("ch9_3", CROWD, F_2=5e3)  # below the derived F_1 = 10 kN

@@ -88,6 +88,8 @@ def make_controller(kind: str, machine: Machine | str, log=None, **params: Any) 
             raise ParameterError(f"kind {kind!r} fixes {k}={fixed[k]!r}, got {k}={params[k]!r}")
     if "open_omega" in {f.name for f in dataclasses.fields(pcls)}:
         # the openings' load-estimate bandwidth is a per-machine ECU calibration
-        kw.setdefault("open_omega", machine.control.load_bandwidth)
+        from models.control.tuning import load_bandwidth
+
+        kw.setdefault("open_omega", load_bandwidth(machine))
     kw.update(params)
     return cls(machine, params_from_kwargs(pcls, **kw), log=log)

@@ -39,7 +39,8 @@ from __future__ import annotations
 
 from models.machines import Machine, ParameterError
 
-__all__ = ["REGEN_FRACTION", "INTERP_BAND", "lsre_force_capability", "regen_load", "interp_band", "search_rate", "resolve"]
+__all__ = ["REGEN_FRACTION", "INTERP_BAND", "LOAD_BANDWIDTH_FRACTION", "lsre_force_capability", "regen_load",
+           "interp_band", "search_rate", "load_bandwidth", "resolve"]
 
 #: regeneration load as a share of LSRE's force capability: 13.5 kN / 71.7 kN of the backhoe
 #: crowd (9.3), *reconstructed*
@@ -47,6 +48,10 @@ REGEN_FRACTION = 0.19
 #: chapter 9 controller 3's interpolation band [F_1, F_2] relative to the regeneration load:
 #: [10, 17] kN / 13.5 kN (9.3), *reconstructed*
 INTERP_BAND = (10.0 / 13.5, 17.0 / 13.5)
+#: the openings' load-estimate bandwidth as a share of the hydraulic natural frequency at mid
+#: stroke on a rigid load: the backhoe crowd's calibration, 30 rad/s of omega_h = 98.7 rad/s,
+#: *reconstructed* (docs/tuning.md, "Load-estimate bandwidth")
+LOAD_BANDWIDTH_FRACTION = 30.0 / 98.7044
 
 
 def lsre_force_capability(machine: Machine) -> float:
@@ -74,6 +79,26 @@ def interp_band(machine: Machine) -> tuple[float, float]:
     if F <= 0.0:
         return F, F + 1.0e3
     return INTERP_BAND[0] * F, INTERP_BAND[1] * F
+
+
+def load_bandwidth(machine: Machine) -> float:
+    """Bandwidth [rad/s] of the load estimate behind the valve openings (``open_omega``,
+    models.control.estimation): the machine file's ``control.load_bandwidth`` where it states
+    one, else, for a rigid load, LOAD_BANDWIDTH_FRACTION x the hydraulic natural frequency at mid
+    stroke (:func:`models.machines.derived.hydraulic_natural_frequency`): the estimate follows the
+    load as fast as the crowd's calibration does relative to the resonance it must not feed back.
+    A machine with a flexible load (a ``[beam]`` section) must state it: the estimate has to stay
+    below the load's lowest lightly damped mode (the boom bouncing on its oil column, its first
+    flexural mode), which the cylinder's data cannot give."""
+    stated = machine.control.load_bandwidth
+    if stated is not None:
+        return stated
+    if "beam" in machine.extra:
+        raise ParameterError(f"machine {machine.name!r}: control.load_bandwidth must be stated for a flexible "
+                             f"load ([beam] section): below the load's lowest lightly damped mode (docs/tuning.md)")
+    from models.machines.derived import hydraulic_natural_frequency
+
+    return LOAD_BANDWIDTH_FRACTION * hydraulic_natural_frequency(machine)
 
 
 def search_rate(machine: Machine) -> float:

@@ -309,10 +309,11 @@ class ControlLimits:
     p_cav: float  #: minimum chamber pressure threshold (cavitation guard) [Pa] (eq. 2.32)
     p_chamber_max: float  #: maximum chamber pressure design limit [Pa] (eq. 2.33-2.35)
     v_max: float  #: maximum commanded speed [m/s]
-    #: bandwidth of the load estimate behind the valve openings [rad/s]: an ECU
-    #: calibration per machine (below the load's lowest lightly damped mode on a
-    #: flexible load, high on a rigid one); see models.control.estimation
-    load_bandwidth: float
+    #: optional ECU calibration: bandwidth of the load estimate behind the valve openings
+    #: [rad/s] (below the load's lowest lightly damped mode on a flexible load, high on a rigid
+    #: one; see models.control.estimation); None = derived for a rigid load
+    #: (models.control.tuning.load_bandwidth), required with a [beam] section
+    load_bandwidth: float | None = None
     #: optional ECU calibration: the load up to which low-side regeneration (LSRE, PLSRE) is used
     #: [N]; None = derived from the machine (models.control.tuning.regen_load)
     regen_load: float | None = None
@@ -321,7 +322,8 @@ class ControlLimits:
         if self.regen_load is not None:
             require_finite("control.regen_load", self.regen_load)
         require_positive("control.P_min", self.P_min)
-        require_positive("control.load_bandwidth", self.load_bandwidth)
+        if self.load_bandwidth is not None:
+            require_positive("control.load_bandwidth", self.load_bandwidth)
         require_nonnegative("control.p_cav", self.p_cav)
         require_positive("control.p_chamber_max", self.p_chamber_max)
         require_positive("control.v_max", self.v_max)

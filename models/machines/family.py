@@ -287,7 +287,6 @@ def machine_data(fm: FamilyMachine) -> dict:
             "p_cav": _e(0.2, "MPa", "as backhoe_crowd"),
             "p_chamber_max": _r(1.25 * fm.p_max / 1e6, "MPa", "cylinder rating 1.25 x pump p_max"),
             "v_max": _r(fm.q_max / A_a, "m/s", "PE flow limit q_max / A_a"),
-            "load_bandwidth": _e(30.0, "rad/s", "as backhoe_crowd (item 2 of issue 13 derives it)"),
         },
     }
 

@@ -89,5 +89,8 @@ P_min = {{ value = 0.4, unit = "MPa", source = "reconstructed", note = "5.3.3: a
 p_cav = {{ value = 0.2, unit = "MPa", source = "assumed", note = "lowest chamber pressure the controllers allow (eq 2.32), a margin above cavitation" }}
 p_chamber_max = {{ value = 25, unit = "MPa", source = "assumed", note = "cylinder pressure rating (eq 2.33-2.35), at least pump p_max" }}
 v_max = {{ value = 0.2, unit = "m/s", source = "assumed", note = "largest speed command; machine check prints each mode's maximum speed (PE: q_max / A_a)" }}
-load_bandwidth = {{ value = 30.0, unit = "rad/s", source = "assumed", note = "bandwidth of the controllers' load estimate, below the hydraulic natural frequency that machine check prints" }}
+# load_bandwidth (optional for a rigid load: without it the controllers use 0.304 x the hydraulic natural
+# frequency that machine check prints, docs/tuning.md; state it for a flexible load, below its lowest
+# lightly damped mode):
+# load_bandwidth = {{ value = 30.0, unit = "rad/s", source = "assumed", note = "bandwidth of the controllers' load estimate" }}
 '''
