@@ -75,6 +75,7 @@ UNITS: dict[str, dict[str, int] | None] = {
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "N/s": {"kg": 1, "m": 1, "s": -3},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "Pa": {"kg": 1, "m": -1, "s": -2},

@@ -115,7 +115,7 @@ def cmd_run(args) -> int:
     r = run(args.system, controller=args.controller, params=params, stop_time=args.stop_time,
             step_size=args.step, scheme=scheme, progress=_progress(args), fmu_dir=Path(args.fmu_dir),
             machine=args.machine, table=args.table, jacobian=args.interface_jacobian, parameter_set=args.parameter_set,
-            multirate=not args.single_rate)
+            multirate=not args.single_rate, impedance=args.interface_impedance)
     r.save(out, plots=not args.no_plots, force=args.force)
     _print_metrics(r.system.name, r.metrics)
     if r.result.note:
@@ -357,6 +357,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--interface-jacobian", action="store_true",
                    help="scenarios with a rigid load: the actuator's dF_dx, dF_dv reach the load, which steps "
                         "first (stable at coarse steps: crowd_air at 5 ms)")
+    r.add_argument("--interface-impedance", action="store_true",
+                   help="scenarios: the actuator integrates the piston motion with the load's effective mass and "
+                        "force, the load follows with the actuator's mean force (accurate at coarse steps: "
+                        "docs/architecture.md 'Coupling against the step size')")
     r.add_argument("--single-rate", action="store_true",
                    help="step every component at the system step (default: each at its own step, e.g. the "
                         "controller at its sample_time; same results, docs/architecture.md 'Multirate')")

@@ -65,7 +65,7 @@ class Source:
 def load_source(source, *, controller: str | None = None, params: dict | None = None,
                 machine: str | None = None, table: str | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR,
                 jacobian: bool = False,
-                parameter_set: str | Path | None = None) -> Source:
+                parameter_set: str | Path | None = None, impedance: bool = False) -> Source:
     """A scenario (name, ``.toml`` file or :class:`~cosim.scenarios.Scenario`), a :class:`System`,
     or a path to an ``.ssp``/``.ssd`` file, as a :class:`Source`.  ``controller``/``params``:
     the controller kind or FMU and its extra parameters; ``machine``/``table`` (scenarios
@@ -94,7 +94,8 @@ def load_source(source, *, controller: str | None = None, params: dict | None = 
             notes.append(f"machine={machine} applies to every component (controller, actuator, load)")
         sc = sc_mod.vary(sc, machine=machine, table=table)
         _check_machine(sc.machine)  # a bad machine file is bad input (exit 2), found before any FMU loads
-        system = sc_mod.build_system(sc, controller, Path(fmu_dir), params, notes=notes, jacobian=jacobian)
+        system = sc_mod.build_system(sc, controller, Path(fmu_dir), params, notes=notes, jacobian=jacobian,
+                                     impedance=impedance)
         return Source(system, sc_mod.default_record(sc), sc.description, system_metrics, _plotter(sc.description),
                       notes=notes)
     path = Path(str(source))
@@ -248,12 +249,15 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
         step_size: float | None = None, scheme: str = "gauss-seidel", progress: bool | None = None,
         record: list[str] | None = None, fmu_dir: Path | str = DEFAULT_FMU_DIR, machine: str | None = None,
         table: str | None = None, parameter_set: str | Path | None = None, jacobian: bool = False,
-        **simulate_kw) -> Run:
+        impedance: bool = False, **simulate_kw) -> Run:
     """Run a scenario (name, .toml file or Scenario), a System, or an .ssp/.ssd file; return a :class:`Run`.
 
     ``machine``/``table`` vary a scenario: another machine file for every component, another
     duty-cycle table ("t v_cmd F_ext [M_ext]; ...").  ``jacobian``: interface-Jacobian coupling
-    (scenarios with a rigid load: the actuator's dF_dx, dF_dv reach the load, stable at coarse steps).  ``parameter_set`` (.ssp/.ssd): the SSP parameter
+    (scenarios with a rigid load: the actuator's dF_dx, dF_dv reach the load, stable at coarse steps).
+    ``impedance``: impedance coupling (scenarios: the actuator integrates the piston motion with
+    the load's effective mass and force, the load follows; accurate at coarse steps, docs/architecture.md).
+    ``parameter_set`` (.ssp/.ssd): the SSP parameter
     set to apply, by name or as a .ssv file (:mod:`cosim.system.ssp`).
 
     Keyword arguments go to :func:`cosim.master.simulate` (``stream``,
@@ -263,7 +267,7 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
     from cosim.master import simulate
 
     src = load_source(source, controller=controller, params=params, machine=machine, table=table, fmu_dir=fmu_dir,
-                      jacobian=jacobian,
+                      jacobian=jacobian, impedance=impedance,
                       parameter_set=parameter_set)
     for note in src.notes:
         print(f"note: {note}", file=sys.stderr)

@@ -136,7 +136,8 @@ CONTROLLER_OUTPUTS = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd")
 
 
 def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, external: str = "F_ext",
-                  supply: str | tuple[str, int] = "controller", jacobian: bool = False) -> list[Connection]:
+                  supply: str | tuple[str, int] = "controller", jacobian: bool = False,
+                  impedance: bool = False, force_rate: bool = True) -> list[Connection]:
     """The connections of one hydraulic function: duty -> controller -> actuator <-> load.
 
     ``external``: the load's external input fed by the duty cycle ("F_ext" for
@@ -147,7 +148,11 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
     after the function's reducing valve (cosim.multi).  ``jacobian``: also connect the
     actuator's interface sensitivities dF_dx, dF_dv to the load (interface-Jacobian
     coupling, stable at coarse communication steps; RigidMass loads; build_system then
-    steps the load before the actuator, docs/architecture.md says why).
+    steps the load before the actuator, docs/architecture.md says why).  ``impedance``:
+    impedance coupling instead: the load's M_eff, F_load reach the actuator (an Actuator with
+    ``mechanics`` = true: it integrates the piston motion with that impedance, restarted from the
+    load's x, v at every step), its F_mean (and, with ``force_rate``, dF_dt: RigidMass) reach the
+    load, which steps after it (docs/architecture.md, change 7).
     """
     c = [Connection(f"{duty}.v_cmd", f"{controller}.v_cmd")]
     c += [Connection(f"{actuator}.{p}", f"{controller}.{p}") for p in CONTROLLER_INPUTS]
@@ -163,7 +168,14 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
     elif supply != "held":
         raise SystemDescriptionError(f"supply must be 'controller', 'held' or (pump, slot), got {supply!r}")
     c += [Connection(f"{load}.x", f"{actuator}.x"), Connection(f"{load}.v", f"{actuator}.v")]
-    c += [Connection(f"{actuator}.F_cyl", f"{load}.F_cyl"), Connection(f"{duty}.{external}", f"{load}.{external}")]
+    if jacobian and impedance:
+        raise SystemDescriptionError("choose one coupling: the interface-Jacobian or the impedance coupling")
+    force = "F_mean" if impedance else "F_cyl"
+    c += [Connection(f"{actuator}.{force}", f"{load}.F_cyl"), Connection(f"{duty}.{external}", f"{load}.{external}")]
+    if impedance:  # the actuator moves the piston with the load's impedance; the load follows with its force
+        c += [Connection(f"{load}.M_eff", f"{actuator}.M_eff"), Connection(f"{load}.F_load", f"{actuator}.F_load")]
+        if force_rate:
+            c.append(Connection(f"{actuator}.dF_dt", f"{load}.dF_dt"))
     if jacobian:  # interface-Jacobian coupling: the load feels the hydraulic spring within its step
         c += [Connection(f"{actuator}.dF_dx", f"{load}.dF_dx"), Connection(f"{actuator}.dF_dv", f"{load}.dF_dv")]
     return c
@@ -171,7 +183,7 @@ def actuator_loop(duty: str, controller: str, actuator: str, load: str, *, exter
 
 def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DEFAULT_FMU_DIR,
                  controller_params: dict | None = None, notes: list[str] | None = None,
-                 jacobian: bool = False, multirate: bool = True) -> System:
+                 jacobian: bool = False, multirate: bool = True, impedance: bool = False) -> System:
     """``controller``: a kind or a vendor's FMU path; a vendor's FMU is checked against the contract
     (ContractError) and gets only the parameters it declares (``notes`` receives a line for each
     contract parameter it lacks: cosim.gate.contract).
@@ -181,7 +193,11 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
     default; at the system step when that is not a multiple of it).  A sampled controller
     gives the same results either way (cosim.algorithms, tests/test_cosim_multirate.py), in
     a tenth of its FMU calls at 1 ms / 10 ms.  False: every component at the system step
-    (``simulate(..., multirate=False)`` and ``--single-rate`` do the same for any system)."""
+    (``simulate(..., multirate=False)`` and ``--single-rate`` do the same for any system).
+
+    Coupling of actuator and load (:func:`actuator_loop`): ``jacobian`` the interface-Jacobian
+    coupling (rigid loads; the load steps first), ``impedance`` the impedance coupling (any
+    load; the Actuator gets ``mechanics`` = true and steps first, as always)."""
     fmu_dir = Path(fmu_dir)
     ctrl_path = controller_fmu(controller or sc.controller, fmu_dir)
     cparams = {"machine": sc.machine, **sc.controller_params, **(controller_params or {})}
@@ -195,13 +211,17 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
     load_fmu = "RigidMass" if sc.load == "rigid" else "FlexibleBeam"
     if jacobian and sc.load != "rigid":
         raise SystemDescriptionError(f"scenario {sc.name!r}: the interface-Jacobian coupling needs a rigid load "
-                                     f"(RigidMass); the FlexibleBeam takes no dF_dx/dF_dv inputs yet")
+                                     f"(RigidMass); the FlexibleBeam takes no dF_dx/dF_dv inputs (for it the "
+                                     f"impedance coupling: docs/architecture.md, change 7)")
+    if jacobian and impedance:
+        raise SystemDescriptionError("choose one coupling: the interface-Jacobian or the impedance coupling")
     comps = (
         Component("duty", fmu_dir / "DutyCycle.fmu", {"table": sc.table}),
         Component("controller", ctrl_path, cparams, "sample_time" if multirate else None),
         Component("actuator", fmu_dir / "Actuator.fmu",
                   {"machine": sc.machine, **sc.actuator_params,
-                   **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)})}),
+                   **({} if sc.pump_hold is None else {"p_s_cmd": float(sc.pump_hold)}),
+                   **({"mechanics": True} if impedance else {})}),
         Component("load", fmu_dir / f"{load_fmu}.fmu", {"machine": sc.machine, **sc.load_params}),
     )
     if jacobian:  # the load steps first (with the actuator's force and its sensitivities), then the actuator
@@ -209,7 +229,7 @@ def build_system(sc: Scenario, controller: str | None = None, fmu_dir: Path = DE
     conns = actuator_loop("duty", "controller", "actuator", "load",
                           external="F_ext" if sc.load == "rigid" else "M_ext",
                           supply="controller" if sc.pump_hold is None else "held",
-                          jacobian=jacobian)
+                          jacobian=jacobian, impedance=impedance, force_rate=sc.load == "rigid")
     # a load started in static hold needs the actuator's chambers to carry it: bind its holding force
     binds = ()
     if sc.load_params.get("hold"):

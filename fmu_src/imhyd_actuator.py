@@ -1,8 +1,9 @@
 """Actuator FMU: pump, four EHPVs and the cylinder chambers; x, v in, F_cyl out.
 
 No equations here: the plant is models.hydraulics.FourValveActuator with
-mechanics=False (the load FMU integrates the motion); the hold start is
-FourValveActuator.reset_hold.
+mechanics=False (the load FMU integrates the motion) or, with the parameter
+``mechanics`` (impedance coupling), mechanics=True stepped by
+FourValveActuator.impedance_step; the hold start is FourValveActuator.reset_hold.
 """
 import math
 
@@ -51,12 +52,27 @@ class Actuator(ModelFmu):
             "load uses it within its step)"),
         Var("dF_dv", "output", "continuous", None, "N.s/m",
             "interface sensitivity dF_cyl/dv: minus the friction slope (coupling: the load uses it within its step)"),
+        Var("mechanics", "parameter", "fixed", False, None,
+            "impedance coupling: integrate the piston motion here, M_eff dv/dt = F_cyl - F_load with the load's "
+            "interface impedance (inputs M_eff, F_load), restarted from the inputs x, v (the load's) at every "
+            "step; the load then steps after this FMU with F_mean, dF_dt. false: x, v are the motion (v held)"),
+        Var("M_eff", "input", "continuous", 0.0, "kg",
+            "mechanics: the load's effective mass at the piston (its M_eff output); 0: the machine file's load.mass"),
+        Var("F_load", "input", "continuous", 0.0, "N",
+            "mechanics: the force the load opposes extension with at the piston (its F_load output), held over the step"),
+        Var("F_mean", "output", "continuous", None, "N",
+            "mechanics: mean cylinder force over the last step (impulse / step: the load's F_cyl); else F_cyl"),
+        Var("dF_dt", "output", "continuous", None, "N/s",
+            "mechanics: rate of the force F_mean + dF_dt (s - step/2) with F_cyl's impulse and first moment over "
+            "the last step (a rigid load driven by it moves as the piston here); else 0"),
     )
 
     def build(self):
         m = machine_for(self)
         check_x0(m, self.x0)
-        self.model = FourValveActuator(m, mechanics=False, x0=self.x0)
+        self.mechanics = bool(self.mechanics)
+        self._mass = m.load.mass
+        self.model = FourValveActuator(m, mechanics=self.mechanics, x0=self.x0)
         if math.isnan(self.F_hold):
             self.model.reset(x0=self.x0, p_a=self.p_a0, p_b=self.p_b0)
         else:
@@ -66,17 +82,25 @@ class Actuator(ModelFmu):
             self.model.reset_hold(self.x0, self.F_hold)
         self.x = self.x0
         self._publish(self.model.outputs())
+        self.F_mean, self.dF_dt = self.F_cyl, 0.0
 
     def _publish(self, o):
         publish_actuator_outputs(self, o)
         self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
 
     def step(self, t, dt):
+        if self.mechanics:
+            self.F_mean, self.dF_dt = self.model.impedance_step(
+                dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt, p_s_cmd=self.p_s_cmd,
+                         p_r_cmd=self.p_r_cmd), self.x, self.v, self.M_eff or self._mass, self.F_load)
+            _publish_array(self, self.model.output_array())
+            return
         # advance() + output_array() is step() without its outputs dict: the same values, published
         # by one compiled assignment list
         self.model.advance(dt, dict(i_sa=self.i_sa, i_sb=self.i_sb, i_at=self.i_at, i_bt=self.i_bt,
                                     p_s_cmd=self.p_s_cmd, p_r_cmd=self.p_r_cmd, x=self.x, v=self.v))
         _publish_array(self, self.model.output_array())
+        self.F_mean = self.F_cyl
 
 
 _publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv"))

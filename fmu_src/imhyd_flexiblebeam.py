@@ -37,6 +37,12 @@ class FlexibleBeam(ModelFmu):
         Var("F_hold", "output", "discrete", None, "N",
             "cylinder force holding the beam at rest in static equilibrium with the piston at x0 under "
             "gravity and the initial M_ext (constant; computed also when hold is false)"),
+        Var("M_eff", "output", "continuous", None, "kg",
+            "interface impedance: effective mass at the piston, M_eff a = F_cyl - F_load (a: piston acceleration; "
+            "the flexural modes make it far smaller than the rigid beam's; the Actuator's M_eff)"),
+        Var("F_load", "output", "continuous", None, "N",
+            "interface impedance: the cylinder force at which the piston would not accelerate now (gravity, modal "
+            "springs and damping, M_ext of the last step, linkage; F_hold at rest in the hold; the Actuator's F_load)"),
     )
 
     def build(self):
@@ -52,6 +58,13 @@ class FlexibleBeam(ModelFmu):
         else:  # no hold asked for: a bad initial input is reported by the first do_step
             self.F_hold = math.nan
         self._publish()
+        self._impedance()
+
+    def _impedance(self):
+        if math.isfinite(self.M_ext):
+            self.M_eff, self.F_load = self.model.pin_impedance(self.M_ext)
+        else:
+            self.M_eff, self.F_load = self.model.pin_impedance(0.0)[0], math.nan
 
     def _publish(self):
         b = self.model
@@ -65,3 +78,4 @@ class FlexibleBeam(ModelFmu):
     def step(self, t, dt):
         self.model.step(dt, self.F_cyl, self.M_ext)
         self._publish()
+        self.M_eff, self.F_load = self.model.pin_impedance(self.M_ext)

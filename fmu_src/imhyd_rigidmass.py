@@ -39,6 +39,13 @@ class RigidMass(ModelFmu):
         Var("v_mean", "output", "continuous", None, "m/s",
             "mean piston velocity over the last step (displacement / step): what the Actuator's chambers "
             "must see to conserve volume when it steps after the load"),
+        Var("dF_dt", "input", "continuous", 0.0, "N/s",
+            "rate of F_cyl within the step about its middle, F_cyl + dF_dt (s - step/2): the Actuator's dF_dt "
+            "(impedance coupling, with its F_mean as F_cyl); 0: F_cyl held over the step"),
+        Var("M_eff", "output", "continuous", None, "kg",
+            "interface impedance: the mass the piston moves, M_eff dv/dt = F_cyl - F_load (the Actuator's M_eff)"),
+        Var("F_load", "output", "continuous", None, "N",
+            "interface impedance: F_const + F_ext of the last step, the force opposing extension (the Actuator's F_load)"),
     )
 
     def build(self):
@@ -52,9 +59,12 @@ class RigidMass(ModelFmu):
             self.F_hold = math.nan
         self.x, self.v, self.a = self.model.x, self.model.v, 0.0
         self.v_mean = self.model.v
+        self.M_eff = mass
+        self.F_load = self.model.pin_impedance(self.F_ext)[1] if math.isfinite(self.F_ext) else math.nan
 
     def step(self, t, dt):
-        self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv)
+        self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv, self.dF_dt)
         self.x, self.v, self.v_mean = self.model.x, self.model.v, self.model.v_mean
+        self.F_load = self.model.pin_impedance(self.F_ext)[1]
         # (x, v) just published: the values of get_state()[1:], without building that array
         self.a = float(self.model.derivatives(t + dt, (self.x, self.v), self.F_cyl, self.F_ext)[1])

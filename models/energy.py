@@ -41,7 +41,7 @@ import numpy as np
 from scipy.integrate import quad
 
 from models.hydraulics import chamber as ch
-from models.hydraulics.actuator import IDX, FourValveActuator
+from models.hydraulics.actuator import IDX, U_M, FourValveActuator
 from models.machines import Fluid, VALVE_NAMES
 
 __all__ = ["stored_compression_energy", "energy_balance"]
@@ -93,7 +93,7 @@ def energy_balance(act: FourValveActuator, y0, y1) -> dict[str, float]:
     out["W_friction"] = float(d[IDX["W_fric"]])
     out["W_stop"] = float(d[IDX["W_stop"]])
     if act.mechanics:
-        M = act.m.load.mass
+        M = float(act.u[U_M])  # the held moving mass (default machine.load.mass)
         out["dE_kin"] = 0.5 * M * (y1[1] ** 2 - y0[1] ** 2)
     else:
         out["dE_kin"] = 0.0

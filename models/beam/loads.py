@@ -7,6 +7,9 @@ master, which exchanges F_cyl (in) and x, v (out) every communication step:
 * properties ``x``, ``v`` (piston position and velocity), ``t``;
 * ``derivatives(t, y, F_cyl, external)``: pure right-hand side on a state y;
 * ``get_state()`` / ``set_state(s)``: a flat numpy copy (FMU state saving);
+* ``pin_impedance(external)`` -> (M_eff, F_load): the load as the piston feels it now,
+  M_eff a = F_cyl - F_load (a: the piston's acceleration); what an actuator that integrates
+  the piston motion itself uses within a co-simulation step (impedance coupling, cosim);
 * ``static_hold(x0, external)`` -> (state y, F_hold): the load at rest in static
   equilibrium with the piston exactly at x0, and the cylinder force that holds
   it there; ``reset_hold(x0, external)`` starts the load in that state and
@@ -109,11 +112,34 @@ def _beam_functions(linkage_jacobian):
                 return False
         return True
 
-    return derivatives, motion, rk4
+    @jitable
+    def impedance(bs, lk, modes, y, ext):
+        """(M_eff, F_load) of beam state y: FlexibleBeamLoad.pin_impedance."""
+        n = bs.n
+        m = y.shape[0]
+        w_a = 0.0
+        phi2 = 0.0
+        for i in range(n):
+            w_a += modes[M_PHI_A, i] * y[1 + i]
+            phi2 += modes[M_PHI_A, i] * modes[M_PHI_A, i]
+        _, dx_dth, dx_dw = linkage_jacobian(lk, y[0], w_a)
+        mobility = dx_dth * dx_dth / bs.J + dx_dw * dx_dw * phi2
+        dy = np.empty(m)
+        derivatives(bs, lk, modes, y, 0.0, ext, dy)
+        eps = 1e-6  # [s]
+        yp = np.empty(m)
+        ym = np.empty(m)
+        for i in range(m):
+            yp[i] = y[i] + eps * dy[i]
+            ym[i] = y[i] - eps * dy[i]
+        a0 = (motion(bs, lk, modes, yp)[1] - motion(bs, lk, modes, ym)[1]) / (2.0 * eps)
+        return 1.0 / mobility, -a0 / mobility
+
+    return derivatives, motion, rk4, impedance
 
 
-_deriv_pin, _motion_pin, _rk4_pin = _beam_functions(pin_jacobian)
-_deriv_arm, _motion_arm, _rk4_arm = _beam_functions(constant_arm_jacobian)
+_deriv_pin, _motion_pin, _rk4_pin, _imp_pin = _beam_functions(pin_jacobian)
+_deriv_arm, _motion_arm, _rk4_arm, _imp_arm = _beam_functions(constant_arm_jacobian)
 
 
 def _step_pin(bs, lk, modes, y, F, ext, dt, nsub):
@@ -140,9 +166,17 @@ def _xv_arm(bs, lk, modes, y):
     return _motion_arm(bs, lk, modes, y)
 
 
-#: (step, derivatives, x-v) entries per linkage kind
-_BEAM_ENTRIES = {PinLinkage: tuple(entry(f) for f in (_step_pin, _derivatives_pin, _xv_pin)),
-                 ConstantArmLinkage: tuple(entry(f) for f in (_step_arm, _derivatives_arm, _xv_arm))}
+def _impedance_pin(bs, lk, modes, y, ext):
+    return _imp_pin(bs, lk, modes, y, ext)
+
+
+def _impedance_arm(bs, lk, modes, y, ext):
+    return _imp_arm(bs, lk, modes, y, ext)
+
+
+#: (step, derivatives, x-v, impedance) entries per linkage kind
+_BEAM_ENTRIES = {PinLinkage: tuple(entry(f) for f in (_step_pin, _derivatives_pin, _xv_pin, _impedance_pin)),
+                 ConstantArmLinkage: tuple(entry(f) for f in (_step_arm, _derivatives_arm, _xv_arm, _impedance_arm))}
 
 
 # ------------------------------------------------------------------ rigid mass
@@ -212,6 +246,10 @@ class RigidMass:
         a = (F_cyl - self.params.F_const - external) / self.params.mass
         return np.array([y[1], a])
 
+    def pin_impedance(self, external: float = 0.0) -> tuple[float, float]:
+        """(M_eff, F_load) with M_eff dv/dt = F_cyl - F_load (eq. 5.18): the mass and F_const + external."""
+        return self.params.mass, self.params.F_const + require_finite("external", external)
+
     def static_hold(self, x0: float, external: float = 0.0) -> tuple[np.ndarray, float]:
         """Rest state (x0, 0) and the holding force F_hold = F_const + external
         (eq. 5.18 with dv/dt = 0)."""
@@ -225,8 +263,15 @@ class RigidMass:
         self._y = y
         return F
 
-    def step(self, dt: float, F_cyl: float, external: float = 0.0, dF_dx: float = 0.0, dF_dv: float = 0.0) -> None:
+    def step(self, dt: float, F_cyl: float, external: float = 0.0, dF_dx: float = 0.0, dF_dv: float = 0.0,
+             dF_dt: float = 0.0) -> None:
         """Advance by dt with F_cyl and ``external`` held.
+
+        ``dF_dt`` [N/s]: the cylinder force ramps through the step about its middle,
+        F(s) = F_cyl + dF_dt (s - dt/2) (its mean, the impulse / dt, stays F_cyl): a force with the
+        impulse and first moment of the Actuator's over its step (impedance coupling,
+        ``Actuator`` F_mean and dF_dt) moves the mass as the actuator moved it; exact (the ramp
+        adds -dF_dt dt^3 / (12 M) to x, nothing to v).
 
         ``dF_dx`` [N/m], ``dF_dv`` [N s/m] (<= 0; co-simulation interface sensitivities, e.g. the
         Actuator's hydraulic stiffness and friction slope): within the step the cylinder force
@@ -237,7 +282,7 @@ class RigidMass:
         constant acceleration, exact.
         """
         try:
-            ok = dt > 0.0 and math.isfinite(dt + F_cyl + external + dF_dx + dF_dv)  # the common case
+            ok = dt > 0.0 and math.isfinite(dt + F_cyl + external + dF_dx + dF_dv + dF_dt)  # the common case
         except TypeError:
             ok = False
         if not ok:  # find the bad one, with its name
@@ -245,14 +290,26 @@ class RigidMass:
             require_finite("F_cyl", F_cyl)
             require_finite("external", external)
             require_finite("dF_dx", dF_dx)
-            require_finite("dF_dv", dF_dv)  # (all finite, only their sum overflowed: go on)
+            require_finite("dF_dv", dF_dv)
+            require_finite("dF_dt", dF_dt)  # (all finite, only their sum overflowed: go on)
         k, c = float(dF_dx), float(dF_dv)
-        a = (F_cyl - self.params.F_const - external) / self.params.mass
+        M = self.params.mass
+        a = (F_cyl - self.params.F_const - external) / M
         x, v = self._y.tolist()
         if k == 0.0 and c == 0.0:
-            self._y = np.array([x + v * dt + 0.5 * a * dt * dt, v + a * dt])
-        else:
-            e, de = _forced_response(k / self.params.mass, c / self.params.mass, a, dt)
+            self._y = np.array([x + v * dt + 0.5 * a * dt * dt - dF_dt * dt ** 3 / (12.0 * M), v + a * dt])
+        elif dF_dt == 0.0:
+            e, de = _forced_response(k / M, c / M, a, dt)
+            self._y = np.array([x + v * dt + e, v + de])
+        else:  # both: e'' = a - b dt/2 + b s + kk e + cc e' from rest, b = dF_dt / M (matrix exponential)
+            from scipy.linalg import expm
+
+            b = dF_dt / M
+            A = np.zeros((4, 4))
+            A[0, 1] = 1.0
+            A[1, :] = (k / M, c / M, a - 0.5 * b * dt, b)
+            A[3, 2] = 1.0
+            e, de, _, _ = expm(A * dt) @ np.array([0.0, 0.0, 1.0, 0.0])
             self._y = np.array([x + v * dt + e, v + de])
         self.v_mean = float((self._y[0] - x) / dt)  # mean velocity over the step (displacement / dt)
         self._t += dt
@@ -370,10 +427,11 @@ class FlexibleBeamLoad:
         self._lk = record(linkage)
         self._kernels = kinds if self.compiled else tuple(pure(e) for e in kinds)
         y_ex = np.zeros(2 * n + 2)
-        step, deriv, xv = self._kernels
+        step, deriv, xv, imp = self._kernels
         self._step_k = specialize(step, self._bs, self._lk, self._modes, y_ex, 0.0, 0.0, 1e-3, 1)
         self._deriv_k = specialize(deriv, self._bs, self._lk, self._modes, y_ex, 0.0, 0.0, y_ex)
         self._xv_k = specialize(xv, self._bs, self._lk, self._modes, y_ex)
+        self._imp_k = specialize(imp, self._bs, self._lk, self._modes, y_ex, 0.0)
         theta0 = linkage.theta_of_x(require_finite("x0", x0))
         self._y = np.zeros(2 * n + 2)
         self._y[0] = theta0
@@ -478,6 +536,23 @@ class FlexibleBeamLoad:
     def outputs(self, y: np.ndarray) -> tuple[float, float]:
         """Piston (x, v) for state y (eq. 7.18)."""
         return self._xv_k(self._bs, self._lk, self._modes, np.ascontiguousarray(y, dtype=float))
+
+    def pin_impedance(self, external: float = 0.0, y: np.ndarray | None = None) -> tuple[float, float]:
+        """(M_eff, F_load): the beam as the piston feels it at state y (default: now) under the
+        external moment, M_eff a = F_cyl - F_load with a the piston's acceleration.
+
+        The equations of motion (class doc, eq. 7.5, 7.7) are affine in F, and the piston
+        velocity v = dx/dtheta omega + dx/dw_a w_a' (eq. 7.18) is linear in the velocities, so
+        a = dv/dt is affine in F: a = F / M_eff + a_0 with the mobility
+        1 / M_eff = (dx/dtheta)^2 / J + (dx/dw_a)^2 sum_i phi_i(L_a)^2 (the flexural modes make
+        the piston's effective mass far smaller than the rigid J / (dx/dtheta)^2) and a_0 the
+        acceleration with F = 0 (gravity, the modal springs and damping, the external moment and
+        the linkage's curvature terms): the derivative of v along the state's motion, a central
+        difference over 1e-6 s (exact to ~1e-12).  F_load = -M_eff a_0 (= F_hold at rest in the
+        static hold; the kernel of :func:`_beam_functions`)."""
+        y = self._y if y is None else np.ascontiguousarray(y, dtype=float)
+        M, F = self._imp_k(self._bs, self._lk, self._modes, y, float(require_finite("external", external)))
+        return float(M), float(F)
 
     def energy(self, y: np.ndarray | None = None) -> float:
         """Kinetic + elastic + gravitational energy [J] (zero of gravity at theta = 0)."""

@@ -66,15 +66,17 @@ idx   name        meaning
 36    t           time [s]
 ====  ==========  ==========================================================
 
-Inputs ``u`` (array of 9, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
+Inputs ``u`` (array of 10, see :data:`INPUT_NAMES`): i_sa, i_sb, i_at, i_bt [A],
 p_s_cmd [Pa], p_r_cmd [Pa] (return pressure request; default 0 = the plain
-check valve), F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics).
+check valve), F_ext [N] (mechanics), x_in [m], v_in [m/s] (no mechanics),
+m_load [kg] (mechanics: the moving mass of eq. 5.18, default ``machine.load.mass``; the
+impedance coupling of a co-simulation sets it to the load's effective mass at the piston).
 
 Full saved state (``get_state()``, length :data:`N_STATE`, names
 :data:`FULL_STATE_NAMES`): the 37 physical entries above, then the held
-inputs ``u_*`` (9) and the TR-BDF2 memory (:mod:`models.hydraulics.integrator`):
+inputs ``u_*`` (10) and the TR-BDF2 memory (:mod:`models.hydraulics.integrator`):
 ``h_next`` (next internal step size [s]), ``jac_valid`` (0/1), ``zJ_*`` (the 14
-dynamic states where the reused Jacobian was evaluated) and ``uJ_*`` (the 9
+dynamic states where the reused Jacobian was evaluated) and ``uJ_*`` (the 10
 inputs in force then).  ``set_state`` re-evaluates the Jacobian there, so a
 run continued from a restored state - in this or a fresh instance - is
 identical bit for bit to the original continuation.  ``set_state`` also
@@ -99,11 +101,12 @@ from models.hydraulics.pump import RELIEF_DP_FULL, RELIEF_K_FACTOR, pressure_set
 from models.hydraulics.return_line import (MakeupCheck, MakeupReducer, back_pressure_setting, check_flow,
                                            default_makeup, default_reducer, makeup_flow, reducer_flow)
 from models.hydraulics.valve import check_current, direction_weight, table_interp
-from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite
+from models.machines import VALVE_NAMES, Machine, ParameterError, require_finite, require_positive
 
 __all__ = [
     "FourValveActuator",
     "state_for_pressure",
+    "step_force_moments",
     "STATE_NAMES",
     "FULL_STATE_NAMES",
     "INPUT_NAMES",
@@ -129,14 +132,15 @@ N_DYN = 14  #: dynamic states (feed back into the right-hand side)
 N_ODE = len(STATE_NAMES) - 1  #: ODE states (without time)
 N_PHYS = len(STATE_NAMES)  #: physical state entries (time last)
 N_Q = N_ODE - N_DYN  #: quadrature states (accumulators)
-INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x_in", "v_in")
+INPUT_NAMES = ("i_sa", "i_sb", "i_at", "i_bt", "p_s_cmd", "p_r_cmd", "F_ext", "x_in", "v_in", "m_load")
 _IU = {n: i for i, n in enumerate(INPUT_NAMES)}
-U_PS, U_PR, U_F, U_X, U_V = 4, 5, 6, 7, 8  #: indices of p_s_cmd, p_r_cmd, F_ext, x_in, v_in in the inputs
+#: indices of p_s_cmd, p_r_cmd, F_ext, x_in, v_in, m_load in the inputs
+U_PS, U_PR, U_F, U_X, U_V, U_M = 4, 5, 6, 7, 8, 9
 N_INPUT = len(INPUT_NAMES)
 #: the per-step context (see :func:`context`): valve targets forward (4) and reverse (4), the
-#: pump's set point, then p_r_cmd, F_ext, x_in, v_in as given
-C_FF, C_FR, C_PSET, C_PR, C_F, C_X, C_V = 0, 4, 8, 9, 10, 11, 12
-N_CTX = 13
+#: pump's set point, then p_r_cmd, F_ext, x_in, v_in, m_load as given
+C_FF, C_FR, C_PSET, C_PR, C_F, C_X, C_V, C_M = 0, 4, 8, 9, 10, 11, 12, 13
+N_CTX = 14
 #: names of the full saved state: physical state, held inputs, stepper memory
 FULL_STATE_NAMES = (STATE_NAMES + tuple(f"u_{n}" for n in INPUT_NAMES) + ("h_next", "jac_valid")
                     + tuple(f"zJ_{n}" for n in STATE_NAMES[:N_DYN]) + tuple(f"uJ_{n}" for n in INPUT_NAMES))
@@ -162,7 +166,7 @@ I_EPUMP, I_ETHR, I_TCAV = IDX["E_pump"], IDX["E_thr_sa"], IDX["t_cav_a"]
 #: the actuator's parameters as the kernels see them (records of the machine's dataclasses,
 #: :func:`models.compiled.record`)
 ActuatorParams = collections.namedtuple(
-    "ActuatorParams", "cyl fl fr stop pump ret control valves makeup reducer mass mechanics")
+    "ActuatorParams", "cyl fl fr stop pump ret control valves makeup reducer mechanics")
 
 
 def actuator_params(machine: Machine, makeup: MakeupCheck, reducer: MakeupReducer,
@@ -172,7 +176,7 @@ def actuator_params(machine: Machine, makeup: MakeupCheck, reducer: MakeupReduce
     return ActuatorParams(record(m.cylinder), record(m.fluid), record(m.friction), record(m.end_stop),
                           record(m.pump), record(m.return_line), record(m.control),
                           tuple(record(v) for v in m.valves.as_tuple()), record(makeup), record(reducer),
-                          float(m.load.mass), bool(mechanics))
+                          bool(mechanics))
 
 
 # ------------------------------------------------------------------ kernels
@@ -191,6 +195,7 @@ def context(P, u, ctx):
     ctx[C_F] = u[U_F]
     ctx[C_X] = u[U_X]
     ctx[C_V] = u[U_V]
+    ctx[C_M] = u[U_M]
 
 
 @jitable
@@ -263,8 +268,8 @@ def rhs(P, ctx, z, f, g, full, out):
     Ff = ch.friction_force(P.fr, pa, pb, v)
     Fst = ch.end_stop_force(P.stop, cyl.stroke, x, v)
     Fcyl = Fhyd - Ff + Fst
-    if P.mechanics:
-        acc = (Fcyl - F_ext) / P.mass
+    if P.mechanics:  # eq. 5.18, the moving mass an input (m_load)
+        acc = (Fcyl - F_ext) / ctx[C_M]
         Pload = F_ext * v
     else:
         acc = 0.0
@@ -473,6 +478,18 @@ _COMPILED_ENTRIES = (entry(_step), entry(_outputs), entry(_derivatives), entry(_
 _PURE_ENTRIES = tuple(pure(e) for e in _COMPILED_ENTRIES)
 
 
+def step_force_moments(M: float, F_load: float, x0: float, v0: float, x1: float, v1: float,
+                       dt: float) -> tuple[float, float]:
+    """(F_mean, dF_dt) of the force F(s) = F_mean + dF_dt (s - dt/2), 0 <= s <= dt, that moves a
+    mass M against a held F_load (eq. 5.18: M dv/dt = F - F_load) from (x0, v0) to (x1, v1).
+
+    Impulse and first moment: M (v1 - v0) + F_load dt = int F ds = F_mean dt, and
+    M (x1 - x0 - v0 dt) + F_load dt^2 / 2 = int (dt - s) F ds = F_mean dt^2 / 2 - dF_dt dt^3 / 12."""
+    F_mean = M * (v1 - v0) / dt + F_load
+    F_x = 2.0 * M * (x1 - x0 - v0 * dt) / (dt * dt) + F_load  # the same from the displacement
+    return F_mean, 6.0 * (F_mean - F_x) / dt
+
+
 def state_for_pressure(fluid, p: float, name: str = "p") -> float:
     """Inverse of :func:`models.hydraulics.chamber.pressure_from_state`: the node state w with P(w) = p.
 
@@ -501,8 +518,8 @@ class FourValveActuator(KernelStepper):
     Parameters
     ----------
     machine: machine parameters (:func:`models.machines.load_machine`).
-    mechanics: True: rigid load (mass ``machine.load.mass``) integrated here;
-        False: x, v are inputs (beam coupling), F_cyl is the output.
+    mechanics: True: rigid load (mass: the input ``m_load``, initially ``machine.load.mass``)
+        integrated here; False: x, v are inputs (beam coupling), F_cyl is the output.
     x0: initial position [m] (default 10 % of the stroke).
     rtol: relative tolerance of the internal error control.
     clip_currents: clip out-of-range currents instead of raising.
@@ -558,6 +575,7 @@ class FourValveActuator(KernelStepper):
         self._u = np.zeros(len(INPUT_NAMES))
         self._u[4] = machine.pump.p_min
         self._u[_IU["F_ext"]] = machine.load.F_ext if self.mechanics else 0.0
+        self._u[U_M] = machine.load.mass
         self._y = np.zeros(N_PHYS)
         self._bind_kernels()
         self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
@@ -658,6 +676,8 @@ class FourValveActuator(KernelStepper):
         for k in range(4):  # validates the held currents (names the valve on error)
             check_current(self.m.valves.as_tuple()[k], u[k], f"valve {VALVE_NAMES[k]}: state u_{INPUT_NAMES[k]}",
                           clip=self.clip_currents)
+        if not u[U_M] > 0.0:
+            raise ParameterError(f"state u_m_load must be > 0, got {u[U_M]!r}")
         if mem[1] != 0.0:
             for k in range(4):
                 check_current(self.m.valves.as_tuple()[k], mem[2 + N_DYN + k],
@@ -707,9 +727,9 @@ class FourValveActuator(KernelStepper):
                    i_at: float | None = None, i_bt: float | None = None,
                    p_s_cmd: float | None = None, F_ext: float | None = None,
                    x: float | None = None, v: float | None = None,
-                   p_r_cmd: float | None = None) -> None:
+                   p_r_cmd: float | None = None, m_load: float | None = None) -> None:
         """Set some or all inputs (None keeps the previous value). Validates each."""
-        vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, F_ext, x, v)
+        vals = (i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, F_ext, x, v, m_load)
         u = self._u.copy()  # all or nothing: a bad value leaves the held inputs as they were
         for k, val in enumerate(vals):
             if val is not None:
@@ -717,11 +737,38 @@ class FourValveActuator(KernelStepper):
         self._u = u
         self._out_valid = False
 
+    def set_motion(self, x: float, v: float, conserve: bool = False) -> None:
+        """Restart the piston motion from (x, v) [m, m/s], the valves kept.
+
+        With mechanics, the co-simulation's impedance coupling calls it at the start of every
+        step with the load's piston position and velocity (the load integrates the true motion,
+        this actuator its own prediction of it with the load's effective mass ``m_load`` and
+        force ``F_ext``); without mechanics x, v are inputs and this only moves the state's
+        copy of them.  ``conserve``: the chambers keep their fluid through the jump of the piston
+        from the state's x to x: each chamber's node state is compressed as eq. 5.16-5.17 with no
+        flow, dw = -B dV / V, integrated over the jump, w -= B ln(V(x) / V(x_state)) (B at the
+        chamber's pressure; exact for a constant bulk modulus, the node state's equation below the
+        cavitation floor too); else the pressures are kept (the chambers gain or lose the swept
+        volume)."""
+        x, v = require_finite("x", x), require_finite("v", v)
+        y = self._y
+        if conserve and x != y[0]:
+            cyl, fl = self.m.cylinder, self.m.fluid
+            Va0, Vb0, _, _ = ch.chamber_volumes(cyl, float(y[0]), 0.0)
+            Va1, Vb1, _, _ = ch.chamber_volumes(cyl, x, 0.0)
+            for k, V0, V1 in ((2, Va0, Va1), (3, Vb0, Vb1)):
+                B = ch.bulk_modulus(fl, ch.pressure_from_state(fl, float(y[k]))[0])
+                y[k] -= B * math.log(V1 / V0)
+        y[0], y[1] = x, v
+        self._out_valid = False
+
     def _checked(self, k: int, val) -> float:
-        """Input k validated: a current within its valve's range (or clipped), else finite."""
+        """Input k validated: a current within its valve's range (or clipped), a mass > 0, else finite."""
         if k < 4:
             return check_current(self.m.valves.as_tuple()[k], val, f"valve {VALVE_NAMES[k]}: {INPUT_NAMES[k]}",
                                  clip=self.clip_currents)
+        if k == U_M:
+            return require_positive(INPUT_NAMES[k], val)
         return require_finite(INPUT_NAMES[k], val)
 
     # ------------------------------------------------------------ physics RHS
@@ -793,6 +840,26 @@ class FourValveActuator(KernelStepper):
             if new is not None:
                 self._u = new
         self._kernel_step(dt)
+
+    def impedance_step(self, dt: float, inputs: Mapping[str, float], x: float, v: float, M_eff: float,
+                       F_load: float) -> tuple[float, float]:
+        """One co-simulation step of the impedance coupling (mechanics only).
+
+        The piston restarts from the load's (x, v) (:meth:`set_motion`, the chambers' fluid
+        conserved through the jump from where this actuator's own prediction of the last step
+        ended: the load's motion is the true one) and moves with the
+        hydraulics for dt as M_eff dv/dt = F_cyl - F_load (eq. 5.18 with the load's interface
+        impedance at the start of the step, ``pin_impedance`` of models.beam, held), in the one
+        implicit integrator: the stiff loop of chamber compressibility, friction and end stops
+        and the load's inertia is resolved within the step, whatever the communication step.
+        Returns (F_mean, dF_dt), the linear-in-time force with the impulse and the first moment
+        of F_cyl over the step (:func:`step_force_moments`): driven by it, the impedance moves
+        exactly as the piston moved here; the load integrates its own motion with it."""
+        if not self.mechanics:
+            raise ParameterError("impedance_step needs an actuator with mechanics=True")
+        self.set_motion(x, v, conserve=True)
+        self.advance(dt, {**inputs, "F_ext": F_load, "m_load": M_eff})
+        return step_force_moments(M_eff, F_load, x, v, float(self._y[0]), float(self._y[1]), dt)
 
     def _nonfinite_message(self, j: int) -> str:
         return f"non-finite state {STATE_NAMES[j]} = {self._ynew[j]!r} at t = {self._ynew[-1]:.6g} s"
