@@ -84,7 +84,7 @@ def plain_models(t_end: float) -> float:
     for _ in range(n):
         o = act.step(DT, dict(i_sa=1.0, i_bt=1.2, p_s_cmd=12e6, x=load.x, v=load.v))
         F = o["F_cyl"]
-        load.step(DT, F, 5000.0 - m.load.F_ext)
+        load.step(DT, F, 5000.0)
     return time.perf_counter() - t0
 
 

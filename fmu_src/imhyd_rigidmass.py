@@ -66,5 +66,5 @@ class RigidMass(ModelFmu):
         self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv, self.dF_dt)
         self.x, self.v, self.v_mean = self.model.x, self.model.v, self.model.v_mean
         self.F_load = self.model.pin_impedance(self.F_ext)[1]
-        # (x, v) just published: the values of get_state()[1:], without building that array
+        # (x, v) just published: the values of get_state()[:2], without building that array
         self.a = float(self.model.derivatives(t + dt, (self.x, self.v), self.F_cyl, self.F_ext)[1])

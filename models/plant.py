@@ -54,7 +54,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from models.beam import FlexibleBeamLoad, RigidMass, RigidMassParameters
+from models.beam import FlexibleBeamLoad, PistonLoad, RigidMass, RigidMassParameters
 from models.energy import energy_balance as _hyd_energy_balance
 from models.hydraulics.actuator import (C_V, C_X, IDX, INPUT_NAMES, N_DYN, N_ODE, N_PHYS, STATE_NAMES,
                                        FourValveActuator)
@@ -116,32 +116,17 @@ class ActuatorLoadPlant:
                 load = FlexibleBeamLoad.from_machine(machine, x0=x0, n_modes=n_modes)
             else:
                 raise ParameterError(f"load must be 'rigid', 'beam' or a load object, got {load!r}")
-        if isinstance(load, RigidMass):
-            self.kind = "rigid"
-            self.nL = 2
-            self.n_modes = 0
-            load_atol, load_fd = [1e-6, 1e-5], [1e-3, 1e-3]
-            self.load_names = ("x", "v")
-        elif isinstance(load, FlexibleBeamLoad):
-            self.kind = "beam"
-            n = load.n
-            self.n_modes = n
-            self.nL = 2 * n + 2
-            load_atol = [1e-6] * (n + 1) + [1e-5] * (n + 1)
-            load_fd = [1e-3] * (2 * n + 2)
-            self.load_names = (("theta",) + tuple(f"q_{i + 1}" for i in range(n)) + ("omega",)
-                               + tuple(f"qd_{i + 1}" for i in range(n)))
-            L = load.params.beam.length
-            self._phi_L = load.modal.shape_at(L) if n else np.zeros(0)
-            self._2zw = 2.0 * load.params.zetas() * load.modal.omega if n else np.zeros(0)
-            self._tip_ext = bool(load.params.external_at_tip) and n > 0
-            self._L = L
-        else:
-            raise ParameterError(f"load must be 'rigid', 'beam' or a RigidMass/FlexibleBeamLoad, got {load!r}")
+        if not isinstance(load, PistonLoad):
+            raise ParameterError(f"load must be 'rigid', 'beam' or a load of the PistonLoad protocol "
+                                 f"(models.beam.loads), got {load!r}")
+        self.kind = load.kind
+        self.n_modes = getattr(load, "n", 0)
+        self.load_names = tuple(load.state_names)
+        self.nL = len(self.load_names)
         self.load = load
         self.nz = self.nL + _N_HYD
-        self._atol = np.array(load_atol + list(self.act.atol[2:]))
-        self._fd = np.array(load_fd + list(self.act.fd_scale[2:]))
+        self._atol = np.concatenate([load.atol, self.act.atol[2:]])
+        self._fd = np.concatenate([load.fd_scale, self.act.fd_scale[2:]])
         self._stepper = TRBDF2(self._fun, self._atol, self.act.rtol, self._fd, n_tag=len(PLANT_INPUT_NAMES))
         self.hyd_names = STATE_NAMES[2:N_DYN]
         self.state_names = (self.load_names + self.hyd_names + _ACC_NAMES + ("E_damp", "W_ext", "t"))
@@ -151,7 +136,7 @@ class ActuatorLoadPlant:
                                  + tuple(f"zJ_{n}" for n in self.load_names + self.hyd_names)
                                  + tuple(f"uJ_{n}" for n in PLANT_INPUT_NAMES))
         if ext0 is None:
-            ext0 = machine.load.F_ext if self.kind == "rigid" else 0.0
+            ext0 = load.default_external(machine)
         self.reset(x0=x0, hold=hold, ext0=ext0)
 
     # ------------------------------------------------------------------ state
@@ -163,16 +148,12 @@ class ActuatorLoadPlant:
         self.act.reset(x0=x0)
         self.act.set_inputs(i_sa=0.0, i_sb=0.0, i_at=0.0, i_bt=0.0, p_s_cmd=m.pump.p_min, p_r_cmd=0.0)
         self.ext = ext0
-        if self.kind == "rigid":
-            # F_hold = F_const + ext0 (the default rigid load has F_const = 0)
-            yL, F = self.load.static_hold(x0, ext0)
-        elif hold:
-            # static deflection, the angle at which the deflected beam puts the piston at x0
+        if hold:
+            # static equilibrium with the piston at x0 (the beam: its static deflection, at the angle
+            # at which the deflected beam puts the piston at x0) and the force that holds it
             yL, F = self.load.static_hold(x0, ext0)
         else:
-            yL = np.zeros(self.nL)
-            yL[0] = self.load.linkage.theta_of_x(x0)
-            F = 0.0
+            yL = self.load.rest_state(x0)
         w_a = w_b = 0.0
         if hold:
             # closed valves, F_cyl = F exactly at rest (FourValveActuator.reset_hold)
@@ -230,8 +211,6 @@ class ActuatorLoadPlant:
 
     # ----------------------------------------------------------------- physics
     def _load_xv(self, yL) -> tuple[float, float]:
-        if self.kind == "rigid":
-            return float(yL[0]), float(yL[1])
         return self.load.outputs(yL)
 
     def _eval(self, z, ctx, ext):
@@ -246,15 +225,7 @@ class ActuatorLoadPlant:
         c[C_X], c[C_V] = x, v
         f, g, Fcyl = self.act.hydraulic_rhs(zh, c)
         dyL = self.load.derivatives(0.0, yL, Fcyl, ext)
-        if self.kind == "rigid":
-            extra = [0.0, ext * v]
-        else:
-            n = self.n_modes
-            om, qd = yL[n + 1], yL[n + 2:]
-            e_d = float(self._2zw @ (qd * qd)) if n else 0.0
-            rate = om + (float(self._phi_L @ qd) / self._L if self._tip_ext else 0.0)
-            extra = [e_d, ext * rate]
-        return np.concatenate([dyL, f[2:]]), np.concatenate([g, extra])
+        return np.concatenate([dyL, f[2:]]), np.concatenate([g, self.load.power(yL, ext)])
 
     def _fun(self, z):
         return self._eval(z, self._ctx, self.ext)
@@ -327,10 +298,7 @@ class ActuatorLoadPlant:
     def mechanical_energy(self, y=None) -> float:
         """Kinetic + elastic + gravitational energy of the load [J] (beam: FlexibleBeamLoad.energy)."""
         y = self.y if y is None else np.asarray(y, dtype=float)
-        yL = y[:self.nL]
-        if self.kind == "rigid":
-            return 0.5 * self.load.params.mass * float(yL[1]) ** 2
-        return float(self.load.energy(np.asarray(yL, dtype=float)))
+        return float(self.load.energy(np.asarray(y[:self.nL], dtype=float)))
 
     def outputs(self) -> dict:
         """All actuator outputs (see FourValveActuator.outputs) plus the load's."""
@@ -351,17 +319,7 @@ class ActuatorLoadPlant:
         res["E_throttle"] = thr
         res["ext"] = self.ext
         res["E_mech"] = self.mechanical_energy()
-        if self.kind == "beam":
-            n = self.n_modes
-            yL = self.y[:self.nL]
-            res["theta"] = float(yL[0])
-            res["omega"] = float(yL[n + 1])
-            w_tip = float(self._phi_L @ yL[1:n + 1]) if n else 0.0
-            res["w_tip"] = res["tip_deflection"] = w_tip
-            for i in range(n):
-                res[f"q_{i + 1}"] = float(yL[1 + i])
-                res[f"qd_{i + 1}"] = float(yL[n + 2 + i])
-                res[f"w_tip_{i + 1}"] = float(self._phi_L[i] * yL[1 + i])  # tip deflection of mode i
+        res.update(self.load.named_outputs(self.y[:self.nL]))
         return res
 
     def energy_balance(self, s0, s1) -> dict:

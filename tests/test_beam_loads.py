@@ -19,9 +19,9 @@ def _beam(n_modes=3, zeta=0.0, gravity=0.0, link=LINK, **kw):
 
 
 def _excite(b, q0=(0.02, -0.005, 0.002), omega0=0.05):
-    y = b.get_state()
-    y[2:2 + b.n] = q0[:b.n]
-    y[2 + b.n] = omega0
+    y = b.get_state()  # (theta, q_1..q_n, omega, qd_1..qd_n, t): the state, time last
+    y[1:1 + b.n] = q0[:b.n]
+    y[1 + b.n] = omega0
     b.set_state(y)
 
 
@@ -122,7 +122,7 @@ def test_state_save_restore_reproduces_trajectory():
 def test_pure_derivatives_do_not_touch_state():
     b = _beam(n_modes=2, gravity=9.81)
     s = b.get_state()
-    y = s[1:] + 0.01
+    y = s[:-1] + 0.01
     d1 = b.derivatives(0.0, y, 1e5, 0.0)
     assert np.array_equal(b.get_state(), s)
     assert np.array_equal(d1, b.derivatives(3.0, y, 1e5, 0.0))

@@ -12,13 +12,13 @@ Public API:
 * :class:`PinLinkage`, :class:`ConstantArmLinkage` (:mod:`models.beam.linkage`).
 """
 from .linkage import ConstantArmLinkage, PinLinkage
-from .loads import FlexibleBeamLoad, FlexibleBeamParameters, RigidMass, RigidMassParameters
+from .loads import FlexibleBeamLoad, FlexibleBeamParameters, PistonLoad, RigidMass, RigidMassParameters
 from .modal import BeamParameters, ModalBeam, analytical_frequencies, modal_analysis, natural_frequencies
 from .nondim import coupled_eigenvalues
 
 __all__ = [
     "BeamParameters", "ModalBeam", "modal_analysis", "natural_frequencies", "analytical_frequencies",
     "PinLinkage", "ConstantArmLinkage",
-    "FlexibleBeamLoad", "FlexibleBeamParameters", "RigidMass", "RigidMassParameters",
+    "PistonLoad", "FlexibleBeamLoad", "FlexibleBeamParameters", "RigidMass", "RigidMassParameters",
     "coupled_eigenvalues",
 ]

@@ -1,20 +1,9 @@
 """Mechanical loads driven by the cylinder: :class:`FlexibleBeamLoad` and :class:`RigidMass`.
 
-Both have the same interface, used by the load FMUs and by the co-simulation
-master, which exchanges F_cyl (in) and x, v (out) every communication step:
-
-* ``step(dt, F_cyl, external)`` advances by dt with F_cyl held constant;
-* properties ``x``, ``v`` (piston position and velocity), ``t``;
-* ``derivatives(t, y, F_cyl, external)``: pure right-hand side on a state y;
-* ``get_state()`` / ``set_state(s)``: a flat numpy copy (FMU state saving);
-* ``pin_impedance(external)`` -> (M_eff, F_load): the load as the piston feels it now,
-  M_eff a = F_cyl - F_load (a: the piston's acceleration); what an actuator that integrates
-  the piston motion itself uses within a co-simulation step (impedance coupling, cosim);
-* ``static_hold(x0, external)`` -> (state y, F_hold): the load at rest in static
-  equilibrium with the piston exactly at x0, and the cylinder force that holds
-  it there; ``reset_hold(x0, external)`` starts the load in that state and
-  returns F_hold (the force an actuator must deliver at rest,
-  ``FourValveActuator.reset_hold``).
+Both implement one protocol, :class:`PistonLoad` (as scipy's OdeSolver gives its subclasses one
+interface): the load FMUs, the co-simulation master (which exchanges F_cyl in and x, v out every
+communication step) and the monolithic plant (models/plant.py, which integrates the load's state
+together with the actuator's) use only what it lists.
 
 Sign conventions: F_cyl > 0 pushes the rod out (extension).  ``external`` is
 a load that resists extension when positive: a force [N] on the rigid mass, a
@@ -25,7 +14,7 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass
-from typing import Union
+from typing import ClassVar, Protocol, Union, runtime_checkable
 
 import numpy as np
 from scipy.optimize import fsolve
@@ -36,6 +25,65 @@ from .linkage import ConstantArmLinkage, PinLinkage, constant_arm_jacobian, link
 from .modal import BeamParameters, ModalBeam, modal_analysis
 
 Linkage = Union[PinLinkage, ConstantArmLinkage]
+
+
+@runtime_checkable
+class PistonLoad(Protocol):
+    """What every load on the piston provides.
+
+    State: ``y``, the load's own ODE state (``state_names``; with ``atol`` and ``fd_scale``,
+    per entry, for an integrator that carries it, e.g. the monolithic plant); the saved state
+    ``get_state()`` is ``y`` followed by the time (time last, as FourValveActuator's), restored
+    by ``set_state(s)``.  Properties ``t``, ``x``, ``v`` (piston position [m] and velocity [m/s]).
+
+    * ``step(dt, F_cyl, external=0.0, *, dF_dx=0.0, dF_dv=0.0, dF_dt=0.0)``: advance by dt with
+      F_cyl and ``external`` held; the keywords are co-simulation interface terms (the cylinder
+      force's sensitivity to the load's own motion within the step, and its ramp about the
+      step's middle); a load that cannot use one refuses a non-zero value, naming it;
+    * ``derivatives(t, y, F_cyl, external=0.0)``: the pure right-hand side dy/dt;
+    * ``outputs(y=None)`` -> (x, v) of state y (default: now); ``named_outputs(y)`` -> a dict of
+      what else the load shows at state y (the beam: angle, rate, tip deflection, modal
+      coordinates; the rigid mass: nothing);
+    * ``energy(y=None)``: mechanical energy [J] (kinetic plus the potential of the load's own
+      constant force or gravity, and the elastic energy);
+    * ``power(y, external)`` -> (P_damp, P_ext): the power [W] the load's internal damping
+      dissipates and the power it delivers against ``external`` at state y (the plant's
+      energy-balance accumulators E_damp, W_ext);
+    * ``pin_impedance(external=0.0, y=None)`` -> (M_eff, F_load): the load as the piston feels
+      it, M_eff a = F_cyl - F_load (a: the piston's acceleration), for an actuator that
+      integrates the piston motion itself (impedance coupling, cosim);
+    * ``static_hold(x0, external=0.0)`` -> (y, F_hold): at rest in static equilibrium with the
+      piston exactly at x0 and the cylinder force that holds it; ``reset_hold(x0, external)``
+      starts there and returns F_hold (``FourValveActuator.reset_hold``); ``rest_state(x0)``:
+      at rest with the piston at x0, not necessarily in equilibrium (the beam undeformed);
+    * ``default_external(machine)`` (class method): the external load a machine file gives it
+      (the rigid mass: ``load.F_ext`` [N]; the beam: no moment).
+    """
+
+    kind: ClassVar[str]  #: "rigid" | "beam": the name a scenario or the plant uses
+    state_names: tuple[str, ...]
+    atol: np.ndarray
+    fd_scale: np.ndarray
+
+    @property
+    def t(self) -> float: ...
+    @property
+    def x(self) -> float: ...
+    @property
+    def v(self) -> float: ...
+    def step(self, dt: float, F_cyl: float, external: float = 0.0, *, dF_dx: float = 0.0,
+             dF_dv: float = 0.0, dF_dt: float = 0.0) -> None: ...
+    def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray: ...
+    def outputs(self, y: np.ndarray | None = None) -> tuple[float, float]: ...
+    def named_outputs(self, y: np.ndarray) -> dict[str, float]: ...
+    def energy(self, y: np.ndarray | None = None) -> float: ...
+    def power(self, y: np.ndarray, external: float) -> tuple[float, float]: ...
+    def pin_impedance(self, external: float = 0.0, y: np.ndarray | None = None) -> tuple[float, float]: ...
+    def static_hold(self, x0: float, external: float = 0.0) -> tuple[np.ndarray, float]: ...
+    def reset_hold(self, x0: float, external: float = 0.0) -> float: ...
+    def rest_state(self, x0: float) -> np.ndarray: ...
+    def get_state(self) -> np.ndarray: ...
+    def set_state(self, s) -> None: ...
 
 # ------------------------------------------------------------- beam kernels
 #: the flexible beam's scalars as the kernels see them: number of modes, J, S1, gravity, length,
@@ -226,11 +274,17 @@ def _forced_response(kk: float, cc: float, a: float, t: float) -> tuple[float, f
 
 
 class RigidMass:
-    """Rigid mass on the piston.  State y = (x, v).
+    """Rigid mass on the piston (:class:`PistonLoad`).  State y = (x, v).
 
     With F_cyl and the external force constant over a step the motion is a
     constant acceleration, integrated exactly.
     """
+
+    kind: ClassVar[str] = "rigid"
+    state_names = ("x", "v")
+    #: absolute tolerances and finite-difference scales of (x, v) for an integrator carrying them
+    atol = np.array([1e-6, 1e-5])
+    fd_scale = np.array([1e-3, 1e-3])
 
     def __init__(self, params: RigidMassParameters, x0: float = 0.0, v0: float = 0.0):
         self.params = params
@@ -240,14 +294,36 @@ class RigidMass:
 
     @classmethod
     def from_machine(cls, machine, x0: float = 0.0) -> "RigidMass":
-        return cls(RigidMassParameters(machine.load.mass, machine.load.F_ext), x0=x0)
+        """The machine's load mass, no constant force: the machine's ``load.F_ext`` is the
+        external load (:meth:`default_external`), as in the plant and the RigidMass FMU."""
+        return cls(RigidMassParameters(machine.load.mass, 0.0), x0=x0)
+
+    @staticmethod
+    def default_external(machine) -> float:
+        return float(machine.load.F_ext)
 
     def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
         a = (F_cyl - self.params.F_const - external) / self.params.mass
         return np.array([y[1], a])
 
-    def pin_impedance(self, external: float = 0.0) -> tuple[float, float]:
-        """(M_eff, F_load) with M_eff dv/dt = F_cyl - F_load (eq. 5.18): the mass and F_const + external."""
+    def outputs(self, y: np.ndarray | None = None) -> tuple[float, float]:
+        """(x, v) of state y (default: now)."""
+        y = self._y if y is None else y
+        return float(y[0]), float(y[1])
+
+    def named_outputs(self, y: np.ndarray) -> dict[str, float]:
+        return {}
+
+    def power(self, y: np.ndarray, external: float) -> tuple[float, float]:
+        """(0, external v): no internal damping; the power against the external force."""
+        return 0.0, external * float(y[1])
+
+    def rest_state(self, x0: float) -> np.ndarray:
+        return np.array([require_finite("x0", x0), 0.0])
+
+    def pin_impedance(self, external: float = 0.0, y: np.ndarray | None = None) -> tuple[float, float]:
+        """(M_eff, F_load) with M_eff dv/dt = F_cyl - F_load (eq. 5.18): the mass and F_const +
+        external (at any state)."""
         return self.params.mass, self.params.F_const + require_finite("external", external)
 
     def static_hold(self, x0: float, external: float = 0.0) -> tuple[np.ndarray, float]:
@@ -326,18 +402,20 @@ class RigidMass:
     def v(self) -> float:
         return float(self._y[1])
 
-    def energy(self) -> float:
-        """Kinetic energy plus the potential of F_const [J]."""
-        return 0.5 * self.params.mass * self.v**2 + self.params.F_const * self.x
+    def energy(self, y: np.ndarray | None = None) -> float:
+        """Kinetic energy plus the potential of F_const [J] at state y (default: now)."""
+        x, v = self.outputs(y)
+        return 0.5 * self.params.mass * v * v + self.params.F_const * x
 
     def get_state(self) -> np.ndarray:
-        return np.concatenate([[self._t], self._y])
+        """(x, v, t): the state, time last."""
+        return np.concatenate([self._y, [self._t]])
 
     def set_state(self, s) -> None:
         s = np.array(s, dtype=float)
         if s.shape != (3,) or not np.all(np.isfinite(s)):
-            raise ParameterError(f"RigidMass state must be 3 finite numbers, got {s!r}")
-        self._t, self._y = float(s[0]), s[1:].copy()
+            raise ParameterError(f"RigidMass state must be 3 finite numbers (x, v, t), got {s!r}")
+        self._y, self._t = s[:2].copy(), float(s[2])
 
 
 # ---------------------------------------------------------------- flexible beam
@@ -378,7 +456,8 @@ class FlexibleBeamParameters:
 
 
 class FlexibleBeamLoad:
-    """Hinged beam with n flexural modes driven through a linkage (eq. 7.5-7.7, 7.18).
+    """Hinged beam with n flexural modes driven through a linkage (eq. 7.5-7.7, 7.18);
+    a :class:`PistonLoad`.
 
     State y = (theta, q_1..q_n, omega, dq_1/dt..dq_n/dt) with q_i the
     mass-normalised modal coordinates [sqrt(kg) m].  Equations of motion::
@@ -396,6 +475,8 @@ class FlexibleBeamLoad:
     :meth:`energy` is conserved without damping and forcing.
     """
 
+    kind: ClassVar[str] = "beam"
+
     def __init__(self, params: FlexibleBeamParameters, linkage: Linkage, x0: float = 0.0,
                  omega0: float = 0.0, modal: ModalBeam | None = None, compiled: bool | None = None):
         self.params = params
@@ -408,6 +489,12 @@ class FlexibleBeamLoad:
                 f"linkage.beam_length = {linkage.beam_length!r} differs from beam.length = {L!r}")
         n = params.n_modes
         self.n = n
+        self.state_names = (("theta",) + tuple(f"q_{i + 1}" for i in range(n)) + ("omega",)
+                            + tuple(f"qd_{i + 1}" for i in range(n)))
+        #: absolute tolerances (angles and modal coordinates, then their rates) and
+        #: finite-difference scales for an integrator carrying the state
+        self.atol = np.array([1e-6] * (n + 1) + [1e-5] * (n + 1))
+        self.fd_scale = np.full(2 * n + 2, 1e-3)
         self._phi_a = self.modal.shape_at(linkage.L_a) if n else np.zeros(0)
         self._phi_L = self.modal.shape_at(L) if n else np.zeros(0)
         self._w = self.modal.omega.copy()
@@ -457,6 +544,11 @@ class FlexibleBeamLoad:
         params = FlexibleBeamParameters(beam=beam, **kw)
         link = linkage_from_dict(lk, beam_length=beam.length, stroke=machine.cylinder.stroke)
         return cls(params, link, x0=x0, compiled=compiled)
+
+    @staticmethod
+    def default_external(machine) -> float:
+        """No external moment: a machine file's ``load.F_ext`` is a force on a rigid load."""
+        return 0.0
 
     # -------------------------------------------------------------- physics
     def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray:
@@ -533,9 +625,40 @@ class FlexibleBeamLoad:
         self._y = y
         return F
 
-    def outputs(self, y: np.ndarray) -> tuple[float, float]:
-        """Piston (x, v) for state y (eq. 7.18)."""
-        return self._xv_k(self._bs, self._lk, self._modes, np.ascontiguousarray(y, dtype=float))
+    def outputs(self, y: np.ndarray | None = None) -> tuple[float, float]:
+        """Piston (x, v) for state y (default: now; eq. 7.18)."""
+        y = self._y if y is None else np.ascontiguousarray(y, dtype=float)
+        return self._xv_k(self._bs, self._lk, self._modes, y)
+
+    def named_outputs(self, y: np.ndarray) -> dict[str, float]:
+        """theta, omega, the tip deflection w_tip (= tip_deflection), and per mode i q_i, qd_i and
+        its tip deflection w_tip_i = phi_i(L) q_i, at state y."""
+        n = self.n
+        res = {"theta": float(y[0]), "omega": float(y[n + 1])}
+        w_tip = float(self._phi_L @ y[1:n + 1]) if n else 0.0
+        res["w_tip"] = res["tip_deflection"] = w_tip
+        for i in range(n):
+            res[f"q_{i + 1}"] = float(y[1 + i])
+            res[f"qd_{i + 1}"] = float(y[n + 2 + i])
+            res[f"w_tip_{i + 1}"] = float(self._phi_L[i] * y[1 + i])
+        return res
+
+    def power(self, y: np.ndarray, external: float) -> tuple[float, float]:
+        """(P_damp, P_ext) at state y: the modal damping's dissipation sum 2 zeta_i w_i qd_i^2
+        (eq. 7.7) and the external moment's power M_ext d(theta)/dt, or M_ext d(w(L)/L)/dt
+        added when it acts at the tip (the virtual work of the class doc)."""
+        n = self.n
+        om, qd = float(y[n + 1]), np.asarray(y[n + 2:], dtype=float)
+        if not n:
+            return 0.0, external * om
+        rate = om + (float(self._phi_L @ qd) / self.params.beam.length if self._bs.tip else 0.0)
+        return float(self._2zw @ (qd * qd)), external * rate
+
+    def rest_state(self, x0: float) -> np.ndarray:
+        """Undeformed, at rest, at the rigid angle of x0."""
+        y = np.zeros(2 * self.n + 2)
+        y[0] = self.linkage.theta_of_x(require_finite("x0", x0))
+        return y
 
     def pin_impedance(self, external: float = 0.0, y: np.ndarray | None = None) -> tuple[float, float]:
         """(M_eff, F_load): the beam as the piston feels it at state y (default: now) under the
@@ -566,12 +689,19 @@ class FlexibleBeamLoad:
         V += g * (self.modal.S1 * math.sin(y[0]) + math.cos(y[0]) * float(self._gamma @ q))
         return T + V
 
-    def step(self, dt: float, F_cyl: float, external: float = 0.0) -> None:
+    def step(self, dt: float, F_cyl: float, external: float = 0.0, *, dF_dx: float = 0.0, dF_dv: float = 0.0,
+             dF_dt: float = 0.0) -> None:
         """Advance by dt with F_cyl and the external moment held (classical RK4,
-        sub-stepped so that h * omega_max <= h_omega for the highest mode)."""
+        sub-stepped so that h * omega_max <= h_omega for the highest mode).  The beam takes the
+        cylinder force held over its step: the interface terms of :class:`PistonLoad` must be 0
+        (the beam's coarse-step coupling is the impedance coupling, docs/architecture.md)."""
         require_positive("dt", dt)
         F_cyl = require_finite("F_cyl", F_cyl)
         external = require_finite("external", external)
+        for name, val in (("dF_dx", dF_dx), ("dF_dv", dF_dv), ("dF_dt", dF_dt)):
+            if val != 0.0:
+                raise ParameterError(f"FlexibleBeamLoad.step takes the cylinder force held over the step: "
+                                     f"{name} must be 0, got {val!r}")
         nsub = max(1, math.ceil(dt / self._h_max)) if self.n else 1
         y = self._y.copy()
         if not self._step_k(self._bs, self._lk, self._modes, y, F_cyl, external, dt, nsub):
@@ -623,11 +753,12 @@ class FlexibleBeamLoad:
         return self._phi_L * self._y[1:self.n + 1] if self.n else np.zeros(0)
 
     def get_state(self) -> np.ndarray:
-        return np.concatenate([[self._t], self._y])
+        """(y, t): the state (``state_names``), time last."""
+        return np.concatenate([self._y, [self._t]])
 
     def set_state(self, s) -> None:
         s = np.array(s, dtype=float)
         if s.shape != (2 * self.n + 3,) or not np.all(np.isfinite(s)):
             raise ParameterError(
-                f"FlexibleBeamLoad state must be {2 * self.n + 3} finite numbers, got shape {s.shape}")
-        self._t, self._y = float(s[0]), s[1:].copy()
+                f"FlexibleBeamLoad state must be {2 * self.n + 3} finite numbers (y, t), got shape {s.shape}")
+        self._y, self._t = s[:-1].copy(), float(s[-1])
