@@ -328,3 +328,29 @@ def test_rigid_mass_step_with_interface_sensitivities_against_expm():
     rm = RigidMass(RigidMassParameters(100.0, 0.0), x0=0.0, v0=1.0)
     rm.step(0.1, 50.0)
     assert rm.x == 0.1 + 0.5 * 0.5 * 0.01 and rm.v == 1.05
+
+
+def test_both_loads_follow_one_protocol():
+    """RigidMass and FlexibleBeamLoad implement models.beam.PistonLoad: the same methods, the
+    saved state with time last (as the actuator's), the same step signature; the beam refuses
+    interface terms it cannot use, naming them."""
+    from models.beam import PistonLoad
+
+    m = load_machine("telehandler_boom")
+    rm, b = RigidMass.from_machine(m, x0=0.3), FlexibleBeamLoad.from_machine(m, x0=0.3)
+    for load in (rm, b):
+        assert isinstance(load, PistonLoad)
+        y, F = load.static_hold(0.3, 0.0)
+        assert load.outputs(y) == pytest.approx((0.3, 0.0), abs=1e-12)
+        assert len(load.state_names) == len(y) == len(load.atol) == len(load.fd_scale)
+        load.reset_hold(0.3, 0.0)
+        load.step(1e-3, F, 0.0, dF_dx=0.0, dF_dv=0.0, dF_dt=0.0)
+        s = load.get_state()
+        assert s[-1] == pytest.approx(1e-3) and len(s) == len(y) + 1  # time last
+        assert load.energy() == pytest.approx(load.energy(s[:-1]))
+        P_damp, P_ext = load.power(s[:-1], 100.0)
+        assert P_damp >= 0.0 and P_ext == pytest.approx(100.0 * (load.v if load.kind == "rigid" else s[:-1][b.n + 1]))
+    assert rm.default_external(m) == m.load.F_ext and b.default_external(m) == 0.0
+    assert RigidMass.from_machine(m).params.F_const == 0.0  # the machine's F_ext is the external input
+    with pytest.raises(ParameterError, match="dF_dt must be 0"):
+        b.step(1e-3, 1e4, 0.0, dF_dt=5.0)
