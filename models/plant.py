@@ -85,7 +85,8 @@ class ActuatorLoadPlant:
         (:meth:`FlexibleBeamLoad.from_machine`), or a ready RigidMass /
         FlexibleBeamLoad instance (its own state is not used: the plant's is).
     n_modes: flexural modes of the beam (default: the machine file's).
-    x0: initial piston position [m] (default 10 % of the stroke); with ``hold``
+    x0: initial piston position [m] (default 0: fully retracted, as the Actuator, RigidMass
+        and FlexibleBeam FMUs and the loads); with ``hold``
         the beam angle is chosen so that the statically deflected beam puts the
         piston exactly at x0 (without ``hold``: the rigid-beam angle at x0).
     hold: start in static equilibrium with closed valves: the chamber pressure
@@ -103,7 +104,7 @@ class ActuatorLoadPlant:
             raise ParameterError(f"machine must be a models.machines.Machine, got {machine!r}")
         self.m = machine
         stroke = machine.cylinder.stroke
-        x0 = 0.1 * stroke if x0 is None else require_finite("x0", x0)
+        x0 = 0.0 if x0 is None else require_finite("x0", x0)
         if not 0.0 <= x0 <= stroke:
             raise ParameterError(f"x0 must be within [0, stroke = {stroke}] m, got {x0!r}")
         self.act = FourValveActuator(machine, mechanics=False, x0=x0, rtol=rtol, clip_currents=clip_currents)

@@ -134,7 +134,7 @@ def run_boom(T=3.0, v_cmd=0.06, **params):
     stroke) in a plain loop: controller sampled every 10 ms, plant at 1 ms."""
     from models.plant import ActuatorLoadPlant
 
-    plant = ActuatorLoadPlant(BOOM, load="beam")
+    plant = ActuatorLoadPlant(BOOM, x0=0.1 * BOOM.cylinder.stroke, load="beam")
     ctrl = make_controller("pe", BOOM, **params)
     out = plant.outputs()
     n = int(round(T / 1e-3))

@@ -144,7 +144,7 @@ def test_bad_bulk_modulus(bad):
 @pytest.mark.parametrize("name", ["i_sa", "i_sb", "i_at", "i_bt"])
 @pytest.mark.parametrize("bad", [-0.1, 1.7, float("nan")])
 def test_current_out_of_range_names_valve_and_value(name, bad):
-    a = FourValveActuator(M)
+    a = FourValveActuator(M, x0=0.1 * M.cylinder.stroke)
     with pytest.raises(ParameterError, match=name) as ei:
         a.step(1e-3, {name: bad})
     assert repr(bad) in str(ei.value) or "nan" in str(ei.value)
@@ -162,8 +162,8 @@ def test_current_clip_option():
     """
     K_max = 8000 * 1e-3 / 3600.0 / 1e3  # (L/h)/sqrt(MPa) -> m^3/(s sqrt(Pa))
     assert M.valves.sa.map.i_max == 1.6 and M.valves.sa.K_max == pytest.approx(K_max, rel=1e-12)
-    a = FourValveActuator(M, clip_currents=True)
-    b = FourValveActuator(M)
+    a = FourValveActuator(M, x0=0.1 * M.cylinder.stroke, clip_currents=True)
+    b = FourValveActuator(M, x0=0.1 * M.cylinder.stroke)
     w, z = 72.05, 1.25
     r1, r2 = -w * (z - math.sqrt(z * z - 1)), -w * (z + math.sqrt(z * z - 1))
     dt = 2e-3
@@ -183,13 +183,13 @@ def test_current_clip_option():
 
 @pytest.mark.parametrize("name", ["p_s_cmd", "F_ext"])
 def test_nan_inputs(name):
-    a = FourValveActuator(M)
+    a = FourValveActuator(M, x0=0.1 * M.cylinder.stroke)
     with pytest.raises(ParameterError, match=name):
         a.step(1e-3, {name: float("nan")})
 
 
 def test_bad_dt_and_unknown_input():
-    a = FourValveActuator(M)
+    a = FourValveActuator(M, x0=0.1 * M.cylinder.stroke)
     with pytest.raises(ParameterError, match="dt"):
         a.step(0.0)
     with pytest.raises(ParameterError, match="dt"):

@@ -120,8 +120,8 @@ def test_two_actuators_cosimulated_through_the_station():
     u_lo = dict(i_sa=c(V.sa, 0.1), i_bt=c(V.bt, 0.1), i_sb=0.0, i_at=0.0, F_ext=2e3)
     u_hi = dict(i_sa=c(V.sa, 0.1), i_bt=c(V.bt, 0.1), i_sb=0.0, i_at=0.0, F_ext=40e3)
     p_lo, p_hi = 6e6, 18e6
-    a_lo, a_hi = FourValveActuator(m), FourValveActuator(m)
-    alone = FourValveActuator(m)
+    a_lo, a_hi = FourValveActuator(m, x0=0.1 * m.cylinder.stroke), FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
+    alone = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     s = PumpStation.from_machine(m, names=("lo", "hi"))
     o = s.outputs()
     v1, v2 = [], []

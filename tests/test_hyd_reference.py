@@ -69,7 +69,7 @@ def test_mass_balance_each_chamber():
 def test_state_roundtrip_reproduces_trajectory():
     m = load_machine("telehandler_extender")
     sch = schedule(m, "PE")
-    a = FourValveActuator(m)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     for k in range(200):
         a.step(1e-3, sch(k * 1e-3))
     s = a.get_state()
@@ -87,8 +87,8 @@ def test_hydraulics_only_matches_rigid_load():
     """Feeding the rigid-load trajectory (x, v) into mechanics=False reproduces the pressures."""
     m = load_machine("backhoe_crowd")
     sch = schedule(m, "PE")
-    a = FourValveActuator(m)
-    h = FourValveActuator(m, mechanics=False)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
+    h = FourValveActuator(m, x0=0.1 * m.cylinder.stroke, mechanics=False)
     pa1, pa2 = [], []
     for k in range(400):
         x, v = a.y[0], a.y[1]

@@ -128,7 +128,7 @@ def test_back_pressure_valve_holds_the_request_in_PE():
 
 
 def test_nan_return_request_is_a_parameter_error():
-    act = FourValveActuator(M)
+    act = FourValveActuator(M, x0=0.1 * M.cylinder.stroke)
     with pytest.raises(ParameterError, match="p_r_cmd"):
         act.step(1e-3, {"p_r_cmd": float("nan")})
 

@@ -42,7 +42,7 @@ def _same(o1, o2):
 def test_restore_continues_bit_for_bit(machine, mode):
     m = load_machine(machine)
     sch = _schedule(m, mode)
-    a = FourValveActuator(m)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     _run(a, sch, 0.0, 200)  # to t1 = 0.2 s
     s1 = a.get_state()
     assert s1.shape == (N_STATE,) and len(FULL_STATE_NAMES) == N_STATE
@@ -62,7 +62,7 @@ def test_restore_continues_bit_for_bit(machine, mode):
     _same(o_first, o_fresh)
     np.testing.assert_array_equal(b.get_state(), s2)
     # the stepper memory matters: restoring the physical state alone is close, not identical
-    c = FourValveActuator(m)
+    c = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     c.set_inputs(**sch(0.2))
     c.set_state(s1[:N_PHYS])
     o_phys = _run(c, sch, 0.2, 300)
@@ -76,7 +76,7 @@ def test_restore_without_mechanics_bit_for_bit():
     """The Actuator-FMU configuration (x, v inputs) restores exactly as well."""
     m = load_machine("backhoe_crowd")
     sch = _schedule(m, "PE")
-    a = FourValveActuator(m, mechanics=False)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke, mechanics=False)
     x = 0.1 * m.cylinder.stroke
 
     def run(act, t0, n):
@@ -90,7 +90,7 @@ def test_restore_without_mechanics_bit_for_bit():
     run(a, 0.0, 150)
     s1 = a.get_state()
     o1 = run(a, 0.15, 250)
-    b = FourValveActuator(m, mechanics=False)
+    b = FourValveActuator(m, x0=0.1 * m.cylinder.stroke, mechanics=False)
     b.set_state(s1)
     _same(o1, run(b, 0.15, 250))
 
@@ -98,7 +98,7 @@ def test_restore_without_mechanics_bit_for_bit():
 def test_state_holds_inputs_and_memory_and_rejects_bad_memory():
     m = load_machine("backhoe_crowd")
     sch = _schedule(m, "PE")
-    a = FourValveActuator(m)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     _run(a, sch, 0.0, 50)
     s = a.get_state()
     names = list(FULL_STATE_NAMES)
@@ -106,7 +106,7 @@ def test_state_holds_inputs_and_memory_and_rejects_bad_memory():
     assert s[names.index("jac_valid")] == 1.0
     assert 0.0 < s[names.index("h_next")] < 1.0
     # a partial-input step after restore uses the restored held inputs
-    b = FourValveActuator(m)
+    b = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     b.set_state(s)
     _same([a.step(1e-3)], [b.step(1e-3)])
     bad = s.copy()
@@ -124,7 +124,7 @@ def test_state_holds_inputs_and_memory_and_rejects_bad_memory():
     with pytest.raises(ParameterError, match="shape"):
         b.set_state(s[:-1])
     # the physical part alone is accepted: the stepper restarts without a Jacobian
-    c = FourValveActuator(m)
+    c = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     c.set_state(s[:N_PHYS])
     assert c.get_state()[names.index("jac_valid")] == 0.0
     assert c.t == pytest.approx(0.05)
@@ -133,7 +133,7 @@ def test_state_holds_inputs_and_memory_and_rejects_bad_memory():
 def test_reset_restarts_deterministically():
     m = load_machine("telehandler_extender")
     sch = _schedule(m, "HSRE")
-    a = FourValveActuator(m)
+    a = FourValveActuator(m, x0=0.1 * m.cylinder.stroke)
     o1 = _run(a, sch, 0.0, 120)
     a.reset(x0=0.1 * m.cylinder.stroke)
     a.set_inputs(p_s_cmd=m.pump.p_min, F_ext=m.load.F_ext)

@@ -64,7 +64,7 @@ def test_reset_hold_with_mechanics_holds_the_rigid_load():
 
 
 def test_reset_hold_bad_input_names_it():
-    a = FourValveActuator(load_machine("backhoe_crowd"), mechanics=False)
+    a = FourValveActuator(load_machine("backhoe_crowd"), x0=0.1 * load_machine("backhoe_crowd").cylinder.stroke, mechanics=False)
     with pytest.raises(ParameterError, match="F_hold"):
         a.reset_hold(0.1, math.nan)
     with pytest.raises(ParameterError, match="x0"):

@@ -179,14 +179,14 @@ def test_beam_plant_state_restore_bit_for_bit():
 def test_plant_bad_input():
     m = load_machine("backhoe_crowd")
     with pytest.raises(ParameterError, match="load"):
-        ActuatorLoadPlant(m, "spring")
+        ActuatorLoadPlant(m, "spring", x0=0.1 * m.cylinder.stroke)
     with pytest.raises(ParameterError, match="n_modes"):
-        ActuatorLoadPlant(m, "rigid", n_modes=2)
+        ActuatorLoadPlant(m, "rigid", n_modes=2, x0=0.1 * m.cylinder.stroke)
     with pytest.raises(ParameterError, match="x0"):
         ActuatorLoadPlant(m, "rigid", x0=-0.1)
     with pytest.raises(ParameterError, match="beam"):
-        ActuatorLoadPlant(m, "beam")  # the crowd machine has no [beam] section
-    p = ActuatorLoadPlant(m, "rigid")
+        ActuatorLoadPlant(m, "beam", x0=0.1 * m.cylinder.stroke)  # the crowd machine has no [beam] section
+    p = ActuatorLoadPlant(m, "rigid", x0=0.1 * m.cylinder.stroke)
     with pytest.raises(ParameterError, match="F_ext"):
         p.step(DT, {"F_ext": float("nan")})
     with pytest.raises(ParameterError, match="i_sa"):

@@ -520,7 +520,8 @@ class FourValveActuator(KernelStepper):
     machine: machine parameters (:func:`models.machines.load_machine`).
     mechanics: True: rigid load (mass: the input ``m_load``, initially ``machine.load.mass``)
         integrated here; False: x, v are inputs (beam coupling), F_cyl is the output.
-    x0: initial position [m] (default 10 % of the stroke).
+    x0: initial position [m] (default 0: fully retracted, as the Actuator FMU's ``x0`` and the
+        loads' default).
     rtol: relative tolerance of the internal error control.
     clip_currents: clip out-of-range currents instead of raising.
     makeup: makeup-check parameters (default :func:`default_makeup`).
@@ -578,7 +579,7 @@ class FourValveActuator(KernelStepper):
         self._u[U_M] = machine.load.mass
         self._y = np.zeros(N_PHYS)
         self._bind_kernels()
-        self.reset(x0=0.1 * cyl.stroke if x0 is None else x0)
+        self.reset(x0=0.0 if x0 is None else x0)
 
     def _bind_kernels(self) -> None:
         step, outputs, derivatives, jacobian, rhs_ = _COMPILED_ENTRIES if self.compiled else _PURE_ENTRIES
