@@ -58,7 +58,8 @@ CAV_ALLOWED = 0.01  #: [s] cavitation outside where the mode must cavitate
 ENERGY_MAX = 0.005  #: |residual| / largest energy flow
 
 CHECKS = ("run", "steady", "overshoot", "oscillation", "cavitation", "energy")
-RECORD_EXTRA = ("actuator.Q_r", "actuator.Q_pump")
+RECORD_EXTRA = ("actuator.Q_r", "actuator.Q_pump", "actuator.E_check", "actuator.E_makeup", "actuator.E_reducer",
+                "actuator.E_relief", "actuator.E_tank", "actuator.W_hyd", "actuator.E_compression")
 
 
 @dataclass(frozen=True)
@@ -186,7 +187,8 @@ def _majority(a) -> int:
 
 def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
     """The checks of one run (``d``: recorded signals by name).  Each: passed, value, limit, detail."""
-    from models.machines.family import cavitation_speed, expected_speed, published_energy_balance
+    from models.machines.family import (ACCUMULATORS, accumulated_energy_balance, cavitation_speed, expected_speed,
+                                        published_energy_balance)
     from models.modes.core import Mode
 
     t = np.asarray(t, float)
@@ -235,10 +237,13 @@ def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
     out["cavitation"] = _check(tc <= CAV_ALLOWED, tc, CAV_ALLOWED,
                                f"{tc * 1e3:.4g} ms at the vapour floor outside the mode's must-cavitate "
                                f"time ({t_perm * 1e3:.4g} ms)")
-    eb = published_energy_balance(machine, t, p_a=d["actuator.p_a"], p_b=d["actuator.p_b"], p_s=d["actuator.p_s"],
-                                  p_r=d["actuator.p_r"], x=d["load.x"], v=v, Q_pump=d["actuator.Q_pump"],
-                                  Q_s=d["actuator.Q_s"], Q_r=d["actuator.Q_r"], E_pump=d["actuator.E_pump"],
-                                  E_throttle=d["actuator.E_throttle"])
+    if all(f"actuator.{k}" in d for k in ACCUMULATORS):  # the Actuator FMU publishes its accumulators
+        eb = accumulated_energy_balance(**{k: d[f"actuator.{k}"] for k in ACCUMULATORS})
+    else:  # an actuator that does not: the balance reconstructed from its pressures and flows
+        eb = published_energy_balance(machine, t, p_a=d["actuator.p_a"], p_b=d["actuator.p_b"],
+                                      p_s=d["actuator.p_s"], p_r=d["actuator.p_r"], x=d["load.x"], v=v,
+                                      Q_pump=d["actuator.Q_pump"], Q_s=d["actuator.Q_s"], Q_r=d["actuator.Q_r"],
+                                      E_pump=d["actuator.E_pump"], E_throttle=d["actuator.E_throttle"])
     r = abs(eb["rel_residual"])
     out["energy"] = _check(r <= ENERGY_MAX, r, ENERGY_MAX,
                            f"residual {eb['residual']:.4g} J of {eb['scale']:.4g} J (E_pump {eb['E_pump']:.4g} J)")

@@ -8,7 +8,7 @@ FourValveActuator.impedance_step; the hold start is FourValveActuator.reset_hold
 import math
 
 from fmu_src.fmubase import ModelFmu, Var
-from models.hydraulics.actuator import OUTPUT_NAMES, FourValveActuator
+from models.hydraulics.actuator import ENERGY_OUTPUTS, OUTPUT_NAMES, FourValveActuator
 from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, array_publisher, publish_actuator_outputs
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
@@ -65,7 +65,16 @@ class Actuator(ModelFmu):
         Var("dF_dt", "output", "continuous", None, "N/s",
             "mechanics: rate of the force F_mean + dF_dt (s - step/2) with F_cyl's impulse and first moment over "
             "the last step (a rigid load driven by it moves as the piston here); else 0"),
-    )
+    ) + tuple(Var(n, "output", "continuous", None, "J", d) for n, d in (
+        ("E_check", "cumulative loss in the back-pressure check (return line to tank)"),
+        ("E_makeup", "cumulative loss in the makeup check (tank to return line)"),
+        ("E_reducer", "cumulative loss in the makeup reducing valve (supply to return line)"),
+        ("E_relief", "cumulative loss in the pump relief and the chamber port reliefs"),
+        ("E_tank", "cumulative energy of the return flow at tank pressure"),
+        ("W_hyd", "cumulative work of the chamber pressures on the piston, int (p_a A_a - p_b A_b) v dt"),
+        ("E_compression", "cumulative energy stored by compressing the oil in the four nodes (path integral); "
+         "E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank + W_hyd + E_compression"),
+    ))
 
     def build(self):
         m = machine_for(self)
@@ -87,6 +96,8 @@ class Actuator(ModelFmu):
     def _publish(self, o):
         publish_actuator_outputs(self, o)
         self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
+        for n in ENERGY_OUTPUTS:
+            setattr(self, n, float(o[n]))
 
     def step(self, t, dt):
         if self.mechanics:
@@ -103,4 +114,4 @@ class Actuator(ModelFmu):
         self.F_mean = self.F_cyl
 
 
-_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv"))
+_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv") + ENERGY_OUTPUTS)

@@ -181,13 +181,13 @@ ALL = ("steady", "overshoot", "oscillation", "cavitation")
 KNOWN_FAILURES = {
     "pe": ALL, "discrete_rt": ALL, "position_switch": ALL, "ch9_1": ALL,
     "load_switch": ALL, "ch9_2": ALL, "ch9_3": ALL,
-    "ch9_4": ALL + ("energy",),
-    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL + ("energy", "run"),
+    "ch9_4": ALL,
+    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL + ("run",),
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
     "pe": 0.83, "discrete_rt": 0.66, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
-    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.54,
+    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.60,
 }
 
 
@@ -281,3 +281,42 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
         if fixed:
             print("\n63 mm machine: runs in M63_KNOWN that pass now: " + ", ".join(fixed))
     assert not bad, "\n".join(bad)
+
+
+def test_accumulated_energy_balance_names_what_is_missing():
+    from models.machines.family import ACCUMULATORS, accumulated_energy_balance
+
+    acc = {k: np.array([0.0, 1.0]) for k in ACCUMULATORS}
+    acc["E_pump"] = np.array([0.0, 8.0])  # eight terms of 1 J each
+    eb = accumulated_energy_balance(**acc)
+    assert eb["residual"] == 0.0 and eb["scale"] == 8.0
+    acc["E_pump"] = np.array([0.0, 9.0])
+    assert accumulated_energy_balance(**acc)["rel_residual"] == pytest.approx(1.0 / 9.0)
+    del acc["W_hyd"]
+    with pytest.raises(ParameterError, match="missing \\['W_hyd'\\]"):
+        accumulated_energy_balance(**acc)
+
+
+def test_the_actuator_fmu_publishes_a_closing_energy_balance(fmu_dir):
+    """Through the FMUs (crowd_air, 3 s): the Actuator's published accumulators close its balance to
+    rounding, and the balance reconstructed independently from its pressures and flows
+    (published_energy_balance: no makeup or relief flows in this run) agrees within the family's
+    0.5 %, with the same back-pressure check loss within 1 %."""
+    from cosim.family import RECORD_EXTRA
+    from cosim.runs import run
+    from cosim.scenarios import SCENARIOS, default_record
+    from models.machines.family import ACCUMULATORS, accumulated_energy_balance, published_energy_balance
+
+    sc = SCENARIOS["crowd_air"]
+    r = run(sc, controller="pe", progress=False, fmu_dir=fmu_dir, stop_time=3.0,
+            record=default_record(sc) + list(RECORD_EXTRA))
+    d, t = r.result.data, r.result.time
+    acc = accumulated_energy_balance(**{k: d[f"actuator.{k}"] for k in ACCUMULATORS})
+    assert acc["E_pump"] > 1e3 and abs(acc["rel_residual"]) < 1e-9
+    rec = published_energy_balance(load_machine(sc.machine), t, p_a=d["actuator.p_a"], p_b=d["actuator.p_b"],
+                                   p_s=d["actuator.p_s"], p_r=d["actuator.p_r"], x=d["load.x"], v=d["load.v"],
+                                   Q_pump=d["actuator.Q_pump"], Q_s=d["actuator.Q_s"], Q_r=d["actuator.Q_r"],
+                                   E_pump=d["actuator.E_pump"], E_throttle=d["actuator.E_throttle"])
+    assert abs(rec["rel_residual"]) < 5e-3
+    assert rec["E_check"] == pytest.approx(acc["E_check"], rel=1e-2)
+    assert rec["W_hyd"] == pytest.approx(acc["W_hyd"], rel=1e-2)

@@ -111,6 +111,7 @@ __all__ = [
     "FULL_STATE_NAMES",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
+    "ENERGY_OUTPUTS",
     "N_PHYS",
     "N_DYN",
     "N_STATE",
@@ -156,12 +157,20 @@ OUTPUT_NAMES = (
     "V_void_a", "V_void_b", "cavitation",
     # from the state
     "t", "x", "v", "E_pump", "E_thr_sa", "E_thr_sb", "E_thr_at", "E_thr_bt", "E_throttle", "t_cav_a", "t_cav_b",
+    # the energy accumulators that close the balance with E_pump and E_throttle (models.energy):
+    # E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank + W_hyd + E_compression
+    "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank", "W_hyd", "E_compression",
 )
+#: the energy accumulators published after t_cav_b, in OUTPUT_NAMES order (state names; E_compression
+#: is the sum of E_comp_a, E_comp_b, E_comp_s, E_comp_r)
+ENERGY_OUTPUTS = ("E_check", "E_makeup", "E_reducer", "E_relief", "E_tank", "W_hyd", "E_compression")
 N_OUT = len(OUTPUT_NAMES)
 _BOOL_OUTPUTS = ("over_rated", "cavitation")
 O_FCYL = OUTPUT_NAMES.index("F_cyl")
 O_STATE = OUTPUT_NAMES.index("t")  #: first of the outputs read from the state
 I_EPUMP, I_ETHR, I_TCAV = IDX["E_pump"], IDX["E_thr_sa"], IDX["t_cav_a"]
+I_ECHECK, I_WHYD, I_ECOMP = IDX["E_check"], IDX["W_hyd"], IDX["E_comp_a"]
+assert STATE_NAMES[I_ECHECK:I_ECHECK + 5] == ENERGY_OUTPUTS[:5]
 
 #: the actuator's parameters as the kernels see them (records of the machine's dataclasses,
 #: :func:`models.compiled.record`)
@@ -445,6 +454,10 @@ def _outputs_at(P, u, y, ctx, out):
     out[o + 8] = e
     out[o + 9] = y[I_TCAV]
     out[o + 10] = y[I_TCAV + 1]
+    for k in range(5):  # E_check, E_makeup, E_reducer, E_relief, E_tank
+        out[o + 11 + k] = y[I_ECHECK + k]
+    out[o + 16] = y[I_WHYD]
+    out[o + 17] = y[I_ECOMP] + y[I_ECOMP + 1] + y[I_ECOMP + 2] + y[I_ECOMP + 3]
 
 
 def _derivatives(P, u, y, dy):

@@ -442,6 +442,30 @@ def expected_speed(machine: Machine, mode, direction: int, F_resist: float, spee
 
 
 # ----------------------------------------------------------------------------- energy balance
+#: the Actuator FMU's energy accumulators that close its balance (models.hydraulics.actuator.ENERGY_OUTPUTS)
+ACCUMULATORS = ("E_pump", "E_throttle", "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank", "W_hyd",
+                "E_compression")
+
+
+def accumulated_energy_balance(**acc) -> dict[str, float]:
+    """The actuator's energy balance over a run from its published accumulators (arrays over the
+    recorded times, names :data:`ACCUMULATORS`; models/energy.py, eq. 5.16-5.22):
+
+        E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank + W_hyd + E_compression + residual
+
+    Every term is the model's own integral, so the residual is rounding (it tests the bookkeeping
+    end to end through the FMU, not a reconstruction).  ``scale`` = max(E_pump, E_throttle,
+    |W_hyd|), ``rel_residual`` = residual / scale."""
+    missing = [k for k in ACCUMULATORS if k not in acc]
+    if missing:
+        raise ParameterError(f"accumulated_energy_balance needs {list(ACCUMULATORS)}, missing {missing}")
+    out = {k: float(np.asarray(acc[k], float)[-1] - np.asarray(acc[k], float)[0]) for k in ACCUMULATORS}
+    out["residual"] = out["E_pump"] - sum(out[k] for k in ACCUMULATORS[1:])
+    out["scale"] = max(out["E_pump"], out["E_throttle"], abs(out["W_hyd"]))
+    out["rel_residual"] = out["residual"] / out["scale"] if out["scale"] > 0.0 else 0.0
+    return out
+
+
 def published_energy_balance(machine: Machine, t, *, p_a, p_b, p_s, p_r, x, v, Q_pump, Q_s, Q_r,
                              E_pump, E_throttle) -> dict[str, float]:
     """The power balance of :mod:`models.energy` closed from the Actuator FMU's published
