@@ -709,32 +709,7 @@ class FourValveActuator(KernelStepper):
         self._u = u.copy()
         self._out_valid = False
 
-    @property
-    def t(self) -> float:
-        return float(self._y[-1])
-
-    # the held inputs and the physical state: assigning either (models.plant sets inputs this way)
-    # invalidates the cached outputs; the kernels need C-contiguous float arrays
-    @property
-    def u(self) -> np.ndarray:
-        """The held inputs (INPUT_NAMES): a read-only snapshot; assign a whole array to change them."""
-        return _snapshot(self._u)
-
-    @u.setter
-    def u(self, value) -> None:
-        self._u = _buffer(value, N_INPUT, "u")
-        self._out_valid = False
-
-    @property
-    def y(self) -> np.ndarray:
-        """The physical state (STATE_NAMES): a read-only snapshot (the stepper reuses its buffers);
-        assign a whole array to change it (:meth:`set_state` validates)."""
-        return _snapshot(self._y)
-
-    @y.setter
-    def y(self, value) -> None:
-        self._y = _buffer(value, N_PHYS, "y")
-        self._out_valid = False
+    # t, u (INPUT_NAMES), y (STATE_NAMES): KernelStepper's properties
 
     # ----------------------------------------------------------------- inputs
     def set_inputs(self, i_sa: float | None = None, i_sb: float | None = None,
@@ -901,15 +876,3 @@ def _output_dict(out, names=OUTPUT_NAMES) -> dict:
     return d
 
 
-def _snapshot(a: np.ndarray) -> np.ndarray:
-    c = a.copy()
-    c.flags.writeable = False
-    return c
-
-
-def _buffer(value, n: int, name: str) -> np.ndarray:
-    """A fresh C-contiguous float64 array of n entries (what the kernels read)."""
-    a = np.array(value, dtype=float)
-    if a.shape != (n,):
-        raise ParameterError(f"{name} must have shape ({n},), got {a.shape}")
-    return a

@@ -390,6 +390,49 @@ class KernelStepper:
             self._out_valid = True
         return self._out
 
+    @property
+    def t(self) -> float:
+        return float(self._y[-1])
+
+    # the held inputs and the physical state: read-only snapshots (the stepper reuses its buffers);
+    # assigning a whole array (models.plant sets inputs this way) invalidates the cached outputs and
+    # keeps the arrays C-contiguous for the kernels; set_inputs / set_state validate the values
+    @property
+    def u(self) -> np.ndarray:
+        """The held inputs (the model's input names): a read-only snapshot; assign a whole array to change them."""
+        return _snapshot(self._u)
+
+    @u.setter
+    def u(self, value) -> None:
+        self._u = _buffer(value, len(self._u), "u")
+        self._out_valid = False
+
+    @property
+    def y(self) -> np.ndarray:
+        """The physical state (the model's state names): a read-only snapshot; assign a whole array to change it."""
+        return _snapshot(self._y)
+
+    @y.setter
+    def y(self, value) -> None:
+        self._y = _buffer(value, len(self._y), "y")
+        self._out_valid = False
+
+
+def _snapshot(a: np.ndarray) -> np.ndarray:
+    c = a.copy()
+    c.flags.writeable = False
+    return c
+
+
+def _buffer(value, n: int, name: str) -> np.ndarray:
+    """A fresh C-contiguous float64 array of n entries (what the kernels read)."""
+    from models.machines import ParameterError
+
+    a = np.array(value, dtype=float)
+    if a.shape != (n,):
+        raise ParameterError(f"{name} must have shape ({n},), got {a.shape}")
+    return a
+
 
 class TRBDF2:
     """The TR-BDF2 integrator of this module for a Python callback ``fun(z) -> (f, g)``.

@@ -75,7 +75,6 @@ from typing import Sequence
 import numpy as np
 
 from models.compiled import COMPILED, entry, jitable, pure, record, specialize
-from models.hydraulics.actuator import _buffer, _snapshot
 from models.hydraulics.chamber import bulk_modulus
 from models.hydraulics.integrator import (OK, S_JAC, KernelStepper, make_integrator, memory_layout, pack_memory,
                                           reset_memory, unpack_memory)
@@ -377,32 +376,7 @@ class PumpStation(KernelStepper):
         reset_memory(self._S, self.H_INIT)
         self._out_valid = False
 
-    @property
-    def t(self) -> float:
-        return float(self._y[-1])
-
-    # the held inputs and the state: read-only snapshots; assigning a whole array invalidates the
-    # cached outputs and keeps the arrays C-contiguous for the kernels
-    @property
-    def u(self) -> np.ndarray:
-        """The held inputs ``[p_s_cmd_k, Q_s_k]``: a read-only snapshot; assign a whole array to
-        change them (:meth:`set_inputs` validates)."""
-        return _snapshot(self._u)
-
-    @u.setter
-    def u(self, value) -> None:
-        self._u = _buffer(value, 2 * self.n, "u")
-        self._out_valid = False
-
-    @property
-    def y(self) -> np.ndarray:
-        """The state (:attr:`state_names`): a read-only snapshot; assign a whole array to change it."""
-        return _snapshot(self._y)
-
-    @y.setter
-    def y(self, value) -> None:
-        self._y = _buffer(value, len(self.state_names), "y")
-        self._out_valid = False
+    # t, u (``[p_s_cmd_k, Q_s_k]``), y (:attr:`state_names`): KernelStepper's properties
 
     def get_state(self) -> np.ndarray:
         """Physical state, held inputs and stepper memory (names: :attr:`full_state_names`)."""
