@@ -171,23 +171,16 @@ def plain_stroke(machine, row: Table61Row, *, t_end: float = 8.0, v_cmd: float |
     between samples; used by :func:`calibrate_extender` for speed.
     """
     from models.control import make_controller
+    from models.control.loop import closed_loop
     from models.hydraulics.actuator import FourValveActuator
 
     m = _machine(machine)
     v = m.control.v_max if v_cmd is None else float(v_cmd)
     act = FourValveActuator(m, mechanics=True, x0=0.0)
     ctrl = make_controller(row.kind, m, sample_time=dt, **row.params)
-    o = act.outputs()
     stroke = m.cylinder.stroke
-    ts, xs, Es = [0.0], [o["x"]], [0.0]
-    n = int(round(t_end / dt))
-    for k in range(n):
-        t = k * dt
-        out = ctrl.step(t, dict(v_cmd=v * min(1.0, t / 0.1), p_a=o["p_a"], p_b=o["p_b"], p_s=o["p_s"],
-                                p_r=o["p_r"], x=o["x"], v=o["v"]))
-        i = out.currents
-        o = act.step(dt, dict(i_sa=i[0], i_sb=i[1], i_at=i[2], i_bt=i[3], p_s_cmd=out.p_s_cmd,
-                              F_ext=m.load.F_ext))
+    ts, xs, Es = [0.0], [act.outputs()["x"]], [0.0]
+    for k, _, o in closed_loop(ctrl, act, v, dt, int(round(t_end / dt))):
         ts.append((k + 1) * dt)
         xs.append(o["x"])
         Es.append(o["E_pump"])

@@ -74,6 +74,7 @@ def settled_mode_inputs(machine, mode: str, *, t_settle: float = 2.0, window: fl
                         sample_time: float = 0.01, v_cmd: float | None = None) -> ModeInputs:
     """The discrete controller's settled outputs in ``mode`` ("PE" or "HSRE"), see module docstring."""
     from models.control import make_controller
+    from models.control.loop import closed_loop
 
     m = _machine(machine)
     if mode not in MODE_KINDS:
@@ -82,18 +83,9 @@ def settled_mode_inputs(machine, mode: str, *, t_settle: float = 2.0, window: fl
     v = m.control.v_max if v_cmd is None else require_finite("v_cmd", v_cmd)
     act = FourValveActuator(m, mechanics=True, x0=0.0)
     ctrl = make_controller(kind, m, sample_time=sample_time, **params)
-    o = act.outputs()
-    n = int(round(t_settle / sample_time))
     keep = max(1, int(round(window / sample_time)))
-    hist = []
-    for k in range(n):
-        t = k * sample_time
-        out = ctrl.step(t, dict(v_cmd=v * min(1.0, t / 0.1), p_a=o["p_a"], p_b=o["p_b"], p_s=o["p_s"],
-                                p_r=o["p_r"], x=o["x"], v=o["v"]))
-        i = out.currents
-        o = act.step(sample_time, dict(i_sa=i[0], i_sb=i[1], i_at=i[2], i_bt=i[3], p_s_cmd=out.p_s_cmd,
-                                       p_r_cmd=out.p_r_cmd, F_ext=m.load.F_ext))
-        hist.append((*i, out.p_s_cmd, out.p_r_cmd))
+    hist = [(*out.currents, out.p_s_cmd, out.p_r_cmd)
+            for _, out, _ in closed_loop(ctrl, act, v, sample_time, int(round(t_settle / sample_time)))]
     a = np.mean(np.array(hist[-keep:]), axis=0)
     return ModeInputs(mode, tuple(float(c) for c in a[:4]), float(a[4]), float(a[5]))
 
