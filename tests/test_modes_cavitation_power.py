@@ -8,23 +8,15 @@ from hypothesis import given, strategies as st
 from models.machines import ParameterError
 from models.modes import (
     DISCRETE_MODES, Mode, alpha_etpl, alpha_opt, cavitation_load, critical_alpha,
-    im_supply_pressure, open_valves, pcls_chamber_pressures, pcls_supply_pressure, saved_power,
+    im_supply_pressure, pcls_chamber_pressures, pcls_supply_pressure, saved_power,
     saved_pressure_backpressure, saved_pressure_setpoint, throttling_loss_ratio,
 )
-from test_modes_reference import K_UNIT, MPA, raw_solve
+from test_modes_reference import K_UNIT, MPA, raw_solve, valves_of as _ks
 
 # seed 3.2-3.6: backhoe bucket/crowd example
 A_A, A_B = 7854e-6, 4737e-6
 R_TLB = 1.658
 P_S, P_R = 20 * MPA, 0.7 * MPA
-
-
-def _ks(mode, K_a, K_b):
-    names = open_valves(mode)
-    ks = {"K_sa": 0.0, "K_sb": 0.0, "K_at": 0.0, "K_bt": 0.0}
-    ks["K_" + names[0]] = K_a
-    ks["K_" + names[1]] = K_b
-    return ks
 
 
 #: (mode, value printed in the text at alpha_opt [N], relative tolerance of "about")

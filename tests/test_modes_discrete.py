@@ -12,20 +12,11 @@ from models.modes import (
     open_valves, p_eq, p_eq_measured, p_eq_min, return_setpoint, supply_setpoint, switching, valve_openings,
     velocity,
 )
-from test_modes_reference import K_UNIT, MPA, raw_solve
+from test_modes_reference import K_UNIT, MPA, raw_solve, valves_of as _ks
 
 A_B_ = st.floats(2e-4, 8e-3)
 R_ = st.floats(1.2, 2.5)
 K_ = st.floats(200.0, 10000.0).map(lambda k: k * K_UNIT)
-
-
-def _ks(mode, K_a, K_b):
-    """Map (K_a, K_b) of a discrete mode onto the four valves (eq. 5.3-5.4)."""
-    names = open_valves(mode)
-    ks = {"K_sa": 0.0, "K_sb": 0.0, "K_at": 0.0, "K_bt": 0.0}
-    ks["K_" + names[0]] = K_a
-    ks["K_" + names[1]] = K_b
-    return ks
 
 
 def _nodes(mode, p_s, p_r):

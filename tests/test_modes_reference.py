@@ -25,6 +25,17 @@ def _sq(x):
     return math.copysign(math.sqrt(abs(x)), x)
 
 
+def valves_of(mode, K_a, K_b):
+    """Map (K_a, K_b) of a discrete mode onto the four valves (eq. 5.3-5.4)."""
+    from models.modes import open_valves
+
+    names = open_valves(mode)
+    ks = {"K_sa": 0.0, "K_sb": 0.0, "K_at": 0.0, "K_bt": 0.0}
+    ks["K_" + names[0]] = K_a
+    ks["K_" + names[1]] = K_b
+    return ks
+
+
 def raw_solve(K_sa=0.0, K_sb=0.0, K_at=0.0, K_bt=0.0, *, F, A_a, A_b, p_s, p_r):
     """(v, p_a, p_b, Q_s) from the raw steady equations (scipy brentq)."""
     def q_head(pa):  # flow into A through K_sa (from p_s) and K_at (from p_r)
