@@ -131,7 +131,8 @@ def warm() -> float:
         FlexibleBeamLoad.from_machine(load_machine("telehandler_boom"))  # ... and the beam's (pin linkage)
         from models.control import make_controller
 
-        for kind, v_cmd in (("phsre", 0.1), ("plsrr", -0.1), ("plsre", 0.1)):  # the CVM searches
+        # the controllers' sample kernels (discrete modes, the CVM searches, the end of every sample)
+        for kind, v_cmd in (("pe", 0.1), ("pcls", 0.1), ("phsre", 0.1), ("plsrr", -0.1), ("plsre", 0.1)):
             c = make_controller(kind, "backhoe_crowd")
             c.step(c.params.sample_time, (v_cmd, 5e6, 3e6, 12e6, 0.7e6, 0.3, 0.0))
         from models.hydraulics.multi import PumpStation

@@ -71,10 +71,14 @@ def kind_defaults(kind: str) -> dict[str, Any]:
     return {f.name: f.default for f in fields(pcls) if f.name not in fixed and f.default is not MISSING}
 
 
-def make_controller(kind: str, machine: Machine | str, log=None, **params: Any) -> Controller:
+def make_controller(kind: str, machine: Machine | str, log=None, compiled: bool = True, **params: Any) -> Controller:
     """Build a controller of ``kind`` (see :data:`KINDS`) for ``machine`` (a Machine
     or a machine name/path).  ``params`` are the fields of the kind's parameter
-    dataclass; unknown names or bad values raise ParameterError naming them."""
+    dataclass; unknown names or bad values raise ParameterError naming them.
+    ``compiled=False`` runs the per-sample kernels as plain Python (the same source,
+    :attr:`Controller.compiled`)."""
+    if not isinstance(compiled, bool):
+        raise ParameterError(f"compiled must be a bool, got {compiled!r}")
     if kind not in _KINDS:
         raise ParameterError(f"controller kind must be one of {sorted(_KINDS)}, got {kind!r}")
     cls, pcls, fixed, _ = _KINDS[kind]
@@ -92,4 +96,7 @@ def make_controller(kind: str, machine: Machine | str, log=None, **params: Any) 
 
         kw.setdefault("open_omega", load_bandwidth(machine))
     kw.update(params)
-    return cls(machine, params_from_kwargs(pcls, **kw), log=log)
+    ctrl = cls(machine, params_from_kwargs(pcls, **kw), log=log)
+    if not compiled:
+        ctrl.compiled = False
+    return ctrl

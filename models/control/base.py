@@ -74,6 +74,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from models.compiled import COMPILED, entry, jitable, pure, specialize
 from models.control.tuning import resolve as resolve_tuning
 from models.control.tuning import search_rate as tuning_search_rate
 from models.hydraulics.valve import inverse_current, inverse_table
@@ -94,23 +95,19 @@ MODE_PHSRE, MODE_PLSRR, MODE_PLSRE, MODE_SPOOL = 6, 7, 8, 9
 MODE_NAMES = {0: "off", 1: "PE", 2: "PR", 3: "HSRE", 4: "LSRE", 5: "LSRR",
               6: "PHSRE", 7: "PLSRR", 8: "PLSRE", 9: "spool"}
 
-#: Expected flow direction per valve (sa, sb, at, bt) and mode: True = forward
-#: (side -> nose: supply -> chamber for sa/sb, chamber -> return for at/bt, the
-#: convention of models.hydraulics.valve), False = reverse.  Reverse flow:
-#: K_sb in HSRE/PHSRE (b -> supply), K_at in LSRE/PLSRE (return -> a), K_bt in
-#: LSRR/PLSRR (return -> b).  Closed valves use the forward curve.
-FLOW_FORWARD: dict[int, tuple[bool, bool, bool, bool]] = {
-    MODE_OFF: (True, True, True, True),
-    MODE_PE: (True, True, True, True),
-    MODE_PR: (True, True, True, True),
-    MODE_HSRE: (True, False, True, True),
-    MODE_LSRE: (True, True, False, True),
-    MODE_LSRR: (True, True, True, False),
-    MODE_PHSRE: (True, False, True, True),
-    MODE_PLSRR: (True, True, True, False),
-    MODE_PLSRE: (True, True, False, True),
-    MODE_SPOOL: (True, True, True, True),
-}
+@jitable
+def flow_forward(mode: int) -> tuple[bool, bool, bool, bool]:
+    """Expected flow direction per valve (sa, sb, at, bt) in ``mode``: True = forward
+    (side -> nose: supply -> chamber for sa/sb, chamber -> return for at/bt, the
+    convention of models.hydraulics.valve), False = reverse.  Reverse flow:
+    K_sb in HSRE/PHSRE (b -> supply), K_at in LSRE/PLSRE (return -> a), K_bt in
+    LSRR/PLSRR (return -> b).  Closed valves use the forward curve."""
+    return (True, not (mode == MODE_HSRE or mode == MODE_PHSRE), not (mode == MODE_LSRE or mode == MODE_PLSRE),
+            not (mode == MODE_LSRR or mode == MODE_PLSRR))
+
+
+#: :func:`flow_forward` of every mode number
+FLOW_FORWARD: dict[int, tuple[bool, bool, bool, bool]] = {m: flow_forward(m) for m in MODE_NAMES}
 
 MEAS_NAMES = ("v_cmd", "p_a", "p_b", "p_s", "p_r", "x", "v")
 
@@ -124,12 +121,22 @@ SEARCH_END_FRACTION = 0.02
 FOLLOW_UP_MAX = 2.0
 
 
+@jitable
 def follow_up_gain(v: float, v_ref: float) -> float:
     """The factor by which the anti-cavitation follow-up opens an inlet (1 = none): the piston's
     speed over the reference, at most FOLLOW_UP_MAX; 1 unless both move the same way."""
     if v * v_ref <= 0.0:
         return 1.0
     return min(max(abs(v) / abs(v_ref), 1.0), FOLLOW_UP_MAX)
+
+
+@jitable
+def stroke_ahead_of(stroke: float, x: float, v_ref: float) -> bool:
+    """The piston is further than SEARCH_END_FRACTION of the stroke from the end that a motion
+    at v_ref heads for (there the end cap, not the load, stops it)."""
+    end = SEARCH_END_FRACTION * stroke
+    return x < stroke - end if v_ref > 0.0 else x > end
+
 
 # fault codes (stored in the state vector; the reason text is rebuilt from them)
 _F_NONE, _F_NONFINITE, _F_PRESSURE, _F_POSITION, _F_INTERNAL = 0, 1, 2, 3, 4
@@ -171,6 +178,8 @@ class Measurement(NamedTuple):
 
 #: number of fields of ControllerOutput (its state vector part)
 _N_OUT = 13
+#: a named tuple from a tuple of its fields (what its _make does, without the length check)
+_tuple_new = tuple.__new__
 
 
 class ControllerOutput(NamedTuple):
@@ -245,6 +254,105 @@ class ControllerParams:
             raise ParameterError(f"fault_latch must be a bool, got {self.fault_latch!r}")
 
 
+class BaseConstants(NamedTuple):
+    """What the compiled end of every sample (:func:`finish_sample`) reads of its controller (SI)."""
+
+    K_max_sa: float
+    K_max_sb: float
+    K_max_at: float
+    K_max_bt: float
+    i_max_sa: float  #: the valves' largest currents [A]
+    i_max_sb: float
+    i_max_at: float
+    i_max_bt: float
+    p_crack: float
+    p_r_max: float
+    p_standby: float
+    p_max: float
+    P_min: float
+    search_rate: float
+    stroke: float
+    v_stop: float
+    p_follow_up: float  #: the anti-cavitation follow-up acts below this fed-chamber pressure
+
+
+def inverse_tables(machine: Machine, compiled: bool = True):
+    """The inverse steady maps (:func:`models.hydraulics.valve.inverse_table`) of the four valves,
+    forward and reverse, as row ``2 i + (0 forward, 1 reverse)`` of valve i (sa, sb, at, bt): each
+    row is (fractions, currents).  Rows shorter than the longest are padded with their last point
+    (the inverse map reads the same: a flat tail beyond the last fraction is never interpolated
+    on).  ``compiled``: one C-contiguous float64 array (8, 2, n), else nested tuples (faster to
+    index for the interpreter)."""
+    rows = [inverse_table(v, f) for v in machine.valves.as_tuple() for f in (True, False)]
+    n = max(len(fr) for fr, _ in rows)
+    pad = [tuple(tuple(col) + (col[-1],) * (n - len(col)) for col in row) for row in rows]
+    return np.ascontiguousarray(np.array(pad, dtype=np.float64)) if compiled else tuple(pad)
+
+
+@jitable
+def _current(k, K_max, i_max, inv, j):
+    """Current of wanted conductance k on inverse map row j (0 for k <= 0: closed)."""
+    if not k > 0.0:
+        return 0.0
+    row = inv[j]
+    return inverse_current(k, K_max, row[0], row[1], i_max)
+
+
+@jitable
+def finish_sample(b, inv, K_sa, K_sb, K_at, K_bt, p_s_cmd, p_r_cmd, mode, v_ref, v, x, prev_p_s, prev_p_r,
+                  prev_mode, dt):
+    """The end of every sample (module docstring): the wanted conductances clipped to [0, K_max],
+    the start-up search, the return request clipped to [p_crack, p_r_max], the pump request to
+    [max(standby, p_r_cmd + P_min), p_max], the currents of the inverse steady maps ``inv``
+    (:func:`inverse_tables`) in the flow directions of ``mode`` (:func:`flow_forward`).
+
+    Returns ``(ok, i_sa, i_sb, i_at, i_bt, p_s_cmd, p_r_cmd, K_sa, K_sb, K_at, K_bt)``; ok False
+    (the internal fault) when a request or conductance is not finite."""
+    K_sa = min(max(K_sa, 0.0), b.K_max_sa)
+    K_sb = min(max(K_sb, 0.0), b.K_max_sb)
+    K_at = min(max(K_at, 0.0), b.K_max_at)
+    K_bt = min(max(K_bt, 0.0), b.K_max_bt)
+    if (abs(v) < b.v_stop and v_ref != 0.0 and stroke_ahead_of(b.stroke, x, v_ref)
+            and mode == prev_mode and prev_mode != MODE_OFF):
+        # start-up search (module docstring): standing still under a motion command, the
+        # load estimate is only a lower bound (an end stop or friction carries the rest):
+        # the request of the mode's driving node rises at search_rate until the piston moves
+        rise = b.search_rate * dt
+        if (mode == MODE_LSRE or mode == MODE_PLSRE) and prev_p_r > b.p_crack:
+            p_r_cmd = max(p_r_cmd, prev_p_r + rise)
+        else:
+            p_s_cmd = max(p_s_cmd, prev_p_s + rise)
+    p_r_cmd = min(max(p_r_cmd, b.p_crack), b.p_r_max)
+    # the pump must be able to feed the makeup through the reducing valve
+    p_s_cmd = min(max(p_s_cmd, b.p_standby, p_r_cmd + b.P_min), b.p_max)
+    if not math.isfinite(K_sa + K_sb + K_at + K_bt + p_s_cmd + p_r_cmd):
+        return False, 0.0, 0.0, 0.0, 0.0, p_s_cmd, p_r_cmd, K_sa, K_sb, K_at, K_bt
+    fwd = flow_forward(mode)
+    return (True, _current(K_sa, b.K_max_sa, b.i_max_sa, inv, 0 if fwd[0] else 1),
+            _current(K_sb, b.K_max_sb, b.i_max_sb, inv, 2 if fwd[1] else 3),
+            _current(K_at, b.K_max_at, b.i_max_at, inv, 4 if fwd[2] else 5),
+            _current(K_bt, b.K_max_bt, b.i_max_bt, inv, 6 if fwd[3] else 7),
+            p_s_cmd, p_r_cmd, K_sa, K_sb, K_at, K_bt)
+
+
+_finish = entry(finish_sample)  #: compiled (or plain, see models.compiled)
+
+
+@jitable
+def follow_up(b, direction, F, K_sa, K_sb, K_at, K_bt, inlet_sa, inlet_sb, inlet_at, inlet_bt, p_a, p_b, x, v,
+              v_ref):
+    """Anti-cavitation follow-up of the CVMs (docs/discrete_controller.md): with a load that
+    overruns the motion (it assists the mode's direction: direction x F < 0) and the piston faster
+    than the reference, the valves that feed the inlet chamber (``inlet_*``) pass the flow of the
+    measured speed (:func:`follow_up_gain`), at most K_max.  Returns the four conductances."""
+    grow = follow_up_gain(v, v_ref)
+    p_fed = p_a if direction > 0 else p_b  # the inlet chamber
+    if not (grow > 1.0 and direction * F < 0.0 and p_fed < b.p_follow_up and stroke_ahead_of(b.stroke, x, v_ref)):
+        return K_sa, K_sb, K_at, K_bt
+    return (min(grow * K_sa, b.K_max_sa) if inlet_sa else K_sa, min(grow * K_sb, b.K_max_sb) if inlet_sb else K_sb,
+            min(grow * K_at, b.K_max_at) if inlet_at else K_at, min(grow * K_bt, b.K_max_bt) if inlet_bt else K_bt)
+
+
 def _check_params_type(params: Any, cls: type) -> Any:
     if not isinstance(params, cls):
         raise ParameterError(f"params must be a {cls.__name__}, got {type(params).__name__}")
@@ -293,10 +401,44 @@ class Controller:
         self.p_follow_up = machine.control.p_cav + self.P_min
         #: start-up search rate of the driving node's request [Pa/s] (module docstring)
         self.search_rate = tuning_search_rate(machine)
-        #: inverse steady maps (K_max, fractions, currents, i_max) per valve, forward and reverse
-        self._inverse = tuple({f: (v.K_max,) + inverse_table(v, f) + (v.map.i_max,) for f in (True, False)}
-                              for v in machine.valves.as_tuple())
+        vs = machine.valves.as_tuple()
+        #: what the compiled end of a sample reads (:func:`finish_sample`)
+        self._bc = BaseConstants(*(float(x) for x in self.K_max + tuple(v.map.i_max for v in vs) + (
+            self.p_crack, self.p_r_max, self.p_standby, self.p_max, self.P_min, self.search_rate, self.stroke,
+            self.params.v_stop, self.p_follow_up)))
+        #: inverse steady maps of the valves (:func:`inverse_tables`): (compiled path, plain path)
+        self._inv_tables = (inverse_tables(machine), inverse_tables(machine, compiled=False))
+        self._kernels: dict[str, tuple] = {}
+        self.compiled = COMPILED
+        self._bind("_finish", _finish, self._bc, self._inv_tables[0], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 0.0,
+                   0.0, 0.0, 0.0, 0, 0.0)
         self.reset()
+
+    # ------------------------------------------------------------ kernels
+    def _bind(self, name: str, kernel, *args) -> None:
+        """Set attribute ``name`` to the kernel entry ``kernel`` (:mod:`models.compiled`) for
+        arguments of the types of ``args`` (the controller's constant records first): the compiled
+        machine code's entry point (:func:`models.compiled.specialize`), or the same function as
+        plain Python when :attr:`compiled` is False."""
+        self._kernels[name] = (kernel, args)
+        setattr(self, name, specialize(kernel, *args) if self._compiled else pure(kernel))
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the per-sample kernels run compiled (numba, :mod:`models.compiled`); False runs
+        the same source as plain Python (a test compares both in one process).  Settable; the
+        default is :data:`models.compiled.COMPILED`."""
+        return self._compiled
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        if not isinstance(value, bool):
+            raise ParameterError(f"compiled must be a bool, got {value!r}")
+        self._compiled = value and COMPILED
+        #: the valves' inverse maps in the form the kernels' path indexes fastest
+        self._inv = self._inv_tables[0 if self._compiled else 1]
+        for name, (kernel, args) in list(self._kernels.items()):
+            self._bind(name, kernel, *args)
 
     # ------------------------------------------------------------ public API
     def reset(self) -> None:
@@ -353,14 +495,15 @@ class Controller:
             tf = math.nan
         if not math.isfinite(tf):
             return self._out
-        k = self.sample_index(tf)
-        if k <= self._k_last:
+        T = self.params.sample_time
+        k = int(math.floor(tf / T + 1.0e-6))  # sample_index(tf)
+        k_last = self._k_last
+        if k <= k_last:
             return self._out
-        dt = self.params.sample_time * (k - self._k_last if self._k_last >= 0 else 1)
+        dt = T * (k - k_last if k_last >= 0 else 1)
         self._k_last = k
-        m = Measurement.from_any(meas)
-        self._out = self._sample(tf, m, dt)
-        return self._out
+        self._out = out = self._sample(tf, Measurement.from_any(meas), dt)
+        return out
 
     def get_state(self) -> np.ndarray:
         """All controller memory as one flat float64 array (see set_state)."""
@@ -440,7 +583,7 @@ class Controller:
                 self._fault_count += 1
                 return self._safe_output(fault=True)
             self._fault_code, self._fault_var, self._fault_value = _F_NONE, -1, 0.0
-        meas = Measurement._make(map(float, m))
+        meas = _tuple_new(Measurement, map(float, m))  # Measurement._make (from_any gave seven fields)
         p = self.params
         if abs(meas.v_cmd) < p.v_stop:
             # stop command: close everything, standby pressure, policies restart
@@ -452,48 +595,36 @@ class Controller:
         v_target = self._v_ref + min(max(meas.v_cmd - self._v_ref, -dv_max), dv_max)
         self._dt = dt  # time since the last sample, for the subclasses' filters
         self._select(meas, v_target)
+        out = self._output(meas, v_target, dt)
+        return out if out is not None else self._raise_fault(t, _F_INTERNAL, -1, math.nan)
+
+    def _output(self, meas: Measurement, v_target: float, dt: float) -> ControllerOutput | None:
+        """The output of a sample under a motion command (None: the internal fault): the
+        capability saturates the rate-limited command, the subclass computes the wanted
+        conductances and requests, :func:`finish_sample` (compiled) the rest.  A controller whose
+        whole sample is one kernel overrides this."""
         v_lo, v_hi = self._capability(meas)
         v_ref = min(max(v_target, v_lo), v_hi)
         self._v_ref = v_ref
         K4, p_s_cmd, mode, p_r_cmd = self._compute(meas, v_ref, dt)
-        K4 = [min(max(float(k), 0.0), kmax) for k, kmax in zip(K4, self.K_max)]
-        p_s_cmd, p_r_cmd = float(p_s_cmd), float(p_r_cmd)
+        mode = int(mode)
         prev = self._out
-        if (abs(meas.v) < p.v_stop and v_ref != 0.0 and self.stroke_ahead(meas.x, v_ref)
-                and int(mode) == prev.mode != MODE_OFF):
-            # start-up search (module docstring): standing still under a motion command, the
-            # load estimate is only a lower bound (an end stop or friction carries the rest):
-            # the request of the mode's driving node rises at search_rate until the piston moves
-            rise = self.search_rate * dt
-            if int(mode) in (MODE_LSRE, MODE_PLSRE) and prev.p_r_cmd > self.p_crack:
-                p_r_cmd = max(p_r_cmd, prev.p_r_cmd + rise)
-            else:
-                p_s_cmd = max(p_s_cmd, prev.p_s_cmd + rise)
-        p_r_cmd = min(max(p_r_cmd, self.p_crack), self.p_r_max)
-        # the pump must be able to feed the makeup through the reducing valve
-        p_s_cmd = min(max(p_s_cmd, self.p_standby, p_r_cmd + self.P_min), self.p_max)
-        if not math.isfinite(K4[0] + K4[1] + K4[2] + K4[3] + p_s_cmd + p_r_cmd):
-            return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
-        cur = self._currents(K4, mode)
-        return ControllerOutput(cur[0], cur[1], cur[2], cur[3], p_s_cmd, p_r_cmd, int(mode),
-                                False, K4[0], K4[1], K4[2], K4[3], v_ref)
+        return self._held(self._finish(self._bc, self._inv, float(K4[0]), float(K4[1]), float(K4[2]),
+                                       float(K4[3]), float(p_s_cmd), float(p_r_cmd), mode, v_ref, meas.v, meas.x,
+                                       prev.p_s_cmd, prev.p_r_cmd, prev.mode, dt), mode, v_ref)
+
+    @staticmethod
+    def _held(r: tuple, mode: int, v_ref: float) -> ControllerOutput | None:
+        """The ControllerOutput of a :func:`finish_sample` result (None if not ok)."""
+        if not r[0]:
+            return None
+        return _tuple_new(ControllerOutput, (r[1], r[2], r[3], r[4], r[5], r[6], mode, False, r[7], r[8], r[9], r[10],
+                                             v_ref))
 
     def stroke_ahead(self, x: float, v_ref: float) -> bool:
         """The piston is further than SEARCH_END_FRACTION of the stroke from the end that a motion
-        at v_ref heads for (there the end cap, not the load, stops it)."""
-        end = SEARCH_END_FRACTION * self.stroke
-        return x < self.stroke - end if v_ref > 0.0 else x > end
-
-    def _currents(self, K4: Sequence[float], mode: int) -> tuple[float, float, float, float]:
-        """Currents of the wanted conductances (:func:`models.hydraulics.valve.inverse_current`,
-        the inverse steady map of :func:`current_for_conductance`)."""
-        fwd = FLOW_FORWARD[int(mode)]
-        out = [0.0, 0.0, 0.0, 0.0]
-        for i in range(4):
-            k = K4[i]
-            if k > 0.0:
-                out[i] = inverse_current(k, *self._inverse[i][fwd[i]])
-        return out[0], out[1], out[2], out[3]
+        at v_ref heads for (there the end cap, not the load, stops it; :func:`stroke_ahead_of`)."""
+        return stroke_ahead_of(self.stroke, x, v_ref)
 
     # ------------------------------------------------ subclass hooks (defaults)
     def _reset_extra(self) -> None:

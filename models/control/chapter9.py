@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from models.control.base import MODE_LSRE, MODE_PE, MODE_PLSRE, Measurement
+from models.control.base import MODE_LSRE, MODE_PE, MODE_PLSRE, Controller, Measurement
 from models.control.discrete import DiscreteController, DiscreteParams, mode_speed_limit
 from models.machines import Machine, ParameterError, require_finite
 from models.modes.steady import steady_state
@@ -76,6 +76,8 @@ class InterpolatingController(DiscreteController):
     """Chapter 9 controller 3 (module docstring)."""
 
     params_class = InterpParams
+    #: the blend composes capability and openings in Python (the discrete sample's steps)
+    _output = Controller._output
 
     def __init__(self, machine: Machine, params: InterpParams | None = None, log=None) -> None:
         p = params if params is not None else InterpParams()

@@ -52,24 +52,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from models import modes
-from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller, follow_up_gain,
-                                 Measurement)
-from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams
+from models.compiled import entry, jitable
+from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller, finish_sample,
+                                 follow_up_gain, Measurement, stroke_ahead_of)
+from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams, rate_limit
 from models.machines import Machine, ParameterError, require_finite, require_range
+from models.modes.core import (LIMIT_BIT, limit_names, p_eq_core, p_eq_measured_core, return_setpoint_core,
+                               supply_setpoint_core, valve_openings_core)
 
-__all__ = ["DiscreteParams", "DiscreteController", "mode_speed_limit", "keq_line_max",
-           "EXTEND_MODES", "RETRACT_MODES"]
+__all__ = ["DiscreteParams", "DiscreteController", "DiscreteConstants", "mode_speed_limit", "keq_line_max",
+           "EXTEND_MODES", "RETRACT_MODES", "discrete_sample"]
 
 EXTEND_MODES = (MODE_PE, MODE_HSRE, MODE_LSRE)
 RETRACT_MODES = (MODE_PR, MODE_LSRR)
-_VALVE_INDEX = {"sa": 0, "sb": 1, "at": 2, "bt": 3}
 #: P_eq (as a fraction of P_min) at which the drive-limited openings are evaluated:
 #: small enough that every mode is at its opening limit there (K_eq,req = A_b v /
 #: sqrt(P_eq) >> K_max for any v > 1 mm/s on the four machines), *assumed*
 DRIVE_EPS = 1.0e-6
 POLICIES = ("fixed", "realtime", "position", "load")
+LIMIT_BIT_NO_DRIVE, LIMIT_BIT_CAVITATION = LIMIT_BIT["no_drive"], LIMIT_BIT["cavitation"]
 
 
 @dataclass(frozen=True)
@@ -157,13 +161,30 @@ def keq_line_max(machine: Machine, mode: int, alpha: float | None = None) -> flo
     return modes.k_eq(mode, K_a, K_b, R)
 
 
-def _pump_area(machine: Machine, mode: int) -> float:
+@jitable
+def pump_area(A_a: float, A_b: float, mode: int) -> float:
     """Piston area whose displacement the pump supplies (Q_s = A v), 0 if none."""
-    cyl = machine.cylinder
     # LSRE: the makeup (A_a - A_b) v comes from the pump through the reducing valve;
     # LSRR: the excess head flow goes to tank, no pump flow
-    return {MODE_PE: cyl.A_a, MODE_PR: cyl.A_b, MODE_HSRE: cyl.A_a - cyl.A_b,
-            MODE_LSRE: cyl.A_a - cyl.A_b, MODE_LSRR: 0.0}[mode]
+    if mode == MODE_PE:
+        return A_a
+    if mode == MODE_PR:
+        return A_b
+    if mode == MODE_LSRR:
+        return 0.0
+    return A_a - A_b  # HSRE, LSRE
+
+
+@jitable
+def speed_limit(A_a, A_b, q_max, p_max, mode, F, p_r, keq):
+    """:func:`mode_speed_limit` on checked floats (for compiled callers)."""
+    A_p = pump_area(A_a, A_b, mode)
+    v_pump = q_max / A_p if A_p > 0.0 else math.inf
+    p_s = max(p_max, p_r)
+    peq = p_eq_core(mode, F, A_a, A_b, p_s, p_r, 0.0)
+    if not peq > 0.0:
+        return 0.0
+    return min(v_pump, keq * math.sqrt(peq) / A_b)
 
 
 def mode_speed_limit(machine: Machine, mode: int, F: float, p_r: float, keq: float) -> float:
@@ -178,17 +199,210 @@ def mode_speed_limit(machine: Machine, mode: int, F: float, p_r: float, keq: flo
     0 when the mode cannot move the load at all (P_eq <= 0).
     """
     cyl = machine.cylinder
-    A_p = _pump_area(machine, mode)
-    v_pump = machine.pump.q_max / A_p if A_p > 0.0 else math.inf
-    p_s = max(machine.pump.p_max, p_r)
-    peq = modes.p_eq(mode, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_s=p_s, p_r=p_r)
-    if not peq > 0.0:
-        return 0.0
-    return min(v_pump, keq * math.sqrt(peq) / cyl.A_b)
+    # checks mode, F and p_r (the P_eq of the capability)
+    modes.p_eq(mode, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_s=max(machine.pump.p_max, p_r), p_r=p_r)
+    return speed_limit(cyl.A_a, cyl.A_b, machine.pump.q_max, machine.pump.p_max, int(mode), float(F), float(p_r),
+                       float(keq))
+
+
+class DiscreteConstants(NamedTuple):
+    """What the compiled discrete-mode sample reads of its controller (SI units)."""
+
+    A_a: float
+    A_b: float
+    R: float  #: area ratio, as the machine states it
+    K_max_sa: float
+    K_max_sb: float
+    K_max_at: float
+    K_max_bt: float
+    p_cav: float  #: the openings' cavitation bound (eq. 2.32/2.34)
+    p_chamber_max: float  #: the openings' pressure bound (eq. 2.33/2.35; inf: none)
+    P_min: float
+    p_crack: float
+    p_r_max: float
+    p_standby: float
+    p_max: float
+    q_max: float
+    makeup_margin: float
+    p_r_rate: float
+    lag_sizing: bool
+    p_follow_up: float
+    stroke: float
+    keq_pe: float  #: the set points' K_eq per mode (keq_margin of keq_line_max)
+    keq_pr: float
+    keq_hsre: float
+    keq_lsre: float
+    keq_lsrr: float
+
+
+@jitable
+def open_valve_indices(mode: int) -> tuple[int, int]:
+    """Indices (sa 0, sb 1, at 2, bt 3) of the head-side and the rod-side valve a discrete mode
+    opens (:func:`models.modes.open_valves`)."""
+    if mode == MODE_PE:
+        return 0, 3
+    if mode == MODE_PR:
+        return 2, 1
+    if mode == MODE_HSRE:
+        return 0, 1
+    return 2, 3  # LSRE, LSRR
+
+
+@jitable
+def extends(mode: int) -> bool:
+    """The discrete mode is an extension mode (EXTEND_MODES)."""
+    return mode == MODE_PE or mode == MODE_HSRE or mode == MODE_LSRE
+
+
+@jitable
+def keq_setpoint(c, mode: int) -> float:
+    """K_eq of the set points of a discrete mode."""
+    if mode == MODE_PE:
+        return c.keq_pe
+    if mode == MODE_PR:
+        return c.keq_pr
+    if mode == MODE_HSRE:
+        return c.keq_hsre
+    if mode == MODE_LSRE:
+        return c.keq_lsre
+    return c.keq_lsrr
+
+
+@jitable
+def _valve_openings(c, mode, v_ref, F, p_s, p_r):
+    """:func:`models.modes.valve_openings_core` with the machine's limits, as the discrete
+    controller asks for it (no speed limit within ten times the command)."""
+    va, vb = open_valve_indices(mode)
+    return valve_openings_core(mode, v_ref, F, p_s, p_r, c.A_a, c.A_b, c.K_max_sa if va == 0 else c.K_max_at,
+                               c.K_max_sb if vb == 1 else c.K_max_bt, c.p_cav, c.p_chamber_max,
+                               10.0 * abs(v_ref) + 1.0, math.nan, 0.0)
+
+
+@jitable
+def drive_limited_load(c, mode, F, p_a, p_b, p_s, p_r):
+    """``(drive, F_drive)``: the load for the openings when the estimate ``F`` says the measured
+    supply cannot drive the load (P_eq(F) <= 0) but the measured chamber pressures say it does
+    (P_eq,meas = D (R p_na - p_nb) - D (R p_a - p_b) > 0, eq. 2.13-2.25: the flow through the
+    open valves is in the mode's direction): the load at which P_eq is ``DRIVE_EPS`` of P_min,
+    i.e. the openings at their largest (the continuous limit of the opening-limited branch as
+    P_eq(F) -> 0+).  drive False when the measurement agrees that there is no drive (then the
+    valves stay closed: open, they would let the load push oil back).  See "Drive limit" in
+    docs/discrete_controller.md."""
+    peq_meas = p_eq_measured_core(mode, p_a, p_b, p_s, p_r, c.R)
+    if not peq_meas > 0.0:
+        return False, 0.0
+    D = 1.0 if extends(mode) else -1.0
+    peq_F = p_eq_core(mode, F, c.A_a, c.A_b, p_s, p_r, 0.0)
+    # P_eq is affine in F with slope -D / A_b: shift F until P_eq = DRIVE_EPS P_min
+    return True, F + D * c.A_b * (peq_F - DRIVE_EPS * c.P_min)
+
+
+@jitable
+def discrete_openings(c, mode, v_ref, F, p_a, p_b, p_s, p_r, x, v, p_s_last, p_r_last):
+    """Four wanted conductances (sa, sb, at, bt) of a discrete mode for v_ref != 0 (section 2.4,
+    :meth:`DiscreteController.openings`) and the valve_openings result they come from:
+    ``(K_sa, K_sb, K_at, K_bt, vo)``, vo the tuple of :func:`models.modes.valve_openings_core`.
+    ``p_s_last``, ``p_r_last``: the requests of the last sample (pressure lag)."""
+    if not (mode == MODE_LSRE or mode == MODE_LSRR):
+        p_s = max(p_s, p_r)
+    vo = _valve_openings(c, mode, v_ref, F, p_s, p_r)
+    if vo[3] & LIMIT_BIT_NO_DRIVE:
+        drive, F_drive = drive_limited_load(c, mode, F, p_a, p_b, p_s, p_r)
+        if drive:
+            vo = _valve_openings(c, mode, v_ref, F_drive, p_s, p_r)
+    K_a, K_b, keq = vo[0], vo[1], vo[5]
+    # pressure lag: the speed is sized at the requests of the last sample where the pump (or
+    # the return valve) has not reached them yet, the ratio at the measured pressures (see
+    # "Pressure lag" in docs/discrete_controller.md)
+    p_s_req, p_r_req = max(p_s, p_s_last), max(p_r, p_r_last)
+    if c.lag_sizing and keq > 0.0 and (p_s_req > p_s or p_r_req > p_r):
+        if not (mode == MODE_LSRE or mode == MODE_LSRR):
+            p_s_req = max(p_s_req, p_r_req)
+        vo_req = _valve_openings(c, mode, v_ref, F, p_s_req, p_r_req)
+        if not vo_req[3] & LIMIT_BIT_NO_DRIVE and 0.0 < vo_req[5] < keq:
+            scale = vo_req[5] / keq
+            K_a, K_b = scale * K_a, scale * K_b
+    grow = follow_up_gain(v, v_ref)
+    ext = extends(mode)
+    va, vb = open_valve_indices(mode)
+    p_fed = p_a if ext else p_b  # the chamber the inlet feeds
+    if (grow > 1.0 and vo[3] & LIMIT_BIT_CAVITATION and p_fed < c.p_follow_up
+            and stroke_ahead_of(c.stroke, x, v_ref)):
+        # overrunning load faster than the reference (a deceleration the outlet is still
+        # braking): the inlet passes the flow of the speed the piston has, not of v_ref, or
+        # the fed chamber cavitates ("Anti-cavitation follow-up", docs/discrete_controller.md)
+        if ext:
+            K_a = min(grow * K_a, c.K_max_sa if va == 0 else c.K_max_at)
+        else:
+            K_b = min(grow * K_b, c.K_max_sb if vb == 1 else c.K_max_bt)
+    K_sa = K_a if va == 0 else 0.0
+    K_at = K_a if va == 2 else 0.0
+    K_sb = K_b if vb == 1 else 0.0
+    K_bt = K_b if vb == 3 else 0.0
+    return K_sa, K_sb, K_at, K_bt, vo
+
+
+@jitable
+def discrete_setpoint(c, mode, v_ref, F, p_r):
+    """(supply request, return request) of a discrete mode (:meth:`DiscreteController.setpoint`)."""
+    keq = keq_setpoint(c, mode)
+    if mode == MODE_LSRE or mode == MODE_LSRR:
+        p_r_min = c.p_crack + c.makeup_margin if mode == MODE_LSRE else c.p_crack
+        p_r_sp = return_setpoint_core(mode, v_ref, F, c.A_a, c.A_b, keq, c.P_min, p_r_min, 0.0)
+        p_r_sp = min(p_r_sp, c.p_r_max)
+        p_s_sp = c.p_standby if mode == MODE_LSRR else max(c.p_standby, p_r_sp + c.P_min)
+        return p_s_sp, p_r_sp
+    return supply_setpoint_core(mode, v_ref, F, c.A_a, c.A_b, p_r, keq, c.P_min, 0.0), c.p_crack
+
+
+@jitable
+def discrete_capability(c, mode, F, p_r):
+    """(v_lo, v_hi): the capability of a discrete mode for the filtered load F (section 6.3,
+    :func:`mode_speed_limit`; LSRE at the highest return request the makeup holds)."""
+    vmax = speed_limit(c.A_a, c.A_b, c.q_max, c.p_max, mode, F, c.p_r_max if mode == MODE_LSRE else p_r,
+                       keq_setpoint(c, mode))
+    return (0.0, vmax) if extends(mode) else (-vmax, 0.0)
+
+
+@jitable
+def discrete_compute(c, mode, v_ref, F, F_open, p_a, p_b, p_s, p_r, x, v, p_s_last, p_r_last, p_r_held, dt):
+    """One sample's wanted conductances and requests at the reference v_ref: the openings with the
+    ramp-tracking load F_open, the set points with the filtered load F, the return request
+    slew-limited from the held ``p_r_held`` (``p_r_rate``).  Returns ``(K_sa, K_sb, K_at, K_bt,
+    p_s_cmd, p_r_cmd, p_r_setpoint)``."""
+    if v_ref == 0.0:
+        K_sa = K_sb = K_at = K_bt = 0.0
+    else:
+        K_sa, K_sb, K_at, K_bt, _ = discrete_openings(c, mode, v_ref, F_open, p_a, p_b, p_s, p_r, x, v, p_s_last,
+                                                      p_r_last)
+    p_s_sp, p_r_sp = discrete_setpoint(c, mode, v_ref, F, p_r)
+    return K_sa, K_sb, K_at, K_bt, p_s_sp, rate_limit(p_r_held, p_r_sp, dt, c.p_r_rate), p_r_sp
+
+
+def _discrete_sample(b, inv, c, est, mode, meas, v_target, p_s_last, p_r_last, mode_last, dt):
+    """A discrete-mode sample under a motion command, after the load estimate ``est``
+    (:attr:`models.control.estimation.LoadEstimate.s`) and the mode policy (the steps of
+    :meth:`models.control.base.Controller._output` in one kernel): the capability saturates the
+    rate-limited command v_target, :func:`discrete_compute`, :func:`finish_sample`.  Returns
+    finish_sample's tuple, v_ref, the return set point and the estimate's state (with the
+    slew-limited return request)."""
+    F, _, F_open, _, p_r_held, _, _ = est
+    p_a, p_b, p_s, p_r, x, v = meas.p_a, meas.p_b, meas.p_s, meas.p_r, meas.x, meas.v
+    v_lo, v_hi = discrete_capability(c, mode, F, p_r)
+    v_ref = min(max(v_target, v_lo), v_hi)
+    K_sa, K_sb, K_at, K_bt, p_s_cmd, p_r_cmd, p_r_sp = discrete_compute(
+        c, mode, v_ref, F, F_open, p_a, p_b, p_s, p_r, x, v, p_s_last, p_r_last, p_r_held, dt)
+    r = finish_sample(b, inv, K_sa, K_sb, K_at, K_bt, p_s_cmd, p_r_cmd, mode, v_ref, v, x, p_s_last, p_r_last,
+                      mode_last, dt)
+    return r + (v_ref, p_r_sp, est[:4] + (p_r_cmd,) + est[5:])
+
+
+discrete_sample = entry(_discrete_sample)  #: compiled (or plain, see models.compiled)
 
 
 class DiscreteController(LoadEstimating, Controller):
-    """Discrete-mode controller with a pluggable mode policy (see module docstring)."""
+    """Discrete-mode controller with a pluggable mode policy (see module docstring); the sample
+    after the policy runs compiled (:func:`discrete_sample`)."""
 
     params_class = DiscreteParams
 
@@ -205,6 +419,15 @@ class DiscreteController(LoadEstimating, Controller):
                         for m in EXTEND_MODES + RETRACT_MODES}
         super().__init__(machine, p, log)
         self.p_r_setpoint = self.p_crack
+        ctl, vs = machine.control, machine.valves
+        self._dc = DiscreteConstants(*(float(x) for x in (
+            self.A_a, self.A_b, self.R, vs.sa.K_max, vs.sb.K_max, vs.at.K_max, vs.bt.K_max, ctl.p_cav,
+            math.inf if ctl.p_chamber_max is None else ctl.p_chamber_max, self.P_min, self.p_crack, self.p_r_max,
+            self.p_standby, self.p_max, self.q_max, p.makeup_margin, p.p_r_rate)), p.lag_sizing,
+            *(float(x) for x in (self.p_follow_up, self.stroke) + tuple(self._keq_sp[m] for m in (
+                MODE_PE, MODE_PR, MODE_HSRE, MODE_LSRE, MODE_LSRR))))
+        self._bind("_sample_kernel", discrete_sample, self._bc, self._inv_tables[0], self._dc, self._est.s, 1,
+                   Measurement(*(0.0,) * 7), 0.0, 0.0, 0.0, 0, 0.0)
 
     # --------------------------------------------------------------- state
     @property
@@ -214,7 +437,7 @@ class DiscreteController(LoadEstimating, Controller):
     def _reset_extra(self) -> None:
         self._mode = 0
         if not hasattr(self, "_est"):
-            self._est = LoadEstimate(self.params, self.p_crack, self.p_r_max)
+            self._est = self._new_estimate()
         self._est.reset()
         self._policy.reset()
 
@@ -233,7 +456,25 @@ class DiscreteController(LoadEstimating, Controller):
             self._mode = int(self._policy.select(self, meas, F, v_target))
         else:
             self._policy.reset()
-            self._mode = self.params.mode_retract
+            self._mode = int(self.params.mode_retract)
+
+    def _output(self, meas: Measurement, v_target: float, dt: float):
+        """The sample after the policy, compiled (:func:`discrete_sample`)."""
+        est, prev, mode = self._est, self._out, self._mode
+        s = est.s
+        self._check_load(s[0], s[2])
+        r = self._sample_kernel(self._bc, self._inv, self._dc, s, mode, meas, v_target, prev.p_s_cmd, prev.p_r_cmd,
+                                prev.mode, dt)
+        self._v_ref, self.p_r_setpoint, est.s = r[11], r[12], r[13]
+        return self._held(r, mode, r[11])
+
+    @staticmethod
+    def _check_load(F: float, F_open: float) -> None:
+        """The load estimates are finite (the checked functions of models.modes raise as they
+        did before the sample was compiled)."""
+        if not math.isfinite(F + F_open):
+            require_finite("F", F)
+            require_finite("F", F_open)
 
     def p_r_floor(self, mode: int) -> float:
         """Lowest return request of a mode: LSRE needs the makeup (A_a - A_b) v from the
@@ -242,103 +483,49 @@ class DiscreteController(LoadEstimating, Controller):
         tank through the anti-cavitation check, below tank pressure); else p_crack."""
         return self.p_crack + self.params.makeup_margin if mode == MODE_LSRE else self.p_crack
 
-    def _p_r_capability(self, mode: int, meas: Measurement) -> float:
-        """Return pressure at which a mode's capability is evaluated."""
-        return self.p_r_max if mode == MODE_LSRE else meas.p_r
-
     def _capability(self, meas: Measurement) -> tuple[float, float]:
-        m = self._mode
-        vmax = mode_speed_limit(self.machine, m, self._F, self._p_r_capability(m, meas),
-                                self._keq_sp[m])
-        return (0.0, vmax) if m in EXTEND_MODES else (-vmax, 0.0)
+        """(v_lo, v_hi) of the mode for the filtered load (:func:`discrete_capability`)."""
+        self._check_load(self._F, 0.0)
+        return discrete_capability(self._dc, self._mode, self._F, meas.p_r)
 
     def openings(self, mode: int, v_ref: float, F: float, meas: Measurement):
-        """Four wanted conductances (sa, sb, at, bt) of a discrete mode (section 2.4)."""
-        K4 = [0.0, 0.0, 0.0, 0.0]
+        """Four wanted conductances (sa, sb, at, bt) of a discrete mode (section 2.4) and the
+        :class:`models.modes.ValveOpening` they come from (None when v_ref is 0):
+        :func:`discrete_openings` at the requests of the last sample (pressure lag)."""
+        modes.switching(mode)  # a discrete mode, else ParameterError
+        m = modes.Mode(mode)
         if v_ref == 0.0:
-            return K4, None
-        p_s = meas.p_s
-        if mode not in (MODE_LSRE, MODE_LSRR):
-            p_s = max(p_s, meas.p_r)
-        vo = modes.valve_openings(mode, v_ref, F=F, p_s=p_s, p_r=meas.p_r, machine=self.machine,
-                                  v_max=10.0 * abs(v_ref) + 1.0)
-        if vo.limit == "no_drive":
-            F_drive = self._drive_limited_load(mode, F, p_s, meas)
-            if F_drive is not None:
-                vo = modes.valve_openings(mode, v_ref, F=F_drive, p_s=p_s, p_r=meas.p_r,
-                                          machine=self.machine, v_max=10.0 * abs(v_ref) + 1.0)
-        K_a, K_b = vo.K_a, vo.K_b
-        # pressure lag: the speed is sized at the requests of the last sample where the pump (or
-        # the return valve) has not reached them yet, the ratio at the measured pressures (see
-        # "Pressure lag" in docs/discrete_controller.md)
-        p_s_req, p_r_req = max(p_s, self._out.p_s_cmd), max(meas.p_r, self._out.p_r_cmd)
-        if self.params.lag_sizing and vo.K_eq > 0.0 and (p_s_req > p_s or p_r_req > meas.p_r):
-            if mode not in (MODE_LSRE, MODE_LSRR):
-                p_s_req = max(p_s_req, p_r_req)
-            vo_req = modes.valve_openings(mode, v_ref, F=F, p_s=p_s_req, p_r=p_r_req, machine=self.machine,
-                                          v_max=10.0 * abs(v_ref) + 1.0)
-            if vo_req.limit != "no_drive" and 0.0 < vo_req.K_eq < vo.K_eq:
-                scale = vo_req.K_eq / vo.K_eq
-                K_a, K_b = scale * K_a, scale * K_b
-        va, vb = modes.open_valves(mode)
-        grow = follow_up_gain(meas.v, v_ref)
-        p_fed = meas.p_a if mode in EXTEND_MODES else meas.p_b  # the chamber the inlet feeds
-        if (grow > 1.0 and "cavitation" in vo.limits and p_fed < self.p_follow_up
-                and self.stroke_ahead(meas.x, v_ref)):
-            # overrunning load faster than the reference (a deceleration the outlet is still
-            # braking): the inlet passes the flow of the speed the piston has, not of v_ref, or
-            # the fed chamber cavitates ("Anti-cavitation follow-up", docs/discrete_controller.md)
-            if mode in EXTEND_MODES:
-                K_a = min(grow * K_a, self.K_max[_VALVE_INDEX[va]])
-            else:
-                K_b = min(grow * K_b, self.K_max[_VALVE_INDEX[vb]])
-        K4[_VALVE_INDEX[va]] = K_a
-        K4[_VALVE_INDEX[vb]] = K_b
-        return K4, vo
-
-    def _drive_limited_load(self, mode: int, F: float, p_s: float, meas: Measurement) -> float | None:
-        """Load for the openings when the estimate ``F`` says the measured supply cannot
-        drive the load (P_eq(F) <= 0) but the measured chamber pressures say it does
-        (P_eq,meas = D (R p_na - p_nb) - D (R p_a - p_b) > 0, eq. 2.13-2.25: the
-        flow through the open valves is in the mode's direction): the load at which
-        P_eq is ``DRIVE_EPS`` of P_min, i.e. the openings at their largest (the
-        continuous limit of the opening-limited branch as P_eq(F) -> 0+).  None when
-        the measurement agrees that there is no drive (then the valves stay closed:
-        open, they would let the load push oil back).  See "Drive limit" in
-        docs/discrete_controller.md."""
-        cyl = self.machine.cylinder
-        peq_meas = modes.p_eq_measured(mode, p_a=meas.p_a, p_b=meas.p_b, p_s=p_s, p_r=meas.p_r,
-                                       R=cyl.R)
-        if not peq_meas > 0.0:
-            return None
-        D = 1.0 if mode in EXTEND_MODES else -1.0
-        peq_F = modes.p_eq(mode, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_s=p_s, p_r=meas.p_r)
-        # P_eq is affine in F with slope -D / A_b: shift F until P_eq = DRIVE_EPS P_min
-        return F + D * cyl.A_b * (peq_F - DRIVE_EPS * self.P_min)
+            return [0.0, 0.0, 0.0, 0.0], None
+        self._check_load(F, 0.0)
+        if require_finite("v_cmd", v_ref) * m.D < 0.0:
+            raise ParameterError(f"v_cmd={v_ref!r} m/s has the wrong sign for mode {m.name} (direction D={m.D})")
+        mode = int(m)
+        K_sa, K_sb, K_at, K_bt, vo = discrete_openings(self._dc, mode, float(v_ref), float(F), meas.p_a, meas.p_b,
+                                                       meas.p_s, meas.p_r, meas.x, meas.v, self._out.p_s_cmd,
+                                                       self._out.p_r_cmd)
+        lim = limit_names(vo[3])
+        return [K_sa, K_sb, K_at, K_bt], modes.ValveOpening(vo[0], vo[1], vo[2], lim[0] if lim else "none", lim,
+                                                            vo[4], vo[5], vo[6], vo[7])
 
     def setpoint(self, mode: int, v_ref: float, F: float, meas: Measurement) -> tuple[float, float]:
-        """(supply request, return request) of a discrete mode.
+        """(supply request, return request) of a discrete mode (:func:`discrete_setpoint`).
 
         Powered modes: eq. 2.36-2.43 at the measured p_r, return request p_crack.
         LSRE: return set point eq. 2.44-2.46 (floored at p_crack), supply
         p_r_cmd + P_min for the makeup (at least standby).  LSRR: p_crack, standby.
         """
-        cyl = self.machine.cylinder
-        keq = self._keq_sp[mode]
-        if mode in (MODE_LSRE, MODE_LSRR):
-            p_r = modes.return_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, K_eq=keq,
-                                        P_min=self.P_min, p_r_min=self.p_r_floor(mode))
-            p_r = min(p_r, self.p_r_max)
-            self.p_r_setpoint = p_r
-            p_s = self.p_standby if mode == MODE_LSRR else max(self.p_standby, p_r + self.P_min)
-            return p_s, p_r
-        self.p_r_setpoint = self.p_crack
-        return (modes.supply_setpoint(mode, v_ref, F=F, A_a=cyl.A_a, A_b=cyl.A_b, p_r=meas.p_r,
-                                      K_eq=keq, P_min=self.P_min), self.p_crack)
+        self._check_load(F, 0.0)
+        p_s, p_r = discrete_setpoint(self._dc, int(mode), float(v_ref), float(F), meas.p_r)
+        self.p_r_setpoint = p_r
+        return p_s, p_r
 
     def _compute(self, meas: Measurement, v_ref: float, dt: float):
-        mode = self._mode
-        F = self._F
-        K4, _ = self.openings(mode, v_ref, self._F_open, meas)
-        p_s, p_r = self.setpoint(mode, v_ref, F, meas)
-        return K4, p_s, mode, self._limit_return(p_r, dt)
+        """Wanted conductances and requests of the mode (:func:`discrete_compute`)."""
+        est = self._est
+        F, _, F_open, _, p_r_held, _, _ = est.s
+        self._check_load(F, F_open)
+        K_sa, K_sb, K_at, K_bt, p_s, p_r, self.p_r_setpoint = discrete_compute(
+            self._dc, self._mode, v_ref, F, F_open, meas.p_a, meas.p_b, meas.p_s, meas.p_r, meas.x, meas.v,
+            self._out.p_s_cmd, self._out.p_r_cmd, p_r_held, dt)
+        est.p_r_last = p_r
+        return [K_sa, K_sb, K_at, K_bt], p_s, self._mode, p_r

@@ -8,13 +8,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
+from models.compiled import jitable
 from models.control.base import ControllerParams
 from models.machines import ParameterError, require_nonnegative, require_positive
 
-__all__ = ["LoadFilterParams", "LoadEstimate", "lowpass", "rate_limit", "track"]
+__all__ = ["LoadFilterParams", "LoadEstimate", "LoadConstants", "load_update", "filter_update", "lowpass",
+           "rate_limit", "track"]
 
 
+@jitable
 def lowpass(y: float, u: float, dt: float, tau: float) -> float:
     """One step of a first-order low-pass y' = (u - y)/tau, exact for u held over dt
     (zero-order hold: y_k+1 = y_k + (1 - exp(-dt/tau)) (u - y_k)); tau = 0 passes u."""
@@ -23,6 +27,7 @@ def lowpass(y: float, u: float, dt: float, tau: float) -> float:
     return y - math.expm1(-dt / tau) * (u - y)
 
 
+@jitable
 def track(level: float, trend: float, u: float, dt: float, omega: float) -> tuple[float, float]:
     """One step of the critically damped type-2 tracking filter (bandwidth ``omega``):
 
@@ -42,6 +47,7 @@ def track(level: float, trend: float, u: float, dt: float, omega: float) -> tupl
     return level + (trend + 2.0 * omega * e) * dt, trend
 
 
+@jitable
 def rate_limit(prev: float, target: float, dt: float, rate: float) -> float:
     """``target`` limited to move at most ``rate * dt`` from ``prev``."""
     d = rate * dt
@@ -107,6 +113,61 @@ class LoadFilterParams(ControllerParams):
         require_nonnegative("makeup_margin", self.makeup_margin)
 
 
+class LoadConstants(NamedTuple):
+    """What the compiled load estimate (:func:`load_update`) reads of its controller (SI units)."""
+
+    A_a: float
+    A_b: float
+    mass: float  #: the machine's equivalent load mass (inertia compensation) [kg]
+    inertia_compensation: bool
+    v_stop: float  #: below this measured speed the piston stands still
+    load_tau: float
+    open_omega: float
+    p_r_lo: float  #: the return request's range
+    p_r_hi: float
+
+
+@jitable
+def filter_update(lc, F, F_open, trend, p_r_last, started, F_raw, p_r_meas, dt, moving):
+    """:meth:`LoadEstimate.update` on the estimate's state: ``(F, F_open, trend, p_r_last,
+    started)`` after raw estimate ``F_raw``."""
+    if started and not moving:
+        return F_raw, F_raw, 0.0, p_r_last, started
+    if not started:
+        # bumpless: the return request starts from the measured return pressure
+        return F_raw, F_raw, 0.0, min(max(p_r_meas, lc.p_r_lo), lc.p_r_hi), True
+    F_open, trend = track(F_open, trend, F_raw, dt, lc.open_omega)
+    return lowpass(F, F_raw, dt, lc.load_tau), F_open, trend, p_r_last, started
+
+
+@jitable
+def load_update(lc, state, meas, dt):
+    """One sample of the load estimate (:meth:`LoadEstimating._update_load`): the state ``(F,
+    F_raw, F_open, trend, p_r_last, started, v_last)`` (:attr:`LoadEstimate.s`) after the
+    measurement ``meas``.  The raw estimate is F = p_a A_a - p_b A_b (eq. 3.2) less the inertia
+    force M dv/dt of the measured speed change (``inertia_compensation``)."""
+    F, _, F_open, trend, p_r_last, started, v_last = state
+    v = meas.v
+    F_raw = meas.p_a * lc.A_a - meas.p_b * lc.A_b
+    if lc.inertia_compensation and started and dt > 0.0:
+        F_raw -= lc.mass * (v - v_last) / dt
+    F, F_open, trend, p_r_last, started = filter_update(lc, F, F_open, trend, p_r_last, started, F_raw, meas.p_r,
+                                                         dt, abs(v) >= lc.v_stop)
+    return F, F_raw, F_open, trend, p_r_last, started, v
+
+
+def _state_field(i: int, doc: str) -> property:
+    """Attribute i of LoadEstimate's state tuple."""
+
+    def get(self):
+        return self.s[i]
+
+    def put(self, value) -> None:
+        self.s = self.s[:i] + (value,) + self.s[i + 1:]
+
+    return property(get, put, doc=doc)
+
+
 class LoadEstimate:
     """Conditioned load estimate and return-request memory of one controller.
 
@@ -116,56 +177,57 @@ class LoadEstimate:
     ``open_omega``: valve openings) and the last slew-limited return request.
     The filters start at the raw value at the first sample of a motion (after
     power-on, a stop command or a fault), so a controller started on a held load
-    sees no filter transient.  State: 6 floats (:meth:`get_state`).
+    sees no filter transient.  State: 7 floats (:meth:`get_state`).
     """
 
     n_state = 7
 
-    def __init__(self, params: LoadFilterParams, p_r_lo: float, p_r_hi: float) -> None:
+    def __init__(self, params: LoadFilterParams, p_r_lo: float, p_r_hi: float, A_a: float = 0.0,
+                 A_b: float = 0.0, mass: float = 0.0) -> None:
         self.params = params
         self.p_r_lo, self.p_r_hi = float(p_r_lo), float(p_r_hi)
+        #: the estimate's constants (:func:`load_update`; A_a, A_b, mass: of the raw estimate)
+        self.constants = LoadConstants(float(A_a), float(A_b), float(mass), params.inertia_compensation,
+                                       float(params.v_stop), float(params.load_tau), float(params.open_omega),
+                                       self.p_r_lo, self.p_r_hi)
         self.reset()
 
     def reset(self) -> None:
-        self.F = self.F_raw = self.F_open = self.trend = 0.0
-        self.p_r_last = self.p_r_lo
-        self.started = False
-        self.v_last = 0.0  #: measured speed of the last sample (inertia compensation)
+        #: the state (F, F_raw, F_open, trend, p_r_last, started, v_last) of :func:`load_update`
+        self.s = (0.0, 0.0, 0.0, 0.0, self.p_r_lo, False, 0.0)
+
+    F = _state_field(0, "filtered estimate [N] (set points, mode decisions, capability)")
+    F_raw = _state_field(1, "raw estimate of the last sample [N]")
+    F_open = _state_field(2, "ramp-tracking estimate [N] (valve openings)")
+    trend = _state_field(3, "the tracking filter's slope state [N/s]")
+    p_r_last = _state_field(4, "last slew-limited return request [Pa]")
+    started = _state_field(5, "the filters run (a motion has started since the last reset)")
+    v_last = _state_field(6, "measured speed of the last sample [m/s] (inertia compensation)")
 
     def update(self, F_raw: float, p_r_meas: float, dt: float, moving: bool = True) -> float:
         """New sample: returns the filtered estimate F.  While the piston stands still
         (``moving`` False: |v| below the stop threshold) the filters follow the raw
         estimate: no flow, no inertia, and a load that the end stop or friction still
         carries is only learnt as the pressure builds up, which the filter would slow
-        down (the telehandler extender starting from its end stop: 1 s later)."""
-        self.F_raw = F_raw
-        if self.started and not moving:
-            self.F = self.F_open = F_raw
-            self.trend = 0.0
-            return self.F
-        if not self.started:
-            self.started = True
-            self.F = self.F_open = F_raw
-            self.trend = 0.0
-            # bumpless: the return request starts from the measured return pressure
-            self.p_r_last = min(max(p_r_meas, self.p_r_lo), self.p_r_hi)
-        else:
-            self.F = lowpass(self.F, F_raw, dt, self.params.load_tau)
-            self.F_open, self.trend = track(self.F_open, self.trend, F_raw, dt, self.params.open_omega)
-        return self.F
+        down (the telehandler extender starting from its end stop: 1 s later).
+        :func:`filter_update`."""
+        F, _, F_open, trend, p_r_last, started, v_last = self.s
+        F, F_open, trend, p_r_last, started = filter_update(self.constants, F, F_open, trend, p_r_last, started,
+                                                            F_raw, p_r_meas, dt, moving)
+        self.s = (F, F_raw, F_open, trend, p_r_last, started, v_last)
+        return F
 
     def limit_return(self, p_r: float, dt: float) -> float:
         """Slew-limited return request (``p_r_rate``), remembered for the next sample."""
-        self.p_r_last = rate_limit(self.p_r_last, p_r, dt, self.params.p_r_rate)
-        return self.p_r_last
+        self.p_r_last = p = rate_limit(self.p_r_last, p_r, dt, self.params.p_r_rate)
+        return p
 
     def get_state(self) -> tuple[float, ...]:
-        return (self.F, self.F_raw, self.F_open, self.trend, self.p_r_last, float(self.started), self.v_last)
+        F, F_raw, F_open, trend, p_r_last, started, v_last = self.s
+        return (F, F_raw, F_open, trend, p_r_last, float(started), v_last)
 
     def set_state(self, s) -> None:
-        self.F, self.F_raw, self.F_open, self.trend, self.p_r_last = (float(v) for v in s[:5])
-        self.started = bool(s[5])
-        self.v_last = float(s[6])
+        self.s = tuple(float(v) for v in s[:5]) + (bool(s[5]), float(s[6]))
 
 
 class LoadEstimating:
@@ -177,17 +239,17 @@ class LoadEstimating:
     @property
     def _F(self) -> float:
         """Filtered load estimate (set points, mode decisions, capability)."""
-        return self._est.F
+        return self._est.s[0]
 
     @property
     def _F_open(self) -> float:
         """Ramp-tracking load estimate (valve openings)."""
-        return self._est.F_open
+        return self._est.s[2]
 
     @property
     def load(self) -> float:
         """The filtered load estimate of the last sample [N]."""
-        return self._est.F
+        return self._est.s[0]
 
     def load_estimate(self, m) -> float:
         """F = p_a A_a - p_b A_b (eq. 3.2, friction lumped into the load)."""
@@ -196,13 +258,14 @@ class LoadEstimating:
     def _update_load(self, meas) -> float:
         """Raw, filtered and ramp-tracking load estimates of this sample (models.control.discrete);
         the raw one less the inertia force M dv/dt of the measured speed change
-        (``inertia_compensation``, LoadFilterParams)."""
+        (``inertia_compensation``, LoadFilterParams): :func:`load_update`."""
         est = self._est
-        F = self.load_estimate(meas)
-        if self.params.inertia_compensation and est.started and self._dt > 0.0:
-            F -= self.machine.load.mass * (meas.v - est.v_last) / self._dt
-        est.v_last = meas.v
-        return est.update(F, meas.p_r, self._dt, abs(meas.v) >= self.params.v_stop)
+        est.s = load_update(est.constants, est.s, meas, self._dt)
+        return est.s[0]
+
+    def _new_estimate(self) -> LoadEstimate:
+        """A LoadEstimate of this controller (return requests in [p_crack, p_r_max])."""
+        return LoadEstimate(self.params, self.p_crack, self.p_r_max, self.A_a, self.A_b, self.machine.load.mass)
 
     def _limit_return(self, p_r: float, dt: float) -> float:
         """Slew-limited return request (p_r_rate), remembered for the next sample."""

@@ -112,9 +112,11 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
     return inverse_current(k, valve.K_max, fr, cur, valve.map.i_max)
 
 
+@jitable
 def inverse_current(k: float, K_max: float, fr, cur, i_max: float) -> float:
     """The inverse map of :func:`current_for_conductance` on its table ``(fr, cur)`` of
-    :func:`inverse_table` (``k`` a float, not NaN)."""
+    :func:`inverse_table` (``k`` a float, not NaN; tuples or arrays; compiled callers:
+    :func:`models.control.base.finish_sample`)."""
     if len(fr) == 1:
         return float(cur[0]) if k <= 0.0 else i_max
     frac = k / K_max

@@ -40,6 +40,7 @@ import math
 from enum import IntEnum
 from typing import NamedTuple
 
+from models.compiled import jitable
 from models.machines import ParameterError, require_finite, require_nonnegative, require_positive
 
 __all__ = [
@@ -47,6 +48,8 @@ __all__ = [
     "switching", "open_valves", "alpha_opt", "alpha_etpl", "k_eq", "k_eq_gradient_norm",
     "p_eq", "p_eq_measured", "p_eq_min", "velocity", "chamber_pressures", "ValveOpening", "valve_openings",
     "supply_setpoint", "return_setpoint", "check_positive", "check_finite",
+    "switching_of", "p_eq_core", "p_eq_measured_core", "valve_openings_core", "supply_setpoint_core",
+    "return_setpoint_core", "LIMIT_BIT", "limit_names", "pow2",
 ]
 
 
@@ -105,15 +108,24 @@ def mode_legend() -> str:
     return ", ".join(f"{n} {label}" for n, label in MODE_LABELS.items())
 
 
-#: (S_a, S_b, D) per discrete mode, section 5.2 (signs reconstructed from eq. 5.1-5.7:
-#: Q_s = q_a for PE, q_a - q_b for HSRE, -q_b for PR with q_b = A_b v).
-_SWITCHING = {
-    Mode.PE: (1, -1, 1),
-    Mode.PR: (-1, 1, -1),
-    Mode.HSRE: (1, 1, 1),
-    Mode.LSRE: (-1, -1, 1),
-    Mode.LSRR: (-1, -1, -1),
-}
+@jitable
+def switching_of(mode: int) -> tuple[int, int, int]:
+    """(S_a, S_b, D) of discrete mode number ``mode`` (1-5; unchecked, for compiled callers),
+    section 5.2 (signs reconstructed from eq. 5.1-5.7: Q_s = q_a for PE, q_a - q_b for HSRE,
+    -q_b for PR with q_b = A_b v)."""
+    if mode == 1:  # PE
+        return 1, -1, 1
+    if mode == 2:  # PR
+        return -1, 1, -1
+    if mode == 3:  # HSRE
+        return 1, 1, 1
+    if mode == 4:  # LSRE
+        return -1, -1, 1
+    return -1, -1, -1  # LSRR
+
+
+#: (S_a, S_b, D) per discrete mode (:func:`switching_of`)
+_SWITCHING = {m: switching_of(int(m)) for m in (Mode.PE, Mode.PR, Mode.HSRE, Mode.LSRE, Mode.LSRR)}
 _VALVES = {
     Mode.OFF: (),
     Mode.PE: ("sa", "bt"),
@@ -189,6 +201,15 @@ def _check_pressures(m: Mode, p_s, p_r) -> tuple[float, float]:
     return p_s, p_r
 
 
+@jitable
+def pow2(x: float) -> float:
+    """``x ** 2`` as CPython evaluates it (libm's ``pow``), in compiled code too: numba turns a
+    constant exponent 2 into ``x * x``, which differs from ``pow`` in the last bit for ~0.1 % of
+    the arguments; the opaque exponent ``2 + 0 x`` (= 2 for every finite x) keeps the ``pow``
+    call, so a function compiled here gives the bits it gave as plain Python."""
+    return x ** (2.0 + 0.0 * x)
+
+
 # ------------------------------------------------------------------ closed forms
 def alpha_opt(R) -> float:
     """Minimum-sensitivity valve ratio alpha_opt = K_a / K_b = R^(3/4) (eq. 2.30-2.31)."""
@@ -234,10 +255,6 @@ def _nodes(m: Mode, p_s: float, p_r: float) -> tuple[float, float]:
     return (p_s if S_a > 0 else p_r), (p_s if S_b > 0 else p_r)
 
 
-def _f_eff(D: int, F: float, friction: float) -> float:
-    return F + friction * D
-
-
 def p_eq(mode, *, F, A_a, A_b, p_s, p_r, friction=0.0) -> float:
     """Equivalent pressure P_eq = D (R p_na - p_nb - (F + D F_f) / A_b) (eq. 2.13, 2.16,
     2.19, 2.22, 2.25 and 5.8).
@@ -252,10 +269,17 @@ def p_eq(mode, *, F, A_a, A_b, p_s, p_r, friction=0.0) -> float:
     p_s, p_r = _check_pressures(m, p_s, p_r)
     F = check_finite("F", F)
     friction = check_nonneg("friction", friction)
-    D = _SWITCHING[m][2]
-    p_na, p_nb = _nodes(m, p_s, p_r)
+    return p_eq_core(int(m), F, A_a, A_b, p_s, p_r, friction)
+
+
+@jitable
+def p_eq_core(mode, F, A_a, A_b, p_s, p_r, friction):
+    """:func:`p_eq` on checked floats (``mode`` a discrete mode number; for compiled callers)."""
+    S_a, S_b, D = switching_of(mode)
+    p_na = p_s if S_a > 0 else p_r
+    p_nb = p_s if S_b > 0 else p_r
     R = A_a / A_b
-    return D * (R * p_na - p_nb - _f_eff(D, F, friction) / A_b)
+    return D * (R * p_na - p_nb - (F + friction * D) / A_b)
 
 
 def p_eq_measured(mode, *, p_a, p_b, p_s, p_r, R) -> float:
@@ -267,8 +291,15 @@ def p_eq_measured(mode, *, p_a, p_b, p_s, p_r, R) -> float:
     p_s, p_r = _check_pressures(m, p_s, p_r)
     p_a = check_finite("p_a", p_a)
     p_b = check_finite("p_b", p_b)
-    D = _SWITCHING[m][2]
-    p_na, p_nb = _nodes(m, p_s, p_r)
+    return p_eq_measured_core(int(m), p_a, p_b, p_s, p_r, R)
+
+
+@jitable
+def p_eq_measured_core(mode, p_a, p_b, p_s, p_r, R):
+    """:func:`p_eq_measured` on checked floats (for compiled callers)."""
+    S_a, S_b, D = switching_of(mode)
+    p_na = p_s if S_a > 0 else p_r
+    p_nb = p_s if S_b > 0 else p_r
     return D * (R * p_na - p_nb) - D * (R * p_a - p_b)
 
 
@@ -349,8 +380,21 @@ class ValveOpening(NamedTuple):
 LIMIT_ORDER = ("no_drive", "opening", "cavitation", "max_pressure", "speed", "sensitivity")
 
 
-def _u_bounds_for(kind: str, which: int, c: float, peq: float, R: float):
-    """Interval of u = (alpha/R)^2 for dP1(u) <= c, dP1 >= c, dP2 <= c or dP2 >= c.
+#: bit of each limit in the limit set of :func:`valve_openings_core`: 1 << its index in LIMIT_ORDER
+LIMIT_BIT = {name: 1 << i for i, name in enumerate(LIMIT_ORDER)}
+_NO_DRIVE, _OPENING, _CAVITATION, _MAX_PRESSURE, _SPEED, _SENSITIVITY = (LIMIT_BIT[n] for n in LIMIT_ORDER)
+_RANGE = 0  #: "set by the search range", not a limit
+
+
+def limit_names(bits: int) -> tuple[str, ...]:
+    """The limits of a bit set of :func:`valve_openings_core`, highest priority first."""
+    return tuple(name for i, name in enumerate(LIMIT_ORDER) if bits >> i & 1)
+
+
+@jitable
+def _u_bounds_for(le, which, c, peq, R):
+    """Interval of u = (alpha/R)^2 for dP1(u) <= c (``le``, which 1), dP1 >= c, dP2 <= c or
+    dP2 >= c.
 
     dP1 = peq/(R+u) falls and dP2 = peq u/(R+u) rises with u.  A condition that no u
     meets returns the degenerate interval at the end it is approached from: (inf, inf)
@@ -358,13 +402,13 @@ def _u_bounds_for(kind: str, which: int, c: float, peq: float, R: float):
     """
     inf = math.inf
     if which == 1:
-        if kind == "le":  # peq/(R+u) <= c  <=>  u >= peq/c - R
+        if le:  # peq/(R+u) <= c  <=>  u >= peq/c - R
             return (max(0.0, peq / c - R), inf) if c > 0.0 else (inf, inf)
         if c <= 0.0:  # peq/(R+u) >= c always
             return 0.0, inf
         hi = peq / c - R
         return (0.0, hi) if hi > 0.0 else (0.0, 0.0)
-    if kind == "le":  # peq u/(R+u) <= c <=> u (peq - c) <= c R
+    if le:  # peq u/(R+u) <= c <=> u (peq - c) <= c R
         if c <= 0.0:
             return 0.0, 0.0
         return (0.0, inf) if c >= peq else (0.0, c * R / (peq - c))
@@ -373,19 +417,28 @@ def _u_bounds_for(kind: str, which: int, c: float, peq: float, R: float):
     return (c * R / (peq - c), inf) if c < peq else (inf, inf)
 
 
-def _intersect(lo, hi, clo, chi, name, limits, names):
-    """Intersect [lo, hi] with [clo, chi]; ``names`` = [who set lo, who set hi].  If
-    disjoint, flag ``name`` and return the point of [lo, hi] closest to [clo, chi]."""
+@jitable
+def _intersect(lo, hi, clo, chi, bit, bits, name_lo, name_hi):
+    """Intersect [lo, hi] with [clo, chi]; ``name_lo``, ``name_hi``: the limit bits that set lo
+    and hi.  If disjoint, flag ``bit`` in ``bits`` and return the point of [lo, hi] closest to
+    [clo, chi].  Returns (lo, hi, bits, name_lo, name_hi)."""
     if clo > hi or chi < lo:
-        limits.append(name)
         p = hi if clo > hi else lo
-        names[0] = names[1] = names[1] if clo > hi else names[0]
-        return p, p
+        n = name_hi if clo > hi else name_lo
+        return p, p, bits | bit, n, n
     if clo > lo:
-        lo, names[0] = clo, name
+        lo, name_lo = clo, bit
     if chi < hi:
-        hi, names[1] = chi, name
-    return lo, hi
+        hi, name_hi = chi, bit
+    return lo, hi, bits, name_lo, name_hi
+
+
+@jitable
+def _alpha_bounds(u_bounds, R):
+    """The interval of alpha = R sqrt(u) of an interval of u."""
+    ulo, uhi = u_bounds
+    return (R * math.sqrt(ulo) if ulo < math.inf else math.inf,
+            R * math.sqrt(uhi) if uhi < math.inf else math.inf)
 
 
 def valve_openings(mode, v_cmd, *, F, p_s, p_r, A_a=None, A_b=None, K_a_max=None, K_b_max=None,
@@ -412,6 +465,9 @@ def valve_openings(mode, v_cmd, *, F, p_s, p_r, A_a=None, A_b=None, K_a_max=None
     (a :class:`models.machines.Machine`: cylinder areas, valve K_max of the mode's valves,
     control.p_cav, control.p_chamber_max, control.v_max).  ``p_min``/``p_max``/``v_max``
     None (and no machine) mean "no such limit".  ``F`` > 0 resists extension.
+
+    The arguments are checked here; the algebra is :func:`valve_openings_core` (compiled
+    callers call it directly).
     """
     m = _discrete(mode)
     if machine is not None:
@@ -441,45 +497,66 @@ def valve_openings(mode, v_cmd, *, F, p_s, p_r, A_a=None, A_b=None, K_a_max=None
     if p_max <= p_min:
         raise ParameterError(f"p_max must be > p_min, got p_max={p_max!r}, p_min={p_min!r}")
     v_max = math.inf if v_max is None else check_positive("v_max", v_max)
-    R = A_a / A_b
-    a_target = R ** 0.75 if alpha is None else check_positive("alpha", alpha)
-    S_a, S_b, D = _SWITCHING[m]
-    nan = math.nan
+    alpha = math.nan if alpha is None else check_positive("alpha", alpha)
+    D = _SWITCHING[m][2]
     if v_cmd * D < 0.0:
         raise ParameterError(
             f"v_cmd={v_cmd!r} m/s has the wrong sign for mode {m.name} (direction D={D})")
     if v_cmd == 0.0:
-        return ValveOpening(0.0, 0.0, 0.0, "none", (), nan, 0.0, nan, nan)
-    limits = []
+        return ValveOpening(0.0, 0.0, 0.0, "none", (), math.nan, 0.0, math.nan, math.nan)
+    K_a, K_b, v, bits, a, keq, p_a, p_b = valve_openings_core(int(m), v_cmd, F, p_s, p_r, A_a, A_b, K_a_max,
+                                                              K_b_max, p_min, p_max, v_max, alpha, friction)
+    lim = limit_names(bits)
+    return ValveOpening(K_a, K_b, v, lim[0] if lim else "none", lim, a, keq, p_a, p_b)
+
+
+@jitable
+def valve_openings_core(mode, v_cmd, F, p_s, p_r, A_a, A_b, K_a_max, K_b_max, p_min, p_max, v_max, alpha,
+                        friction):
+    """The algebra of :func:`valve_openings` on checked floats (for compiled callers; ``mode``
+    a discrete mode number, ``v_cmd`` of the mode's sign, ``p_min``/``p_max``/``v_max`` -inf/inf
+    for none, ``alpha`` NaN for alpha_opt): ``(K_a, K_b, v, limits, alpha, K_eq, p_a, p_b)``
+    with ``limits`` the bit set of the active limits (:data:`LIMIT_BIT`, :func:`limit_names`).
+    """
+    S_a, S_b, D = switching_of(mode)
+    nan = math.nan
+    if v_cmd == 0.0:
+        return 0.0, 0.0, 0.0, 0, nan, 0.0, nan, nan
+    R = A_a / A_b
+    a_target = R ** 0.75 if math.isnan(alpha) else alpha
+    limits = 0
     speed = abs(v_cmd)
     if speed > v_max:
         speed = v_max
-        limits.append("speed")
+        limits |= _SPEED
     p_na = p_s if S_a > 0 else p_r
     p_nb = p_s if S_b > 0 else p_r
     peq = D * (R * p_na - p_nb - (F + friction * D) / A_b)
     if not peq > 0.0:
-        return ValveOpening(0.0, 0.0, 0.0, "no_drive", ("no_drive",), nan, 0.0, nan, nan)
+        return 0.0, 0.0, 0.0, _NO_DRIVE, nan, 0.0, nan, nan
 
     # Each limit is an interval of alpha; intersect them in priority order.  A limit that
     # cannot be met together with the higher ones is flagged and the ratio is pushed as
     # close to it as the higher ones allow.  alpha stays within 1e-3..1e3 alpha_opt.
     # extension: p_a = p_na - dP1, p_b = p_nb + dP2 ; retraction: p_a = p_na + dP1, p_b = p_nb - dP2
     if D > 0:
-        cav = (_u_bounds_for("le", 1, p_na - p_min, peq, R), _u_bounds_for("ge", 2, p_min - p_nb, peq, R))
-        pmx = (_u_bounds_for("ge", 1, p_na - p_max, peq, R), _u_bounds_for("le", 2, p_max - p_nb, peq, R))
+        cav1, cav2 = _u_bounds_for(True, 1, p_na - p_min, peq, R), _u_bounds_for(False, 2, p_min - p_nb, peq, R)
+        pmx1, pmx2 = _u_bounds_for(False, 1, p_na - p_max, peq, R), _u_bounds_for(True, 2, p_max - p_nb, peq, R)
     else:
-        cav = (_u_bounds_for("ge", 1, p_min - p_na, peq, R), _u_bounds_for("le", 2, p_nb - p_min, peq, R))
-        pmx = (_u_bounds_for("le", 1, p_max - p_na, peq, R), _u_bounds_for("ge", 2, p_nb - p_max, peq, R))
+        cav1, cav2 = _u_bounds_for(False, 1, p_min - p_na, peq, R), _u_bounds_for(True, 2, p_nb - p_min, peq, R)
+        pmx1, pmx2 = _u_bounds_for(True, 1, p_max - p_na, peq, R), _u_bounds_for(False, 2, p_nb - p_max, peq, R)
     R3 = R * R * R
     a_opt = R ** 0.75
     lo, hi = a_opt * 1e-3, a_opt * 1e3
-    names = ["range", "range"]
-    for name, pair in (("cavitation", cav), ("max_pressure", pmx)):
-        for ulo, uhi in pair:
-            clo = R * math.sqrt(ulo) if ulo < math.inf else math.inf
-            chi = R * math.sqrt(uhi) if uhi < math.inf else math.inf
-            lo, hi = _intersect(lo, hi, clo, chi, name, limits, names)
+    name_lo = name_hi = _RANGE
+    clo, chi = _alpha_bounds(cav1, R)
+    lo, hi, limits, name_lo, name_hi = _intersect(lo, hi, clo, chi, _CAVITATION, limits, name_lo, name_hi)
+    clo, chi = _alpha_bounds(cav2, R)
+    lo, hi, limits, name_lo, name_hi = _intersect(lo, hi, clo, chi, _CAVITATION, limits, name_lo, name_hi)
+    clo, chi = _alpha_bounds(pmx1, R)
+    lo, hi, limits, name_lo, name_hi = _intersect(lo, hi, clo, chi, _MAX_PRESSURE, limits, name_lo, name_hi)
+    clo, chi = _alpha_bounds(pmx2, R)
+    lo, hi, limits, name_lo, name_hi = _intersect(lo, hi, clo, chi, _MAX_PRESSURE, limits, name_lo, name_hi)
     # speed: K_eq_req <= K_eq_max(alpha); K_eq_max peaks at the corner a_c = K_a_max/K_b_max
     # alpha <= a_c: K_eq = a K_b_max / sqrt(a^2 + R^3) >= keq_req <=> a >= a1
     # alpha >= a_c: K_eq = K_a_max / sqrt(a^2 + R^3) >= keq_req <=> a <= a2
@@ -489,22 +566,19 @@ def valve_openings(mode, v_cmd, *, F, p_s, p_r, A_a=None, A_b=None, K_a_max=None
     if keq_req < keq_corner:
         rr = keq_req / K_b_max
         a1 = rr * math.sqrt(R3 / (1.0 - rr * rr))
-        a2 = math.sqrt((K_a_max / keq_req) ** 2 - R3)
+        a2 = math.sqrt(pow2(K_a_max / keq_req) - R3)
         a1, a2 = min(a1, a_c), max(a2, a_c)
     else:
         a1 = a2 = a_c
-    lo, hi = _intersect(lo, hi, a1, a2, "opening", limits, names)
+    lo, hi, limits, name_lo, name_hi = _intersect(lo, hi, a1, a2, _OPENING, limits, name_lo, name_hi)
     a = min(max(a_target, lo), hi)
     if a != a_target:
-        limits.append("sensitivity")
-        bound = names[0] if a == lo else names[1]
-        if bound != "range":
-            limits.append(bound)
+        limits |= _SENSITIVITY
+        limits |= name_lo if a == lo else name_hi  # the bound that moved it (none: the range)
     keq_max = a * K_b_max / math.sqrt(a * a + R3) if a <= a_c else K_a_max / math.sqrt(a * a + R3)
     if keq_req > keq_max * (1.0 + 1e-12):
         keq = keq_max
-        if "opening" not in limits:
-            limits.append("opening")
+        limits |= _OPENING
     else:
         keq = min(keq_req, keq_max)
     K_b = keq * math.sqrt(a * a + R3) / a
@@ -514,12 +588,11 @@ def valve_openings(mode, v_cmd, *, F, p_s, p_r, A_a=None, A_b=None, K_a_max=None
     K_b = min(K_b, K_b_max)
     keq = K_a * K_b / math.sqrt(K_a * K_a + R3 * K_b * K_b)
     v = D * keq * math.sqrt(peq) / A_b
-    u = (K_a / (R * K_b)) ** 2
+    u = pow2(K_a / (R * K_b))
     d1 = peq / (R + u)
     p_a = p_na - D * d1
     p_b = p_nb + D * u * d1
-    lim = tuple(sorted(set(limits), key=LIMIT_ORDER.index))
-    return ValveOpening(K_a, K_b, v, lim[0] if lim else "none", lim, K_a / K_b, keq, p_a, p_b)
+    return K_a, K_b, v, limits, K_a / K_b, keq, p_a, p_b
 
 
 # ------------------------------------------------------------------ set points
@@ -548,15 +621,22 @@ def supply_setpoint(mode, v_cmd, *, F, A_a, A_b, p_r, K_eq, P_min, friction=0.0)
     K_eq = check_positive("K_eq", K_eq)
     P_min = check_nonneg("P_min", P_min)
     friction = check_nonneg("friction", friction)
-    S_a, S_b, D = _SWITCHING[m]
+    return supply_setpoint_core(int(m), v_cmd, F, A_a, A_b, p_r, K_eq, P_min, friction)
+
+
+@jitable
+def supply_setpoint_core(mode, v_cmd, F, A_a, A_b, p_r, K_eq, P_min, friction):
+    """:func:`supply_setpoint` on checked floats (``mode`` a discrete mode number; for compiled
+    callers)."""
+    S_a, S_b, D = switching_of(mode)
     if S_a < 0 and S_b < 0:
         return 0.0
     R = A_a / A_b
-    peq = max((A_b * v_cmd / K_eq) ** 2, (R + 1.0) * P_min)
+    peq = max(pow2(A_b * v_cmd / K_eq), (R + 1.0) * P_min)
     fa = (F + friction * D) / A_b
-    if m is Mode.PE:
+    if mode == 1:  # PE
         return (peq + p_r + fa) / R
-    if m is Mode.PR:
+    if mode == 2:  # PR
         return peq + R * p_r - fa
     return (peq + fa) / (R - 1.0)  # HSRE
 
@@ -576,8 +656,15 @@ def return_setpoint(mode, v_cmd, *, F, A_a, A_b, K_eq, P_min, p_r_min=0.0, frict
     P_min = check_nonneg("P_min", P_min)
     p_r_min = check_finite("p_r_min", p_r_min)
     friction = check_nonneg("friction", friction)
-    if m is not Mode.LSRE:
+    return return_setpoint_core(int(m), v_cmd, F, A_a, A_b, K_eq, P_min, p_r_min, friction)
+
+
+@jitable
+def return_setpoint_core(mode, v_cmd, F, A_a, A_b, K_eq, P_min, p_r_min, friction):
+    """:func:`return_setpoint` on checked floats (``mode`` a discrete mode number; for compiled
+    callers)."""
+    if mode != 4:  # not LSRE
         return p_r_min
     R = A_a / A_b
-    peq = max((A_b * v_cmd / K_eq) ** 2, (R + 1.0) * P_min)
+    peq = max(pow2(A_b * v_cmd / K_eq), (R + 1.0) * P_min)
     return max(p_r_min, (peq + (F + friction) / A_b) / (R - 1.0))
