@@ -84,8 +84,10 @@ def cmd_list(args) -> int:
     for s in SCENARIOS.values():
         print(f"  {s.name:16s} {s.description}")
     print("controllers (kinds; or give a path to any FMU with the controller interface):")
+    first = {}
     for k, v in CONTROLLER_FMUS.items():
-        print(f"  {k:16s} {v}.fmu")
+        first.setdefault(v, k)
+        print(f"  {k:16s} {v}.fmu" + ("" if first[v] == k else f"  (alias of {first[v]})"))
     return EXIT_OK
 
 

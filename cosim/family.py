@@ -377,10 +377,10 @@ def run_family(n: int = 50, seed: int = 0, controllers: list[str] | None = None,
     failures/<case>/ (machine.toml, scenario.toml, rerun.sh); written by :func:`write_family`."""
     from cosim.execution import DEFAULT_FMU_DIR
     from cosim.gate.isolate import run_child, signal_name
-    from cosim.scenarios import CONTROLLER_FMUS
+    from cosim.scenarios import CONTROLLER_FMUS, SHIPPED_CONTROLLERS
     from models.machines.family import generate
 
-    controllers = list(controllers or CONTROLLER_FMUS)
+    controllers = list(controllers or SHIPPED_CONTROLLERS)  # each shipped controller FMU once (no aliases)
     bad = [c for c in controllers if c not in CONTROLLER_FMUS]
     if bad:
         raise InputError(f"--controller must be shipped kinds {sorted(CONTROLLER_FMUS)}, got {bad}")

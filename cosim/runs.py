@@ -60,6 +60,7 @@ class Source:
     plotter: Callable[[Path, RunResult], object] | None
     cleanup: Callable[[], None] = lambda: None
     notes: list[str] = field(default_factory=list)
+    controller: str | None = None  #: the controller kind asked for (a scenario's own, if none was given)
 
 
 def load_source(source, *, controller: str | None = None, params: dict | None = None,
@@ -97,7 +98,7 @@ def load_source(source, *, controller: str | None = None, params: dict | None = 
         system = sc_mod.build_system(sc, controller, Path(fmu_dir), params, notes=notes, jacobian=jacobian,
                                      impedance=impedance)
         return Source(system, sc_mod.default_record(sc), sc.description, system_metrics, _plotter(sc.description),
-                      notes=notes)
+                      notes=notes, controller=controller or sc.controller)
     path = Path(str(source))
     if path.suffix.lower() in (".ssp", ".ssd"):
         if not path.is_file():
@@ -277,7 +278,7 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
                        step_size=step_size, scheme=scheme, progress=progress, **simulate_kw)
         # while the FMU files exist (an .ssp's are extracted for the run only)
         res.provenance = provenance(src.system, scheme=res.scheme, step_size=step_size, stop_time=stop_time,
-                                    multirate=simulate_kw.get("multirate", True), controller=controller,
+                                    multirate=simulate_kw.get("multirate", True), controller=controller or src.controller,
                                     source=_source_of(source))
     finally:
         src.cleanup()

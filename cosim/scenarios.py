@@ -14,20 +14,53 @@ from pathlib import Path
 from cosim.execution import DEFAULT_FMU_DIR
 from cosim.system import Component, Connection, System, SystemDescriptionError
 
-#: controller kinds shipped as FMUs: kind -> FMU file stem
-CONTROLLER_FMUS = {
-    "pe": "ControllerPE",
-    "discrete_rt": "ControllerDiscreteRT",
-    "position_switch": "ControllerPositionSwitch",
-    "load_switch": "ControllerLoadSwitch",
-    "ch9_1": "ControllerCh9PE",
-    "ch9_2": "ControllerCh9Abrupt",
-    "ch9_3": "ControllerCh9Interp",
-    "ch9_4": "ControllerPLSRE",
-    "phsre": "ControllerPHSRE",
-    "plsrr": "ControllerPLSRR",
-    "pcls": "ControllerPCLS",
-}
+
+def controller_fmus(root: Path) -> dict[str, str]:
+    """The shipped controller FMUs by kind: ``{kind: FMU name}`` for every FMU class in
+    ``root``/fmu_src that declares a ``kind`` (class attribute, the models.control kind it wraps),
+    then each alias of models.control.ALIASES (``root``/models/control/__init__.py) with its kind's
+    FMU.  Read from the sources (ast): the table without importing the FMU toolchain or the models,
+    and without fmu_src's helper modules (a process that has loaded an FMU may import those from
+    that FMU's resources, which hold only its own FMU module).  ``root``: the folder holding
+    fmu_src/ and models/."""
+    import ast
+
+    root = Path(root)
+    found: dict[str, str] = {}
+    for path in sorted((root / "fmu_src").glob("imhyd_*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if not isinstance(node, ast.ClassDef):
+                continue
+            for st in node.body:
+                if (isinstance(st, ast.Assign) and [getattr(t, "id", None) for t in st.targets] == ["kind"]
+                        and isinstance(st.value, ast.Constant) and isinstance(st.value.value, str)):
+                    if st.value.value in found:
+                        raise RuntimeError(f"controller kind {st.value.value!r} is shipped twice: "
+                                           f"{found[st.value.value]} and {node.name}")
+                    found[st.value.value] = node.name
+    control = root / "models" / "control" / "__init__.py"
+    aliases: dict[str, str] = {}
+    for node in ast.parse(control.read_text()).body:
+        if isinstance(node, ast.Assign) and [getattr(t, "id", None) for t in node.targets] == ["ALIASES"]:
+            aliases = ast.literal_eval(node.value)
+    if not found or not aliases:
+        raise RuntimeError(f"no controller FMUs or no models.control.ALIASES under {root}")
+    for alias, kind in aliases.items():
+        if alias in found:
+            raise RuntimeError(f"{found[alias]} declares kind {alias!r}, an alias of {kind!r} (models.control.ALIASES): "
+                               f"an alias is served by its kind's FMU")
+        if kind in found:
+            found[alias] = found[kind]
+    return found
+
+
+#: controller kinds shipped as FMUs: kind -> FMU file stem, from the FMU sources (each controller
+#: FMU's ``kind``, then the aliases of models.control.ALIASES: ch9_1 is the pe FMU, ch9_2 the
+#: load_switch one, ch9_4 the plsre one)
+CONTROLLER_FMUS = controller_fmus(Path(__file__).resolve().parents[1])  # the sources beside cosim/
+#: one kind per shipped controller FMU (the aliases left out): what the family test runs
+SHIPPED_CONTROLLERS = tuple({fmu: kind for kind, fmu in reversed(list(CONTROLLER_FMUS.items()))}[fmu]
+                            for fmu in dict.fromkeys(CONTROLLER_FMUS.values()))
 
 
 @dataclass(frozen=True)

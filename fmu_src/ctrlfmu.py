@@ -4,8 +4,8 @@ Each module ``fmu_src/imhyd_ctrl_<name>.py`` declares one subclass of
 :class:`ControllerFmu` that only names its controller ``kind`` (a kind of
 :func:`models.control.make_controller`) and its extra tuning parameters::
 
-    class ControllerCh9Abrupt(ControllerFmu):
-        kind = "ch9_2"
+    class ControllerLoadSwitch(ControllerFmu):
+        kind = "load_switch"
         tuning = (("switch_load", "N", "LSRE -> PE at this load"), ...)
 
 No equations here: every value moves between the FMU variables and a

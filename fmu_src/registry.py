@@ -82,3 +82,4 @@ def discover() -> list[FmuEntry]:
     if dup:
         raise RuntimeError(f"duplicate FMU names in fmu_src: {sorted(dup)}")
     return sorted(entries, key=lambda e: e.name)
+

@@ -18,7 +18,7 @@ def _run(fmu_dir, tmp_path, *args):
     (["--stop-time", "inf"], 2, "stop_time must be finite and > 0"),
     (["--step", "0"], 2, "step_size must be finite and > 0"),
     (["--controller", "ch9_2", "--param", "switch_load=abc"], 2, "'abc' is not a valid Real value"),
-    (["--param", "nosuch=3"], 2, "has no variable 'nosuch'; its parameters: machine, sample_time"),
+    (["--param", "nosuch=3"], 2, "has no variable 'nosuch'; its parameters: keq_margin, machine, sample_time"),
     (["--param", "oops"], 2, "--param must be name=value"),
     (["--controller", "no_such_kind"], 2, "controller must be a kind"),
     (["--controller", "/tmp/imhyd_no_such_vendor.fmu"], 3, "not found"),

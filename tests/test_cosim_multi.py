@@ -148,5 +148,5 @@ def test_system_description_errors_name_the_culprit(fmu_dir):
     with pytest.raises(SystemDescriptionError, match="boom_load"):
         multi.two_actuator_system(fmu_dir, boom_load="soft")
     s = multi.two_actuator_system(fmu_dir, controllers={"boom": "ch9_1"})
-    assert s.component("ctrl_boom").fmu.name == "ControllerCh9PE.fmu"
+    assert s.component("ctrl_boom").fmu.name == "ControllerPE.fmu"
     assert s.component("ctrl_ext").fmu.name == "ControllerPE.fmu"

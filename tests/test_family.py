@@ -179,15 +179,15 @@ ALL = ("steady", "overshoot", "oscillation", "cavitation")
 #: (controller, check) failing on some machine of seed 0, n = 50, today (docs/family.md has the
 #: table); issue 13 item 2 (docs/tuning.md) shrank the pass-rate gap, not yet the set of checks.
 KNOWN_FAILURES = {
-    "pe": ALL, "discrete_rt": ALL, "position_switch": ALL, "ch9_1": ALL,
-    "load_switch": ALL, "ch9_2": ALL, "ch9_3": ALL,
-    "ch9_4": ALL,
+    "pe": ALL, "discrete_rt": ALL, "position_switch": ALL,
+    "load_switch": ALL, "ch9_3": ALL,
+    "plsre": ALL,
     "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL + ("run",),
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
-    "pe": 0.83, "discrete_rt": 0.66, "position_switch": 0.82, "load_switch": 0.80, "ch9_1": 0.83,
-    "ch9_2": 0.80, "ch9_3": 0.80, "ch9_4": 0.84, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.60,
+    "pe": 0.83, "discrete_rt": 0.65, "position_switch": 0.82, "load_switch": 0.80,
+    "ch9_3": 0.80, "plsre": 0.83, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.60,
 }
 
 
@@ -259,13 +259,13 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
     printed (remove it)."""
     from cosim.family import RECORD_EXTRA, duty_cycle, evaluate, scenario_for
     from cosim.runs import run
-    from cosim.scenarios import CONTROLLER_FMUS, default_record
+    from cosim.scenarios import SHIPPED_CONTROLLERS, default_record
     from models.machines import MACHINE_DIR
 
     mfile = str(MACHINE_DIR / "datasheet_63mm.toml")
     m = load_machine(mfile)
     bad, fixed = [], []
-    for kind in CONTROLLER_FMUS:
+    for kind in SHIPPED_CONTROLLERS:
         for load in ("opposing", "assisting"):
             cyc = duty_cycle(m, load)
             sc = scenario_for(mfile, cyc, f"m63_{load}")

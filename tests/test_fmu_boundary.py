@@ -78,7 +78,7 @@ def test_outputs_are_readable_in_initialization_mode(built_fmus):
         s.freeInstance()
     finally:
         shutil.rmtree(d, ignore_errors=True)
-    md, d, s = _open(built_fmus["ControllerCh9PE"])
+    md, d, s = _open(built_fmus["ControllerPE"])
     try:
         s.instantiate()
         s.setupExperiment(startTime=0.0)

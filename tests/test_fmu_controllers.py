@@ -34,7 +34,7 @@ A_a, A_b = M.cylinder.A_a, M.cylinder.A_b
 EXPECTED = {
     "ControllerPE": "pe", "ControllerDiscreteRT": "discrete_rt",
     "ControllerPositionSwitch": "position_switch", "ControllerLoadSwitch": "load_switch",
-    "ControllerCh9PE": "ch9_1", "ControllerCh9Abrupt": "ch9_2", "ControllerCh9Interp": "ch9_3",
+    "ControllerCh9Interp": "ch9_3",
     "ControllerPLSRE": "plsre", "ControllerPHSRE": "phsre", "ControllerPLSRR": "plsrr",
     "ControllerPCLS": "pcls",
 }
@@ -69,8 +69,12 @@ def test_registry_has_exactly_the_controller_fmus():
     found = {e.name: e.cls.kind for e in discover() if e.module.startswith("imhyd_ctrl_")}
     assert found == EXPECTED
     from cosim.scenarios import CONTROLLER_FMUS
+    from models.control import ALIASES
     for kind, name in CONTROLLER_FMUS.items():
         assert name in EXPECTED, (kind, name)
+        assert EXPECTED[name] == ALIASES.get(kind, kind), (kind, name)  # an alias runs its kind's FMU
+    assert {k: CONTROLLER_FMUS[k] for k in ALIASES} == {"ch9_1": "ControllerPE", "ch9_2": "ControllerLoadSwitch",
+                                                        "ch9_4": "ControllerPLSRE"}
 
 
 def test_contract_table_is_version_2_with_p_r_cmd():
@@ -154,11 +158,11 @@ def test_fmu_equals_plain_controller(built_fmus, name):
 
 def test_tuning_parameter_reaches_the_controller(built_fmus):
     sig = signal("ch9_2")
-    res = simulate(built_fmus["ControllerCh9Abrupt"], sig, {"switch_load": 5e3})
+    res = simulate(built_fmus["ControllerLoadSwitch"], sig, {"switch_load": 5e3})
     got = np.array([res[k] for k in OUTPUTS], dtype=float).T
     assert np.allclose(got, reference(make_controller("ch9_2", M, switch_load=5e3), res),
                        rtol=1e-9, atol=1e-300)
-    default = np.array([simulate(built_fmus["ControllerCh9Abrupt"], sig)[k] for k in OUTPUTS]).T
+    default = np.array([simulate(built_fmus["ControllerLoadSwitch"], sig)[k] for k in OUTPUTS]).T
     assert not np.array_equal(got, default)
 
 
@@ -172,7 +176,7 @@ def test_lsre_return_request_reaches_the_fmu_output(built_fmus):
     sig["p_b"] = p_r + 0.3e6
     sig["p_a"] = (F + sig["p_b"] * A_b) / A_a
     sig["v"] = 0.12  # steady motion: the pressures carry the 8 kN and no inertia force (inertia compensation)
-    res = simulate(built_fmus["ControllerCh9Abrupt"], sig)
+    res = simulate(built_fmus["ControllerLoadSwitch"], sig)
     assert res["mode"][-1] == 4
     assert res["p_r_cmd"][-1] == pytest.approx(p_r, rel=1e-9)
     assert res["p_s_cmd"][-1] == pytest.approx(max(M.pump.p_min, p_r + M.control.P_min), rel=1e-9)
@@ -237,7 +241,7 @@ def test_nan_measurement_gives_safe_output_and_a_warning(built_fmus, name):
 @pytest.mark.parametrize("field,value,reason", [("p_b", -0.2e6, "absolute pressure"),
                                                 ("x", 5.0, "position")])
 def test_other_bad_measurements_reach_the_controller_fault_logic(built_fmus, field, value, reason):
-    s, vr, messages = _slave_with_logger(built_fmus["ControllerCh9Abrupt"])
+    s, vr, messages = _slave_with_logger(built_fmus["ControllerLoadSwitch"])
     _steps(s, vr, 0, 20, lambda k: _meas())
     rows = _steps(s, vr, 20, 21, lambda k: _meas(**{field: value}))
     assert rows[-1] == SAFE
@@ -251,7 +255,7 @@ def _history(k):
     return _meas(F=F, v_cmd=0.139 if (k // 150) % 3 else 0.0, p_r=0.7e6 + 5e6 * (k % 200) / 200.0)
 
 
-@pytest.mark.parametrize("name", ["ControllerCh9Abrupt", "ControllerPLSRE", "ControllerDiscreteRT",
+@pytest.mark.parametrize("name", ["ControllerLoadSwitch", "ControllerPLSRE", "ControllerDiscreteRT",
                                   "ControllerCh9Interp"])
 def test_fmu_state_round_trip(built_fmus, name):
     """Run to t1 = 137 ms (between samples), save, run to t2, restore, run to t2 again:

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PY_TEMPLATE = ROOT / "fmu_src" / "templates" / "controller_py" / "vendor_pe_controller.py"
 #: our controller FMUs and the scenario each one is checked on (PLSRR only retracts)
 OURS = {"ControllerPE": "crowd_air", "ControllerDiscreteRT": "crowd_air", "ControllerPositionSwitch": "crowd_air",
-        "ControllerLoadSwitch": "crowd_air", "ControllerCh9PE": "crowd_air", "ControllerCh9Abrupt": "crowd_air",
+        "ControllerLoadSwitch": "crowd_air",
         "ControllerCh9Interp": "crowd_air", "ControllerPLSRE": "crowd_air", "ControllerPHSRE": "crowd_air",
         "ControllerPLSRR": "crowd_retract", "ControllerPCLS": "crowd_air"}
 

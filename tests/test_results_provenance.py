@@ -112,7 +112,7 @@ def test_provenance_names_and_hashes_what_ran(cli_folder, fmu_dir):
         assert e["sha256"] == _sha(Path(fmu_dir) / e["file"]), inst
     assert prov["fmus"]["actuator"]["file"] == "Actuator.fmu"
     ctrl = prov["controllers"]["controller"]
-    assert ctrl["kind"] == "ch9_1" and Path(ctrl["fmu"]).name == "ControllerCh9PE.fmu"
+    assert ctrl["kind"] == "ch9_1" and Path(ctrl["fmu"]).name == "ControllerPE.fmu"
     assert ctrl["sha256"] == _sha(ctrl["fmu"])
     (mach,) = prov["machines"]  # three components name it: one entry, hashed once
     assert mach["name"] == "backhoe_crowd" and sorted(mach["used_by"]) == ["actuator", "controller", "load"]

@@ -56,7 +56,7 @@ def crowd_by_hand(folder: Path, fmu_dir: Path, *, p_s_transform: str | None = No
         p_s_transform = '<ssc:LinearTransformation factor="100000" offset="0"/>'
     (folder / "resources").mkdir(parents=True, exist_ok=True)
     (folder / "parameters").mkdir(exist_ok=True)
-    for f in ("DutyCycle", "ControllerCh9PE", "Actuator", "RigidMass"):
+    for f in ("DutyCycle", "ControllerPE", "Actuator", "RigidMass"):
         shutil.copyfile(fmu_dir / f"{f}.fmu", folder / "resources" / f"{f}.fmu")
     (folder / "parameters" / "duty.ssv").write_text(SSV.format(
         name="initialValues", units="",
@@ -100,7 +100,7 @@ def crowd_by_hand(folder: Path, fmu_dir: Path, *, p_s_transform: str | None = No
           '          <ssd:ParameterBinding source="parameters/duty.ssv">\n'
           '            <ssd:ParameterMapping source="parameters/duty.ssm"/>\n'
           '          </ssd:ParameterBinding>\n        </ssd:ParameterBindings>\n      </ssd:Component>\n')
-    x += '      <ssd:Component name="controller" source="resources/ControllerCh9PE.fmu">\n        <ssd:Connectors>\n'
+    x += '      <ssd:Component name="controller" source="resources/ControllerPE.fmu">\n        <ssd:Connectors>\n'
     x += "".join(_connector(n, "input", u) for n, u in ctrl_in) + "".join(_connector(n, "output", u)
                                                                          for n, u in ctrl_out)
     x += ('        </ssd:Connectors>\n        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>\n'

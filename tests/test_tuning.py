@@ -104,9 +104,9 @@ def test_a_band_that_cannot_hold_names_both_ends():
 
 def test_controller_fmu_parameter_zero_means_derived():
     """The FMU's tuning start value 0 stands for "derived" (docs/tuning.md)."""
-    import fmu_src.imhyd_ctrl_ch9_2 as ch92
+    import fmu_src.imhyd_ctrl_load_switch as mod  # also the chapter 9 controller 2 (alias ch9_2)
 
-    cls = next(v for v in vars(ch92).values() if isinstance(v, type) and getattr(v, "kind", "") == "ch9_2")
+    cls = next(v for v in vars(mod).values() if isinstance(v, type) and getattr(v, "kind", "") == "load_switch")
     assert "switch_load" in cls.derived_when_zero
     var = next(v for v in cls.variables if v.name == "switch_load")
     assert var.start == 0.0 and "derived from the machine" in var.description

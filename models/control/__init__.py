@@ -25,7 +25,8 @@ from models.control.discrete import DiscreteController, DiscreteParams
 from models.control.pcls import PCLSController, PCLSParams
 from models.machines import Machine, ParameterError, load_machine
 
-__all__ = ["make_controller", "KINDS", "kind_defaults", "Controller", "ControllerOutput", "Measurement",
+__all__ = ["make_controller", "KINDS", "ALIASES", "resolve_kind", "kind_defaults", "Controller", "ControllerOutput",
+           "Measurement",
            "DiscreteController", "InterpolatingController", "PLSREController", "PHSREController",
            "PLSRRController", "PCLSController"]
 
@@ -41,13 +42,8 @@ _KINDS: dict[str, tuple[type, type, dict, str]] = {
                         "PE, HSRE from switch_fraction of the stroke (Table 6.1)"),
     "load_switch": (DiscreteController, DiscreteParams, {"policy": "load"},
                     "LSRE, PE from switch_load (chapter 9 controller 2)"),
-    "ch9_1": (DiscreteController, DiscreteParams, {"policy": "fixed", "mode_extend": MODE_PE},
-              "chapter 9 controller 1: all PE"),
-    "ch9_2": (DiscreteController, DiscreteParams, {"policy": "load"},
-              "chapter 9 controller 2: LSRE, abrupt switch to PE at 13.5 kN"),
     "ch9_3": (InterpolatingController, InterpParams, {},
               "chapter 9 controller 3: LSRE -> PE interpolated over [F_1, F_2]"),
-    "ch9_4": (PLSREController, CVMParams, {}, "chapter 9 controller 4: PLSRE CVM"),
     "phsre": (PHSREController, CVMParams, {}, "PHSRE CVM (HSRE <-> PE)"),
     "plsrr": (PLSRRController, CVMParams, {}, "PLSRR CVM (LSRR <-> PR, retraction)"),
     "plsre": (PLSREController, CVMParams, {}, "PLSRE CVM (LSRE <-> PE), section 8.6"),
@@ -56,8 +52,24 @@ _KINDS: dict[str, tuple[type, type, dict, str]] = {
                 "independent metering with PCLS pump logic and back pressure P_0 (4.2.2)"),
 }
 
-#: available controller kinds with a one-line description
+#: kinds that name another kind's controller: the thesis's chapter 9 numbering (9.3) of controllers
+#: that are shipped under their own names; alias -> kind.  A literal: fmu_src/registry.py reads it
+#: from this source (the controller FMUs serve their aliases too) without importing the models.
+ALIASES = {"ch9_1": "pe", "ch9_2": "load_switch", "ch9_4": "plsre"}
+_ALIAS_TEXT = {"ch9_1": "chapter 9 controller 1: all PE", "ch9_2": "chapter 9 controller 2: LSRE, abrupt switch to PE "
+               "at 13.5 kN", "ch9_4": "chapter 9 controller 4: PLSRE CVM"}
+
+#: available controller kinds with a one-line description (aliases included)
 KINDS: dict[str, str] = {k: v[3] for k, v in _KINDS.items()}
+KINDS.update({a: f"{_ALIAS_TEXT[a]} (alias of {k!r})" for a, k in ALIASES.items()})
+
+
+def resolve_kind(kind: str) -> str:
+    """The kind an alias names (the kind itself otherwise); ParameterError for an unknown kind."""
+    k = ALIASES.get(kind, kind)
+    if k not in _KINDS:
+        raise ParameterError(f"controller kind must be one of {sorted(KINDS)}, got {kind!r}")
+    return k
 
 
 def kind_defaults(kind: str) -> dict[str, Any]:
@@ -65,9 +77,7 @@ def kind_defaults(kind: str) -> dict[str, Any]:
     kind's parameter dataclass that the kind does not fix)."""
     from dataclasses import MISSING, fields
 
-    if kind not in _KINDS:
-        raise ParameterError(f"controller kind must be one of {sorted(_KINDS)}, got {kind!r}")
-    _, pcls, fixed, _ = _KINDS[kind]
+    _, pcls, fixed, _ = _KINDS[resolve_kind(kind)]
     return {f.name: f.default for f in fields(pcls) if f.name not in fixed and f.default is not MISSING}
 
 
@@ -79,8 +89,7 @@ def make_controller(kind: str, machine: Machine | str, log=None, compiled: bool 
     :attr:`Controller.compiled`)."""
     if not isinstance(compiled, bool):
         raise ParameterError(f"compiled must be a bool, got {compiled!r}")
-    if kind not in _KINDS:
-        raise ParameterError(f"controller kind must be one of {sorted(_KINDS)}, got {kind!r}")
+    kind = resolve_kind(kind)
     cls, pcls, fixed, _ = _KINDS[kind]
     if not isinstance(machine, Machine):
         machine = load_machine(machine)
