@@ -79,6 +79,7 @@ from models.control.tuning import resolve as resolve_tuning
 from models.control.tuning import search_rate as tuning_search_rate
 from models.hydraulics.valve import inverse_current, inverse_table
 from models.machines import Machine, ParameterError, require_nonnegative, require_positive
+from models.modes.core import MODE_LABELS, Mode
 
 __all__ = [
     "MODE_OFF", "MODE_PE", "MODE_PR", "MODE_HSRE", "MODE_LSRE", "MODE_LSRR",
@@ -90,10 +91,11 @@ __all__ = [
 _log = logging.getLogger("models.control")
 
 # Mode numbers of the controller FMU contract (docs/interfaces.md).
-MODE_OFF, MODE_PE, MODE_PR, MODE_HSRE, MODE_LSRE, MODE_LSRR = 0, 1, 2, 3, 4, 5
-MODE_PHSRE, MODE_PLSRR, MODE_PLSRE, MODE_SPOOL = 6, 7, 8, 9
-MODE_NAMES = {0: "off", 1: "PE", 2: "PR", 3: "HSRE", 4: "LSRE", 5: "LSRR",
-              6: "PHSRE", 7: "PLSRR", 8: "PLSRE", 9: "spool"}
+MODE_OFF, MODE_PE, MODE_PR, MODE_HSRE, MODE_LSRE, MODE_LSRR = (int(m) for m in (
+    Mode.OFF, Mode.PE, Mode.PR, Mode.HSRE, Mode.LSRE, Mode.LSRR))
+MODE_PHSRE, MODE_PLSRR, MODE_PLSRE, MODE_SPOOL = (int(m) for m in (Mode.PHSRE, Mode.PLSRR, Mode.PLSRE, Mode.SPOOL))
+MODE_NAMES = MODE_LABELS  #: mode number -> label (models.modes.core: the one table)
+
 
 @jitable
 def flow_forward(mode: int) -> tuple[bool, bool, bool, bool]:
