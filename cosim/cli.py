@@ -76,7 +76,7 @@ def _progress(args) -> bool | None:
 
 # ----------------------------------------------------------------------------- list / run
 def cmd_list(args) -> int:
-    from cosim.scenarios import CONTROLLER_FMUS, SCENARIOS
+    from cosim.scenarios import CONTROLLER_FMUS, PRIMARY_KIND, SCENARIOS
 
     from cosim.scenarios import SCENARIO_DIR
 
@@ -84,10 +84,8 @@ def cmd_list(args) -> int:
     for s in SCENARIOS.values():
         print(f"  {s.name:16s} {s.description}")
     print("controllers (kinds; or give a path to any FMU with the controller interface):")
-    first = {}
     for k, v in CONTROLLER_FMUS.items():
-        first.setdefault(v, k)
-        print(f"  {k:16s} {v}.fmu" + ("" if first[v] == k else f"  (alias of {first[v]})"))
+        print(f"  {k:16s} {v}.fmu" + ("" if PRIMARY_KIND[v] == k else f"  (alias of {PRIMARY_KIND[v]})"))
     return EXIT_OK
 
 

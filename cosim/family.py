@@ -58,8 +58,15 @@ CAV_ALLOWED = 0.01  #: [s] cavitation outside where the mode must cavitate
 ENERGY_MAX = 0.005  #: |residual| / largest energy flow
 
 CHECKS = ("run", "steady", "overshoot", "oscillation", "cavitation", "energy")
-RECORD_EXTRA = ("actuator.Q_r", "actuator.Q_pump", "actuator.E_check", "actuator.E_makeup", "actuator.E_reducer",
-                "actuator.E_relief", "actuator.E_tank", "actuator.W_hyd", "actuator.E_compression")
+
+
+def record_extra() -> list[str]:
+    """What a family run records beyond the scenario's default record: the flows of the
+    reconstructed energy balance and the Actuator's energy accumulators
+    (models.machines.family.ACCUMULATORS, so the energy check never falls back for want of one)."""
+    from models.machines.family import ACCUMULATORS
+
+    return ["actuator.Q_r", "actuator.Q_pump"] + [f"actuator.{k}" for k in ACCUMULATORS[2:]]
 
 
 @dataclass(frozen=True)
@@ -264,7 +271,7 @@ def _run_case(fm, mfile: Path, controller: str, load: str, fmu_dir: str) -> dict
     t0 = _time.perf_counter()
     try:
         r = run(sc, controller=controller, progress=False, jacobian=True, fmu_dir=fmu_dir,
-                record=default_record(sc) + list(RECORD_EXTRA))
+                record=default_record(sc) + record_extra())
         rec["checks"] = evaluate(machine, cycle, r.result.time, r.result.data)
         rec["status"] = "ok"
         rec["E_pump"] = float(r.metrics.get("E_pump", math.nan))

@@ -144,7 +144,7 @@ def provenance(system: System, *, scheme: str | None = None, step_size: float | 
     ``machine`` parameters name (each hashed once), the project version and how the run was
     stepped.  Called while the FMU files exist (an .ssp's are extracted only for the run).
     ``controller``: the kind asked for (else found from the FMU's file name)."""
-    from cosim.scenarios import CONTROLLER_FMUS
+    from cosim.scenarios import CONTROLLER_FMUS, PRIMARY_KIND as kinds
 
     hashes: dict[Path, str | None] = {}
 
@@ -154,9 +154,6 @@ def provenance(system: System, *, scheme: str | None = None, step_size: float | 
             hashes[p] = sha256_of(p)
         return hashes[p]
 
-    kinds: dict[str, str] = {}
-    for kind, stem in CONTROLLER_FMUS.items():
-        kinds.setdefault(stem, kind)  # the first kind of an FMU shipped under two (an alias)
     fmus, controllers, machines = {}, {}, {}
     for c in system.components:
         fmu = Path(c.fmu)

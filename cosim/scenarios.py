@@ -58,9 +58,11 @@ def controller_fmus(root: Path) -> dict[str, str]:
 #: FMU's ``kind``, then the aliases of models.control.ALIASES: ch9_1 is the pe FMU, ch9_2 the
 #: load_switch one, ch9_4 the plsre one)
 CONTROLLER_FMUS = controller_fmus(Path(__file__).resolve().parents[1])  # the sources beside cosim/
+#: FMU file stem -> the kind it is shipped as (its first kind; the aliases come after it)
+PRIMARY_KIND = {fmu: next(k for k, f in CONTROLLER_FMUS.items() if f == fmu)
+                for fmu in dict.fromkeys(CONTROLLER_FMUS.values())}
 #: one kind per shipped controller FMU (the aliases left out): what the family test runs
-SHIPPED_CONTROLLERS = tuple({fmu: kind for kind, fmu in reversed(list(CONTROLLER_FMUS.items()))}[fmu]
-                            for fmu in dict.fromkeys(CONTROLLER_FMUS.values()))
+SHIPPED_CONTROLLERS = tuple(PRIMARY_KIND.values())
 
 
 @dataclass(frozen=True)

@@ -257,7 +257,7 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
     datasheet numbers, through the FMUs with every shipped controller, the family's duty cycle
     and checks, both loads.  Every run not in M63_KNOWN passes; a listed run that passes is
     printed (remove it)."""
-    from cosim.family import RECORD_EXTRA, duty_cycle, evaluate, scenario_for
+    from cosim.family import duty_cycle, evaluate, record_extra, scenario_for
     from cosim.runs import run
     from cosim.scenarios import SHIPPED_CONTROLLERS, default_record
     from models.machines import MACHINE_DIR
@@ -270,7 +270,7 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
             cyc = duty_cycle(m, load)
             sc = scenario_for(mfile, cyc, f"m63_{load}")
             r = run(sc, controller=kind, progress=False, jacobian=True, fmu_dir=fmu_dir,
-                    record=default_record(sc) + list(RECORD_EXTRA))
+                    record=default_record(sc) + record_extra())
             failed = {k: c["detail"] for k, c in evaluate(m, cyc, r.result.time, r.result.data).items()
                       if not c["passed"]}
             if failed and (kind, load) not in M63_KNOWN:
@@ -302,14 +302,14 @@ def test_the_actuator_fmu_publishes_a_closing_energy_balance(fmu_dir):
     rounding, and the balance reconstructed independently from its pressures and flows
     (published_energy_balance: no makeup or relief flows in this run) agrees within the family's
     0.5 %, with the same back-pressure check loss within 1 %."""
-    from cosim.family import RECORD_EXTRA
+    from cosim.family import record_extra
     from cosim.runs import run
     from cosim.scenarios import SCENARIOS, default_record
     from models.machines.family import ACCUMULATORS, accumulated_energy_balance, published_energy_balance
 
     sc = SCENARIOS["crowd_air"]
     r = run(sc, controller="pe", progress=False, fmu_dir=fmu_dir, stop_time=3.0,
-            record=default_record(sc) + list(RECORD_EXTRA))
+            record=default_record(sc) + record_extra())
     d, t = r.result.data, r.result.time
     acc = accumulated_energy_balance(**{k: d[f"actuator.{k}"] for k in ACCUMULATORS})
     assert acc["E_pump"] > 1e3 and abs(acc["rel_residual"]) < 1e-9

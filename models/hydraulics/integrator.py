@@ -42,6 +42,7 @@ from typing import Callable
 import numpy as np
 
 from models.compiled import jitable
+from models.machines import ParameterError
 
 __all__ = ["TRBDF2", "IntegrationError", "KernelStepper", "make_integrator", "lu_factor", "lu_solve",
            "memory_layout", "OK", "NEWTON_UNDERFLOW", "ERROR_UNDERFLOW"]
@@ -426,8 +427,6 @@ def _snapshot(a: np.ndarray) -> np.ndarray:
 
 def _buffer(value, n: int, name: str) -> np.ndarray:
     """A fresh C-contiguous float64 array of n entries (what the kernels read)."""
-    from models.machines import ParameterError
-
     a = np.array(value, dtype=float)
     if a.shape != (n,):
         raise ParameterError(f"{name} must have shape ({n},), got {a.shape}")

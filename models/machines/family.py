@@ -57,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from models.hydraulics.actuator import ENERGY_OUTPUTS
 from models.hydraulics.chamber import chamber_volumes
 from models.machines import Machine, ParameterError, machine_from_dict
 from models.modes.capability import capability_point, max_force, max_speed
@@ -442,9 +443,9 @@ def expected_speed(machine: Machine, mode, direction: int, F_resist: float, spee
 
 
 # ----------------------------------------------------------------------------- energy balance
-#: the Actuator FMU's energy accumulators that close its balance (models.hydraulics.actuator.ENERGY_OUTPUTS)
-ACCUMULATORS = ("E_pump", "E_throttle", "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank", "W_hyd",
-                "E_compression")
+#: the Actuator FMU's energy accumulators that close its balance: E_pump, E_throttle and
+#: models.hydraulics.actuator.ENERGY_OUTPUTS
+ACCUMULATORS = ("E_pump", "E_throttle") + ENERGY_OUTPUTS
 
 
 def accumulated_energy_balance(**acc) -> dict[str, float]:
