@@ -124,6 +124,20 @@ class Stage:
 
 
 # ----------------------------------------------------------------------------- FMU files
+#: FMUs the project shipped before and no longer builds: file stem -> what replaces it
+RETIRED_FMUS = {
+    "ControllerCh9PE": "ControllerPE.fmu (the kind ch9_1 is an alias of pe)",
+    "ControllerCh9Abrupt": "ControllerLoadSwitch.fmu (the kind ch9_2 is an alias of load_switch)",
+}
+
+
+def retired_hint(paths) -> str:
+    """'' or a sentence naming what replaces each retired project FMU among ``paths``."""
+    said = [f"{Path(p).name} is no longer built: use {RETIRED_FMUS[Path(p).stem]}"
+            for p in dict.fromkeys(str(p) for p in paths) if Path(p).stem in RETIRED_FMUS]
+    return f" ({'; '.join(said)})" if said else ""
+
+
 def check_fmus(system: System, fmu_dir: Path | None = DEFAULT_FMU_DIR) -> None:
     """Raise :class:`MissingFMUError` listing every component whose FMU file is missing.
 
@@ -135,7 +149,7 @@ def check_fmus(system: System, fmu_dir: Path | None = DEFAULT_FMU_DIR) -> None:
         return
     ours = fmu_dir is not None and all(Path(c.fmu).resolve().parent == Path(fmu_dir).resolve() for c in missing)
     files = sorted({str(c.fmu) for c in missing})
-    hint = " (run `python build_fmu.py` to build the project's FMUs)" if ours else ""
+    hint = retired_hint(files) or (" (run `python build_fmu.py` to build the project's FMUs)" if ours else "")
     raise MissingFMUError(f"missing FMU file(s): {', '.join(files)}{hint}")
 
 

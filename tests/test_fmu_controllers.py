@@ -278,3 +278,20 @@ def test_fmu_state_round_trip(built_fmus, name):
     for x in (s, s2):
         x.terminate()
         x.freeInstance()
+
+
+def test_a_retired_controller_fmu_names_its_replacement(tmp_path):
+    """A user's system or command that still names ControllerCh9PE / ControllerCh9Abrupt (shipped
+    before ch9_1 and ch9_2 became aliases) is told which FMU to use instead, not to rebuild."""
+    from cosim.errors import MissingFMUError
+    from cosim.execution import check_fmus
+    from cosim.gate.contract import inspect_fmu
+    from cosim.system import Component, System
+
+    for stem, new in (("ControllerCh9PE", "ControllerPE.fmu"), ("ControllerCh9Abrupt", "ControllerLoadSwitch.fmu")):
+        with pytest.raises(MissingFMUError, match=f"{stem}.fmu is no longer built: use {new}"):
+            inspect_fmu(tmp_path / f"{stem}.fmu")
+        system = System("s", (Component("controller", tmp_path / f"{stem}.fmu", {}),), (), 0.01, 1.0)
+        with pytest.raises(MissingFMUError, match=f"use {new}") as exc:
+            check_fmus(system, fmu_dir=tmp_path)
+        assert "build_fmu.py" not in str(exc.value)

@@ -156,7 +156,9 @@ def inspect_fmu(fmu_path):
     end every other check (not an FMU, FMI version, kind, no binary); MissingFMUError if absent."""
     path = Path(fmu_path)
     if not path.exists():
-        raise MissingFMUError(f"{path}: controller FMU not found (no such file)")
+        from cosim.execution import retired_hint
+
+        raise MissingFMUError(f"{path}: controller FMU not found (no such file){retired_hint([path])}")
     if path.is_dir():
         return None, set(), [Problem("not-fmu", "", "a directory, not an FMU (an .fmu file is a zip archive)")]
     from cosim.system.archive import check_archive, refuse_doctype
