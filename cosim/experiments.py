@@ -453,6 +453,8 @@ def write_boom(out: Path, rows: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from cosim.plots import label_stacked_axes
+
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     for r in rows:
         res = r["run"]
@@ -463,13 +465,7 @@ def write_boom(out: Path, rows: list[dict]) -> None:
         if math.isfinite(r["t_switch"]):
             for a in axes:
                 a.axvline(r["t_switch"], ls=":", lw=0.8, color=axes[0].lines[-1].get_color())
-    axes[0].set_ylabel("piston velocity [mm/s]")
-    axes[1].set_ylabel("tip deflection [mm]")
-    axes[2].set_ylabel("mode (1 PE, 3 HSRE, 6 PHSRE)")
-    axes[2].set_xlabel("time [s]")
-    for a in axes:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
+    label_stacked_axes(axes, ("piston velocity [mm/s]", "tip deflection [mm]", "mode (1 PE, 3 HSRE, 6 PHSRE)"))
     fig.suptitle("Telehandler boom: PE -> HSRE at 400 mm, abrupt vs PHSRE (thesis 7.7.2, 8.8)")
     fig.tight_layout()
     fig.savefig(out / "boom.png", dpi=100)

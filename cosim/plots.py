@@ -40,6 +40,17 @@ def fit_title(fig, text: str, fontsize: float = TITLE_SIZE):
         words = min(words - 1, int(words * room / width))
 
 
+def label_stacked_axes(axes, ylabels, xlabel: str = "time [s]") -> None:
+    """Label a column of axes sharing x (one y label each, ``xlabel`` on the bottom one), then
+    grid each and show its legend."""
+    for a, ylabel in zip(axes, ylabels):
+        a.set_ylabel(ylabel)
+    axes[-1].set_xlabel(xlabel)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+
+
 def _label(name: str) -> str:
     """A legend label of a run: an FMU path shows as its file name."""
     return Path(name).name if name.endswith(".fmu") else name
@@ -126,13 +137,7 @@ def plot_compare(path: Path, runs: dict[str, RunResult], title: str = "controlle
             y = res.data.get(key)
             if y is not None:
                 ax.plot(t, y * scale, label=_label(str(name)))
-    axes[0].set_ylabel("v [mm/s]")
-    axes[1].set_ylabel("p_s [MPa]")
-    axes[2].set_ylabel("pump energy [kJ]")
-    axes[2].set_xlabel("time [s]")
-    for a in axes:
-        a.grid(True, alpha=0.3)
-        a.legend(fontsize=8)
+    label_stacked_axes(axes, ("v [mm/s]", "p_s [MPa]", "pump energy [kJ]"))
     fit_title(fig, title)
     fig.savefig(path, dpi=90)
     plt.close(fig)

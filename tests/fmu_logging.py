@@ -34,3 +34,18 @@ def instantiate_with_logger(path, name="x", logging_on=False):
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     s.instantiate(callbacks=cb, loggingOn=logging_on)
     return md, s, messages
+
+
+def initialized_with_logger(path, name="x", logging_on=False):
+    """:func:`instantiate_with_logger`, then set up at t = 0 and through initialization mode
+    (ready to step)."""
+    md, s, messages = instantiate_with_logger(path, name, logging_on)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    return md, s, messages
+
+
+def value_references(md) -> dict:
+    """Value reference of each variable of model description ``md``, by name."""
+    return {v.name: v.valueReference for v in md.modelVariables}

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import build_fmu
-from fmu_logging import instantiate_with_logger
+from fmu_logging import initialized_with_logger, instantiate_with_logger
 from fmu_src.registry import discover
 
 HERE = Path(__file__).resolve().parent
@@ -349,10 +349,7 @@ def test_parameter_error_gives_fmi2error_naming_the_parameter(built_fmus):
 
 def test_nan_input_discards_the_step_with_a_message(built_fmus):
     from fmpy.fmi1 import FMICallException
-    md, s, messages = _instantiate_with_logger(built_fmus["Accumulator"])
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+    md, s, messages = initialized_with_logger(built_fmus["Accumulator"], "x")
     s.doStep(0.0, 0.1)
     y1 = s.getReal([_vr(md, "y")])[0]
     s.setReal([_vr(md, "u")], [math.nan])

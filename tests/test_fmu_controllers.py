@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmu_logging import instantiate_with_logger
+from fmu_logging import initialized_with_logger, value_references
 
 from fmu_src.registry import discover
 from models.control import make_controller
@@ -184,12 +184,8 @@ def test_lsre_return_request_reaches_the_fmu_output(built_fmus):
 
 # ----------------------------------------------------------------- faults and FMU state
 def _slave_with_logger(path, name="c"):
-    md, s, messages = instantiate_with_logger(path, name, logging_on=True)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    return s, vr, messages
+    md, s, messages = initialized_with_logger(path, name, logging_on=True)
+    return s, value_references(md), messages
 
 
 def _meas(F=20e3, **kw):

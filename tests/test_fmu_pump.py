@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from fmu_logging import initialized_with_logger, instantiate_with_logger, value_references
 from scipy.integrate import solve_ivp
 
 from models.hydraulics.chamber import bulk_modulus
@@ -166,27 +167,11 @@ def test_one_actuator_is_the_single_pump(built_fmus):
     assert res["Q_pump"][-1] == pump.q_max and res["p_sys"][-1] < res["p_sys"][500]
 
 
-def _instantiate_with_logger(path):
-    from ctypes import byref
-
-    from fmpy import calloc, extract, free, read_model_description
-    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-    from fmpy.logging import addLoggerProxy
-
-    md = read_model_description(str(path))
-    messages = []
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append((status, msg.decode())))
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(cb))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="pump")
-    s.instantiate(callbacks=cb)
-    s._keep = cb
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    return s, vr, messages
+def _instantiate_with_logger(path, initialize=False):
+    """(FMU2Slave, value references by name, logged messages) of the Pump FMU at ``path``
+    (tests/fmu_logging.py), also set up and initialized if ``initialize``."""
+    md, s, messages = (initialized_with_logger if initialize else instantiate_with_logger)(path, "pump")
+    return s, value_references(md), messages
 
 
 @pytest.mark.parametrize("name, value, setter", [
@@ -209,10 +194,7 @@ def test_bad_parameter_is_fmi2error_naming_it(built_fmus, name, value, setter):
 def test_nan_in_a_used_slot_discards_the_step(built_fmus):
     from fmpy.fmi1 import FMICallException
 
-    s, vr, messages = _instantiate_with_logger(built_fmus["Pump"])
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+    s, vr, messages = _instantiate_with_logger(built_fmus["Pump"], initialize=True)
     s.setReal([vr["Q_s_4"]], [math.nan])  # unused slot (n_actuators = 2): ignored
     s.setReal([vr["p_s_cmd_1"], vr["Q_s_1"]], [10e6, 1e-4])
     s.doStep(0.0, DT)
@@ -230,10 +212,7 @@ def test_nan_in_a_used_slot_discards_the_step(built_fmus):
 def test_fmu_state_round_trip_mid_transient(built_fmus):
     """Saved in the middle of a pressure transient (TR-BDF2 memory, held inputs, energies):
     restore and serialize/deserialize continue bit for bit."""
-    s, vr, _ = _instantiate_with_logger(built_fmus["Pump"])
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
+    s, vr, _ = _instantiate_with_logger(built_fmus["Pump"], initialize=True)
     outs = [vr[n] for n in ("p_sys", "p_s_1", "p_s_2", "Q_pump", "E_pump", "E_prv", "E_compression")]
 
     def run(t0, n, swap_at):

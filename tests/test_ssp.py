@@ -35,6 +35,14 @@ def _connector(name, kind, unit=None):
     return f'          <ssd:Connector name="{name}" kind="{kind}">{t}</ssd:Connector>\n'
 
 
+def _component(name, fmu, inputs=(), outputs=()):
+    """A component's start tag and its connectors, ``inputs`` then ``outputs`` as (name, unit),
+    up to ``</ssd:Connectors>`` (not included)."""
+    return (f'      <ssd:Component name="{name}" source="resources/{fmu}.fmu">\n        <ssd:Connectors>\n'
+            + "".join(_connector(n, "input", u) for n, u in inputs)
+            + "".join(_connector(n, "output", u) for n, u in outputs))
+
+
 def _connection(src, dst, inner="", reverse=False):
     (se, sc), (ee, ec) = src.split("."), dst.split(".")
     if reverse:  # SSP: start/end need not follow the data flow
@@ -90,8 +98,7 @@ def crowd_by_hand(folder: Path, fmu_dir: Path, *, p_s_transform: str | None = No
           '        </ssm:ParameterMapping></ssd:ParameterMapping>\n'
           '      </ssd:ParameterBinding>\n    </ssd:ParameterBindings>\n')
     x += "    <ssd:Elements>\n"
-    x += '      <ssd:Component name="duty" source="resources/DutyCycle.fmu">\n        <ssd:Connectors>\n'
-    x += _connector("v_cmd", "output", "m/s") + _connector("F_ext", "output", "N")
+    x += _component("duty", "DutyCycle", outputs=[("v_cmd", "m/s"), ("F_ext", "N")])
     x += ('        </ssd:Connectors>\n        <ssd:ParameterBindings>\n'
           # an earlier binding of another set: lower priority; applies alone with parameter_set="variant"
           '          <ssd:ParameterBinding><ssd:ParameterValues><ssv:ParameterSet version="1.0" name="variant">'
@@ -100,18 +107,14 @@ def crowd_by_hand(folder: Path, fmu_dir: Path, *, p_s_transform: str | None = No
           '          <ssd:ParameterBinding source="parameters/duty.ssv">\n'
           '            <ssd:ParameterMapping source="parameters/duty.ssm"/>\n'
           '          </ssd:ParameterBinding>\n        </ssd:ParameterBindings>\n      </ssd:Component>\n')
-    x += '      <ssd:Component name="controller" source="resources/ControllerPE.fmu">\n        <ssd:Connectors>\n'
-    x += "".join(_connector(n, "input", u) for n, u in ctrl_in) + "".join(_connector(n, "output", u)
-                                                                         for n, u in ctrl_out)
+    x += _component("controller", "ControllerPE", ctrl_in, ctrl_out)
     x += ('        </ssd:Connectors>\n        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>\n'
           '          <ssv:ParameterSet version="1.0" name="initialValues"><ssv:Parameters>\n'
           '            <ssv:Parameter name="machine"><ssv:String value="backhoe_crowd"/></ssv:Parameter>\n'
           '            <ssv:Parameter name="sample_time"><ssv:Real value="10" unit="ms"/></ssv:Parameter>\n'
           '          </ssv:Parameters></ssv:ParameterSet>\n'
           '        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>\n      </ssd:Component>\n')
-    x += '      <ssd:Component name="actuator" source="resources/Actuator.fmu">\n        <ssd:Connectors>\n'
-    x += "".join(_connector(n, "input", u) for n, u in act_in) + "".join(_connector(n, "output", u)
-                                                                        for n, u in act_out)
+    x += _component("actuator", "Actuator", act_in, act_out)
     x += ('        </ssd:Connectors>\n        <ssd:ParameterBindings>\n'
           '          <ssd:ParameterBinding source="parameters/actuator.ssv">\n'
           '            <ssd:ParameterMapping><ssm:ParameterMapping version="1.0">\n'
@@ -120,9 +123,7 @@ def crowd_by_hand(folder: Path, fmu_dir: Path, *, p_s_transform: str | None = No
           '<ssc:LinearTransformation factor="0.001" offset="0"/></ssm:MappingEntry>\n'
           '            </ssm:ParameterMapping></ssd:ParameterMapping>\n'
           '          </ssd:ParameterBinding>\n        </ssd:ParameterBindings>\n      </ssd:Component>\n')
-    x += '      <ssd:Component name="load" source="resources/RigidMass.fmu">\n        <ssd:Connectors>\n'
-    x += (_connector("F_cyl", "input", "N") + _connector("F_ext", "input", "N") + _connector("x", "output", "m")
-          + _connector("v", "output", "m/s"))
+    x += _component("load", "RigidMass", [("F_cyl", "N"), ("F_ext", "N")], [("x", "m"), ("v", "m/s")])
     x += "        </ssd:Connectors>\n      </ssd:Component>\n    </ssd:Elements>\n    <ssd:Connections>\n"
     x += _connection("duty.v_cmd", "controller.v_cmd", reverse=True)
     for p in ("p_a", "p_b", "p_s", "p_r"):

@@ -282,28 +282,35 @@ def parameter_element(parent, name: str, typ: str, value, unit: str | None = Non
     return p
 
 
-def units_element(parent, tag: str, units: dict[str, U.Unit]):
-    """Append a Units element (``tag`` "ssd:Units" or "ssv:Units") with one ssc:Unit per unit."""
-    if not units:
+def _definitions_element(parent, tag: str, child: str, definitions: dict, fill):
+    """Append a ``tag`` element ("prefix:local") with one ssc:``child`` per name of
+    ``definitions`` (sorted by name), each filled by ``fill(element, definition)``; None (and
+    nothing appended) when there are none."""
+    if not definitions:
         return None
     prefix, local = tag.split(":")
     el = etree.SubElement(parent, q(prefix, local))
-    for name in sorted(units):
-        u = etree.SubElement(el, q("ssc", "Unit"), name=name)
-        etree.SubElement(u, q("ssc", "BaseUnit"), **units[name].base_unit_attributes())
+    for name in sorted(definitions):
+        fill(etree.SubElement(el, q("ssc", child), name=name), definitions[name])
     return el
+
+
+def _unit_definition(el, unit: U.Unit) -> None:
+    etree.SubElement(el, q("ssc", "BaseUnit"), **unit.base_unit_attributes())
+
+
+def _enumeration_items(el, items: dict[str, int]) -> None:
+    for item, value in items.items():
+        etree.SubElement(el, q("ssc", "Item"), name=item, value=str(int(value)))
+
+
+def units_element(parent, tag: str, units: dict[str, U.Unit]):
+    """Append a Units element (``tag`` "ssd:Units" or "ssv:Units") with one ssc:Unit per unit."""
+    return _definitions_element(parent, tag, "Unit", units, _unit_definition)
 
 
 def enumerations_element(parent, tag: str, enumerations: dict[str, dict[str, int]]):
-    if not enumerations:
-        return None
-    prefix, local = tag.split(":")
-    el = etree.SubElement(parent, q(prefix, local))
-    for name in sorted(enumerations):
-        e = etree.SubElement(el, q("ssc", "Enumeration"), name=name)
-        for item, value in enumerations[name].items():
-            etree.SubElement(e, q("ssc", "Item"), name=item, value=str(int(value)))
-    return el
+    return _definitions_element(parent, tag, "Enumeration", enumerations, _enumeration_items)
 
 
 NSMAP_SSV = {"ssv": NS["ssv"], "ssc": NS["ssc"], "imhyd": IMHYD_NS}

@@ -53,18 +53,24 @@ __all__ = [
 ]
 
 
+def _number(value, name: str, what: str) -> float:
+    """``value`` as a float that is not NaN; ParameterError naming "``name`` ``what``" otherwise."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} {what} must be a number, got {value!r}") from None
+    if math.isnan(x):
+        raise ParameterError(f"{name} {what} must not be NaN, got {value!r}")
+    return x
+
+
 def check_current(valve: Valve, i: float, name: str = "valve", clip: bool = False) -> float:
     """Validate a solenoid current [A] against ``[0, i_max]`` of the valve map.
 
     NaN always raises; out-of-range values raise unless ``clip`` is true, in
     which case they are clipped into the range (for controllers).
     """
-    try:
-        v = float(i)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} current must be a number, got {i!r}") from None
-    if math.isnan(v):
-        raise ParameterError(f"{name} current must not be NaN, got {i!r}")
+    v = _number(i, name, "current")
     i_max = valve.map.i_max
     if v < 0.0 or v > i_max:
         if clip:
@@ -102,12 +108,7 @@ def current_for_conductance(valve: Valve, K_wanted: float, forward: bool = True,
     closed, ready to open); ``K_wanted`` above the largest conductance of the
     curve gives ``i_max``.  NaN raises :class:`ParameterError`.
     """
-    try:
-        k = float(K_wanted)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} K_wanted must be a number, got {K_wanted!r}") from None
-    if math.isnan(k):
-        raise ParameterError(f"{name} K_wanted must not be NaN, got {K_wanted!r}")
+    k = _number(K_wanted, name, "K_wanted")
     fr, cur = inverse_table(valve, forward)
     return inverse_current(k, valve.K_max, fr, cur, valve.map.i_max)
 

@@ -596,6 +596,13 @@ def valve_openings_core(mode, v_cmd, F, p_s, p_r, A_a, A_b, K_a_max, K_b_max, p_
 
 
 # ------------------------------------------------------------------ set points
+def _check_demand(F, v_cmd, K_eq, P_min) -> tuple[float, float, float, float]:
+    """The load, speed command, equivalent opening and minimum valve drop that both set points
+    take, checked in this order."""
+    return (check_finite("F", F), check_finite("v_cmd", v_cmd), check_positive("K_eq", K_eq),
+            check_nonneg("P_min", P_min))
+
+
 def supply_setpoint(mode, v_cmd, *, F, A_a, A_b, p_r, K_eq, P_min, friction=0.0) -> float:
     """Supply pressure set point of a discrete mode (eq. 2.36-2.43, unified in eq. 5.9).
 
@@ -616,10 +623,7 @@ def supply_setpoint(mode, v_cmd, *, F, A_a, A_b, p_r, K_eq, P_min, friction=0.0)
     m = _discrete(mode)
     A_a, A_b = _check_areas(A_a, A_b)
     p_r = check_finite("p_r", p_r)
-    F = check_finite("F", F)
-    v_cmd = check_finite("v_cmd", v_cmd)
-    K_eq = check_positive("K_eq", K_eq)
-    P_min = check_nonneg("P_min", P_min)
+    F, v_cmd, K_eq, P_min = _check_demand(F, v_cmd, K_eq, P_min)
     friction = check_nonneg("friction", friction)
     return supply_setpoint_core(int(m), v_cmd, F, A_a, A_b, p_r, K_eq, P_min, friction)
 
@@ -650,10 +654,7 @@ def return_setpoint(mode, v_cmd, *, F, A_a, A_b, K_eq, P_min, p_r_min=0.0, frict
     """
     m = _discrete(mode)
     A_a, A_b = _check_areas(A_a, A_b)
-    F = check_finite("F", F)
-    v_cmd = check_finite("v_cmd", v_cmd)
-    K_eq = check_positive("K_eq", K_eq)
-    P_min = check_nonneg("P_min", P_min)
+    F, v_cmd, K_eq, P_min = _check_demand(F, v_cmd, K_eq, P_min)
     p_r_min = check_finite("p_r_min", p_r_min)
     friction = check_nonneg("friction", friction)
     return return_setpoint_core(int(m), v_cmd, F, A_a, A_b, K_eq, P_min, p_r_min, friction)

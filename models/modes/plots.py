@@ -108,24 +108,15 @@ def valve_control_plot(machine, mode, out_path, *, F=None, v=None, p_s=None, p_r
         # thesis-style threshold lines (eq. 2.32-2.35): inlet opening giving p_in = p_cav,
         # outlet opening giving p_out = p_chamber_max, at the commanded speed
         S_a, S_b = m.S_a, m.S_b
-        p_na = p_s if S_a > 0 else p_r
-        p_nb = p_s if S_b > 0 else p_r
-        if D > 0:  # inlet = head (K_a), outlet = rod (K_b)
-            dp_in, dp_out = p_na - machine.control.p_cav, machine.control.p_chamber_max - p_nb
-            if dp_in > 0:
-                ax.axvline(A_a * abs(v) / math.sqrt(dp_in) / u, color="r", ls="-.", lw=1,
-                           label="Kin_th: p_a = p_cav (eq. 2.34)")
-            if dp_out > 0:
-                ax.axhline(A_b * abs(v) / math.sqrt(dp_out) / u, color="m", ls="-.", lw=1,
-                           label="Kout_th: p_b = p_max (eq. 2.35)")
-        else:  # inlet = rod (K_b), outlet = head (K_a)
-            dp_in, dp_out = p_nb - machine.control.p_cav, machine.control.p_chamber_max - p_na
-            if dp_in > 0:
-                ax.axhline(A_b * abs(v) / math.sqrt(dp_in) / u, color="r", ls="-.", lw=1,
-                           label="Kin_th: p_b = p_cav (eq. 2.34)")
-            if dp_out > 0:
-                ax.axvline(A_a * abs(v) / math.sqrt(dp_out) / u, color="m", ls="-.", lw=1,
-                           label="Kout_th: p_a = p_max (eq. 2.35)")
+        # (node pressure, area, line of its opening, chamber): K_a on the x axis, K_b on the y axis
+        head = (p_s if S_a > 0 else p_r, A_a, ax.axvline, "p_a")
+        rod = (p_s if S_b > 0 else p_r, A_b, ax.axhline, "p_b")
+        inlet, outlet = (head, rod) if D > 0 else (rod, head)  # extending: inlet = head (K_a)
+        dp_in, dp_out = inlet[0] - machine.control.p_cav, machine.control.p_chamber_max - outlet[0]
+        for (_, A, line, p), dp, color, label in ((inlet, dp_in, "r", "Kin_th: {} = p_cav (eq. 2.34)"),
+                                                   (outlet, dp_out, "m", "Kout_th: {} = p_max (eq. 2.35)")):
+            if dp > 0:
+                line(A * abs(v) / math.sqrt(dp) / u, color=color, ls="-.", lw=1, label=label.format(p))
         res = valve_openings(m, v, F=F, p_s=p_s, p_r=p_r, machine=machine)
         if res.K_a > 0:
             ax.plot([res.K_a / u], [res.K_b / u], "k*", ms=14,

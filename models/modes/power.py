@@ -43,6 +43,16 @@ def _pm(mode):
     return m
 
 
+def _check_supply_inputs(A_a, A_b, F, name, p, P_m) -> tuple[float, float, float, float, float]:
+    """(R, A_b, F, p, P_m) of the supply pressures: the areas, the force, the pressure ``name``
+    the outlet side is referred to (p_r or P_0) and the inlet margin, checked in this order."""
+    A_a, A_b = _check_areas(A_a, A_b)
+    F = check_finite("F", F)
+    p = check_finite(name, p)
+    P_m = check_positive("P_m", P_m)
+    return A_a / A_b, A_b, F, p, P_m
+
+
 def pcls_chamber_pressures(mode, alpha, *, F, A_a, A_b, p_r, P_m) -> tuple[float, float, float]:
     """(p_s, p_a, p_b) of a PCLS-controlled PE or PR actuator (eq. 4.16-4.19, 4.48-4.51).
 
@@ -51,11 +61,7 @@ def pcls_chamber_pressures(mode, alpha, *, F, A_a, A_b, p_r, P_m) -> tuple[float
     """
     m = _pm(mode)
     alpha = check_positive("alpha", alpha)
-    A_a, A_b = _check_areas(A_a, A_b)
-    F = check_finite("F", F)
-    p_r = check_finite("p_r", p_r)
-    P_m = check_positive("P_m", P_m)
-    R = A_a / A_b
+    R, A_b, F, p_r, P_m = _check_supply_inputs(A_a, A_b, F, "p_r", p_r, P_m)
     if m is Mode.PE:
         p_b = p_r + (alpha / R) ** 2 * P_m
         p_a = (F / A_b + p_b) / R
@@ -74,11 +80,7 @@ def im_supply_pressure(mode, *, F, A_a, A_b, P_0, P_m) -> float:
     """Supply pressure of independent metering with the outlet chamber held at P_0 and
     the same inlet margin P_m (eq. 4.24 PE, 4.55 PR)."""
     m = _pm(mode)
-    A_a, A_b = _check_areas(A_a, A_b)
-    F = check_finite("F", F)
-    P_0 = check_finite("P_0", P_0)
-    P_m = check_positive("P_m", P_m)
-    R = A_a / A_b
+    R, A_b, F, P_0, P_m = _check_supply_inputs(A_a, A_b, F, "P_0", P_0, P_m)
     if m is Mode.PE:
         return P_0 / R + F / (R * A_b) + P_m
     return R * P_0 + P_m + F / A_b
