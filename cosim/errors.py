@@ -7,7 +7,8 @@ code  meaning
 ====  ==========================================================================
 0     success; every rule passed
 1     a rule failed (a regression found by ``compare``)
-2     bad input: command line, scenario, SSP, machine file, matrix, tolerance
+2     bad input: command line, scenario, SSP, machine file, matrix, tolerance;
+      a parameter value an FMU refuses at initialization (:class:`ParameterRefused`)
 3     an FMU file is missing or unreadable
 4     a run is unusable: FMI error, contract violation, crash, hang, divergence
 130   interrupted (SIGINT / SIGTERM); nothing half-written is left behind
@@ -74,6 +75,14 @@ class CoSimError(ImhydError, RuntimeError):
 
 class FMIError(CoSimError):
     """An FMU returned fmi2Discard/fmi2Error/fmi2Fatal (or could not be instantiated)."""
+
+
+class ParameterRefused(FMIError):
+    """An FMU refused a parameter value at fmi2ExitInitializationMode and said so: it logged the
+    message in the category ``logParameterError`` (``models.machines.ParameterError.LOG_CATEGORY``,
+    docs/interfaces.md).  Bad input, as a bad machine file is: exit 2."""
+
+    exit_code = EXIT_USAGE
 
 
 class DivergenceError(CoSimError):
@@ -154,6 +163,8 @@ def message_of(exc: BaseException) -> str:
         return "interrupted"
     if type(exc).__name__ == "ContractError":
         return f"controller contract violated: {exc}"
+    if isinstance(exc, ParameterRefused):
+        return f"bad parameter: {exc}"
     if isinstance(exc, CoSimError):
         return f"co-simulation failed: {exc}"
     if isinstance(exc, Interrupted):

@@ -52,13 +52,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, Sequence
 
-from cosim.errors import CoSimError, FMIError, InputError, MissingFMUError
+from cosim.errors import CoSimError, FMIError, InputError, MissingFMUError, ParameterRefused
 from cosim.system import Connection, System
+from models.machines import ParameterError
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 #: default folder of the project's built FMUs (build_fmu.py --out)
 DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "build" / "fmu"
+
+
+class LogLine(str):
+    """One logged message as the master shows it ("[Error] text"), with its FMI log category."""
+
+    category = ""
+
+
+#: the log category in which an FMU refuses a parameter value
+PARAMETER_CATEGORY = ParameterError.LOG_CATEGORY
 
 
 class StopRequested(Exception):
@@ -219,7 +230,9 @@ def _logger(env, instance, status, category, message):
             printLogMessage(env, instance, status, category, message)
             return
         text = message.decode("utf-8", "replace") if message else ""
-        store.append(f"[{_STATUS.get(status, status)}] {text}")
+        line = LogLine(f"[{_STATUS.get(status, status)}] {text}")
+        line.category = category.decode("utf-8", "replace") if category else ""
+        store.append(line)
         if len(store) > 200:
             del store[:100]
     except Exception:  # never raise into the FMU
@@ -460,7 +473,16 @@ class FmuSlave:
         self.call("fmi2EnterInitializationMode")
 
     def exit_initialization(self) -> None:
-        self.call("fmi2ExitInitializationMode")
+        """fmi2ExitInitializationMode; ParameterRefused (exit 2) when the FMU refused a parameter
+        value and said so in the log category :data:`PARAMETER_CATEGORY`, FMIError otherwise."""
+        n = len(self.log)
+        s = self.fns["fmi2ExitInitializationMode"](self._c)
+        if s > 1:
+            refused = [m for m in self.log[n:] if getattr(m, "category", "") == PARAMETER_CATEGORY]
+            if refused:
+                raise ParameterRefused(f"{self.name}: refused its parameters at fmi2ExitInitializationMode "
+                                       f"({'; '.join(refused)})", time=0.0)
+        self.check(s, "fmi2ExitInitializationMode", 0.0)
 
     def setup(self, start_time: float, stop_time: float) -> None:
         self.call("fmi2SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(start_time), 1,

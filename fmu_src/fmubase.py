@@ -28,7 +28,8 @@ What the base class does for every FMU:
   each as an attribute of the instance holding its start value;
 * ``exit_initialization_mode`` calls :meth:`ModelFmu.build`; a
   :class:`models.machines.ParameterError` (or any other exception) is logged
-  with status *error* and the message names the parameter.  The native shim
+  with status *error* and the message names the parameter (a ParameterError in the
+  category ``ParameterError.LOG_CATEGORY``: the master reports it as bad input).  The native shim
   (fmu_src/native/imhyd_shim.c) turns a logged error into the fmi2Error return
   value, because pythonfmu's own binary can only return fmi2OK or (for an
   escaping exception) fmi2Fatal and then corrupts its instance;
@@ -61,6 +62,8 @@ from typing import Any, ClassVar, Optional, Sequence
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
+
+from models.machines import ParameterError
 
 
 def _preload_shared_packages() -> None:
@@ -214,6 +217,11 @@ class ModelFmu(Fmi2Slave):
     #: none of them and no parameter was changed in between
     build_reads_inputs: ClassVar[Any] = True
     #: model author / license strings for modelDescription.xml
+    #: pythonfmu's categories and the one of a refused parameter value (models.machines.ParameterError)
+    log_categories = {**Fmi2Slave.log_categories,
+                      ParameterError.LOG_CATEGORY: "A parameter value the FMU refuses at fmi2ExitInitializationMode; "
+                                           "the message names the parameter and its value (bad input, not a "
+                                           "broken FMU)"}
     author = "imhydraulics project"
     license = "MIT"
     version = "0.1.0"
@@ -286,9 +294,10 @@ class ModelFmu(Fmi2Slave):
                              f"{len(state)} internal values")
 
     # ---------------------------------------------------------------- logging
-    def _log_exc(self, where: str, exc: BaseException, status: Fmi2Status = Fmi2Status.error) -> None:
+    def _log_exc(self, where: str, exc: BaseException, status: Fmi2Status = Fmi2Status.error,
+                 category: Optional[str] = None) -> None:
         tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        self.log(f"{type(self).__name__} {self.instance_name}: {where}: {tb}", status)
+        self.log(f"{type(self).__name__} {self.instance_name}: {where}: {tb}", status, category)
 
     # ------------------------------------------------------------ FMI calls
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -335,7 +344,8 @@ class ModelFmu(Fmi2Slave):
             self.initialized = True
         except Exception as exc:
             self.initialized = False
-            self._log_exc("exit_initialization_mode (parameter check)", exc)
+            self._log_exc("exit_initialization_mode (parameter check)", exc,
+                          category=ParameterError.LOG_CATEGORY if isinstance(exc, ParameterError) else None)
 
     def do_step(self, current_time, step_size):
         try:

@@ -23,6 +23,9 @@ def _run(fmu_dir, tmp_path, *args):
     (["--controller", "no_such_kind"], 2, "controller must be a kind"),
     (["--controller", "/tmp/imhyd_no_such_vendor.fmu"], 3, "not found"),
     (["--scheme", "runge"], 2, "invalid choice"),
+    # a value the FMU itself refuses at fmi2ExitInitializationMode (log category logParameterError)
+    (["--param", "sample_time=-1"], 2, "bad parameter: controller: refused its parameters"),
+    (["--machine", "no_such_machine"], 2, "no_such_machine"),
 ])
 def test_run_bad_input(fmu_dir, tmp_path, capsys, args, code, words):
     out = tmp_path / "o"
@@ -33,6 +36,54 @@ def test_run_bad_input(fmu_dir, tmp_path, capsys, args, code, words):
     assert words in err, err
     assert "Traceback" not in err and "build_fmu" not in err
     assert not out.exists()
+
+
+def test_machine_refused_by_the_fmus_is_bad_input(fmu_dir, tmp_path, capsys):
+    """A flexible-load machine file without control.load_bandwidth passes the scenario's checks (a
+    pcls run on it is valid) but the load-estimating controller FMU refuses it at
+    fmi2ExitInitializationMode: bad input (exit 2, the parameter named), not an unusable run (4)."""
+    from models.machines import MACHINE_DIR
+
+    text = (MACHINE_DIR / "telehandler_boom.toml").read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("load_bandwidth")]
+    assert len(lines) == len(text.splitlines()) - 1
+    m = tmp_path / "boom_nobw.toml"
+    m.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "o"
+    rc = main(["run", "boom_switch", "--fmu-dir", str(fmu_dir), "-q", "--no-plots", "--machine", str(m),
+               "--stop-time", "0.1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "control.load_bandwidth must be stated for a flexible load" in err and "bad parameter" in err, err
+    assert not out.exists()
+
+
+def test_only_a_refused_parameter_is_bad_input():
+    """FmuSlave.exit_initialization: an error logged in the category logParameterError is
+    ParameterRefused (exit 2); any other error at the same call stays an FMIError (exit 4)."""
+    from cosim.errors import FMIError, ParameterRefused, exit_code_of
+    from cosim.execution import PARAMETER_CATEGORY, FmuSlave, LogLine
+
+    def slave(category):
+        sl = FmuSlave.__new__(FmuSlave)
+        sl.name, sl.log, sl._c = "ctrl", [LogLine("[OK] earlier")], None
+
+        def exit_init(_c):
+            line = LogLine("[Error] x must be finite and > 0, got -1.0")
+            line.category = category
+            sl.log.append(line)
+            return 3
+        sl.fns = {"fmi2ExitInitializationMode": exit_init}
+        return sl
+
+    with pytest.raises(ParameterRefused) as exc:
+        slave(PARAMETER_CATEGORY).exit_initialization()
+    assert exit_code_of(exc.value) == 2 and "x must be finite and > 0, got -1.0" in str(exc.value)
+    assert "earlier" not in str(exc.value)  # only what this call logged
+    for other in ("logStatusError", ""):
+        with pytest.raises(FMIError) as exc:
+            slave(other).exit_initialization()
+        assert not isinstance(exc.value, ParameterRefused) and exit_code_of(exc.value) == 4
 
 
 def test_out_that_cannot_be_written_is_refused_before_the_run(fmu_dir, tmp_path, capsys):

@@ -265,6 +265,13 @@ def test_run_cli_exit_codes(cfmus, fmu_dir, tmp_path, capsys):
     assert cli(["run", "crowd_air", "--controller", str(cfmus["ok"]), "--param", "nope=1", "--stop-time", "0.1",
                 "--no-plots", "--out", str(tmp_path / "r2"), *base]) == 2
     assert "'nope'" in capsys.readouterr().err
+    # the C template refuses sample_time at fmi2ExitInitializationMode in the category
+    # logParameterError (docs/interfaces.md): bad input, the FMU's own message quoted
+    assert cli(["run", "crowd_air", "--controller", str(cfmus["ok"]), "--param", "sample_time=-1",
+                "--stop-time", "0.1", "--no-plots", "--out", str(tmp_path / "r3"), *base]) == 2
+    err = capsys.readouterr().err
+    assert "bad parameter" in err and "parameter sample_time = -1 must be > 0" in err, err
+    assert not (tmp_path / "r3").exists()
 
 
 def test_a_vendor_controller_swapped_into_an_ssd_is_checked_too(cfmus, fmu_dir, tmp_path):

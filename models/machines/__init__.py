@@ -53,8 +53,14 @@ SOURCES = ("seed", "datasheet", "measured", "reconstructed", "assumed")
 class ParameterError(ValueError):
     """A parameter has a value that makes no physical sense.
 
-    The message always names the parameter and its value.
+    The message always names the parameter and its value.  An FMU that refuses a parameter
+    this way at fmi2ExitInitializationMode logs the message in the category
+    :attr:`LOG_CATEGORY` (declared in its modelDescription.xml), so that a host can tell bad input
+    from a broken FMU (the master: exit 2, not 4; docs/interfaces.md).
     """
+
+    #: the FMI log category of a refused parameter value
+    LOG_CATEGORY = "logParameterError"
 
 
 def _as_float(name: str, value) -> float:

@@ -226,12 +226,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     char msg[160];
     if (!(sample_time(ctl) > 0.0) || !isfinite(sample_time(ctl))) {
         snprintf(msg, sizeof msg, "parameter sample_time = %g must be > 0", sample_time(ctl));
-        log_msg(ctl, fmi2Error, "logStatusError", msg);
+        log_msg(ctl, fmi2Error, "logParameterError", msg);
         return fmi2Error;
     }
     if (!(ctl->r[VR_V_FULL] > 0.0) || !isfinite(ctl->r[VR_V_FULL])) {
         snprintf(msg, sizeof msg, "parameter v_full = %g must be > 0", ctl->r[VR_V_FULL]);
-        log_msg(ctl, fmi2Error, "logStatusError", msg);
+        log_msg(ctl, fmi2Error, "logParameterError", msg);
         return fmi2Error;
     }
     ctl->r[VR_P_R_CMD] = ctl->r[VR_P_RETURN];  /* initial outputs: valves closed, standby */

@@ -18,6 +18,7 @@
   <LogCategories>
     <Category name="logStatusWarning" description="bad measurement: safe output"/>
     <Category name="logStatusError" description="errors"/>
+    <Category name="logParameterError" description="a parameter value refused at fmi2ExitInitializationMode (the imhydraulics master: bad input, exit 2)"/>
   </LogCategories>
   <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.001"/>
   <!-- ModelStructure refers to the variables by their position (1-based) in this list -->
