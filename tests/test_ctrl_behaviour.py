@@ -75,12 +75,26 @@ def test_rate_limit_and_stop_command():
     vref = [ctrl.step(k * 0.01, meas_for(5e3, v_cmd=0.2)).v_ref for k in range(30)]
     assert np.allclose(np.diff(vref)[:15], 0.01)  # 1 m/s^2 * 10 ms
     assert vref[-1] == pytest.approx(0.2)
-    o = ctrl.step(0.30, meas_for(5e3, v_cmd=0.0005))  # below v_stop: stop
+    # below v_stop: a stop command; the reference ramps down at accel_limit first (0.2 m/s at
+    # 1 m/s^2: 20 samples), the valves stay open while it does, then everything closes
+    stop = [ctrl.step(0.30 + k * 0.01, meas_for(5e3, v_cmd=0.0005)) for k in range(21)]
+    assert [o.v_ref for o in stop[:19]] == pytest.approx([0.19 - 0.01 * k for k in range(19)])
+    assert all(o.mode == 1 and max(o.currents) > 0.0 for o in stop[:19])
+    o = stop[-1]
     assert o.currents == (0.0, 0.0, 0.0, 0.0)
     assert o.p_s_cmd == M.pump.p_min and o.mode == 0 and not o.fault
     assert o.p_r_cmd == M.return_line.p_crack
-    o = ctrl.step(0.31, meas_for(5e3, v_cmd=0.2))  # restart from standstill
+    o = ctrl.step(0.51, meas_for(5e3, v_cmd=0.2))  # restart from standstill
     assert o.v_ref == pytest.approx(0.01)
+    # a stop command at rest closes at once; a command sweeping through the dead band between two
+    # samples (+0.0005, then -0.05) keeps ramping: the valves never close on a moving reference
+    ctrl.reset()
+    assert ctrl.step(0.0, meas_for(5e3, v_cmd=0.0005)).mode == 0
+    ctrl = make_controller("pe", M, accel_limit=1.0)
+    for k in range(10):
+        ctrl.step(k * 0.01, meas_for(5e3, v_cmd=0.2))
+    o = ctrl.step(0.10, meas_for(5e3, v_cmd=0.0005))
+    assert o.mode == 1 and o.v_ref == pytest.approx(0.09) and max(o.currents) > 0.0
 
 
 finite = st.floats(-1e9, 1e9, allow_nan=False)

@@ -15,13 +15,18 @@ number, sampled like a valve ECU:
   (``0.1 + 0.2``) never skips or doubles a sample.  A call at a time whose
   index is not larger than the last sampled index returns the held output.
 * **Command handling common to all controllers** (issue 4, item 5): the command
-  is in m/s (+ = extension); ``|v_cmd| < v_stop`` is a *stop command*: all
-  valves close at once (currents 0), the pump is asked for standby pressure
-  ``pump.p_min``, the return line for the check's cracking pressure and the
-  mode is 0 (off); the reference velocity ``v_ref`` follows
+  is in m/s (+ = extension); the reference velocity ``v_ref`` follows
   the command through a rate limiter (``accel_limit`` m/s^2, applied over the
   time elapsed between samples) and each controller saturates it at the
   capability of its active mode (:meth:`Controller._capability`).
+  ``|v_cmd| < v_stop`` is a *stop command*: the reference ramps down to 0 through
+  the same rate limiter, then all valves close (currents 0), the pump is asked for
+  standby pressure ``pump.p_min``, the return line for the check's cracking
+  pressure and the mode is 0 (off).  (Until 2026-12-24 the valves closed at the
+  first sample in the dead band, whatever the reference: a command sweeping
+  through zero whose sample fell in the band stopped a moving load on closed
+  valves, and whether it fell there depended on the sampling instants: the
+  family test's cavitation on reversals, docs/tuning.md.)
 * **Bad measurements** (NaN/inf, an absolute pressure below zero, i.e.
   gauge ``< -p_atm``, a position outside ``[-x_tol, stroke + x_tol]``) give the
   *safe output*: currents 0, ``p_s_cmd = pump.p_min``, ``p_r_cmd =
@@ -587,14 +592,17 @@ class Controller:
             self._fault_code, self._fault_var, self._fault_value = _F_NONE, -1, 0.0
         meas = _tuple_new(Measurement, map(float, m))  # Measurement._make (from_any gave seven fields)
         p = self.params
-        if abs(meas.v_cmd) < p.v_stop:
-            # stop command: close everything, standby pressure, policies restart
+        dv_max = p.accel_limit * dt
+        stop = abs(meas.v_cmd) < p.v_stop
+        if stop and abs(self._v_ref) <= dv_max:
+            # stop command with the reference at rest: close everything, standby pressure,
+            # policies restart
             self._v_ref = 0.0
             self._reset_extra()
             return self._safe_output(fault=False)
-        # rate limiter on the command, then the controller's own saturation
-        dv_max = p.accel_limit * dt
-        v_target = self._v_ref + min(max(meas.v_cmd - self._v_ref, -dv_max), dv_max)
+        # rate limiter on the command (a stop command: on 0, the reference ramps down first),
+        # then the controller's own saturation
+        v_target = self._v_ref + min(max((0.0 if stop else meas.v_cmd) - self._v_ref, -dv_max), dv_max)
         self._dt = dt  # time since the last sample, for the subclasses' filters
         self._select(meas, v_target)
         out = self._output(meas, v_target, dt)
