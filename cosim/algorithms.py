@@ -12,6 +12,11 @@ directly, so the tests drive them with plain-Python mock slaves.
 
 - :class:`GaussSeidel`: each stage, in order, first reads its inputs, then
   steps; a stage sees the outputs its predecessors produced in this step.
+  A *source* (a stage nothing is connected into: a duty cycle, a load profile)
+  steps after all others, so that every stage reads a source's value at the
+  step's start t, whatever the source's place in the system description: a
+  sampled controller samples its command at t_k with its measurements, as on the
+  machine and in Jacobi (:attr:`GaussSeidel.order`).
 - :class:`Jacobi`: every stage's inputs are read from the outputs at t, then
   every stage steps; what most native engines (ecos, libcosim) do.
 - :class:`Adaptive`: Gauss-Seidel with an adaptive communication step and
@@ -230,6 +235,14 @@ class GaussSeidel(Algorithm):
         super().setup(stages, schedule)
         sch = self.schedule
         self._index = {st.name: i for i, st in enumerate(self.stages)}
+        #: the stepping order (stage indices): the stages in their system order, the sources
+        #: (no route into them) last.  A source's output does not depend on the others, so its
+        #: place changes only which of its values they read: stepped first, its value of the end
+        #: of the step (t + h) would reach them as their input over [t, t + h] (a one-step
+        #: preview of a command); stepped last, its value at t, as Jacobi gives it.
+        self.order = ([i for i, st in enumerate(self.stages) if st.inputs]
+                      + [i for i, st in enumerate(self.stages) if not st.inputs])
+        self._pos = {self.stages[i].name: p for p, i in enumerate(self.order)}
         if self.buffered:
             return self._setup_buffered(sch)
         self._predictors(sch)
@@ -251,7 +264,7 @@ class GaussSeidel(Algorithm):
                 r.predictor = None
                 if not self.extrapolation or not _predictable(r):
                     continue
-                fresh = self.ordered and self._index[r.src.name] < self._index[st.name]
+                fresh = self.ordered and self._pos[r.src.name] < self._pos[st.name]
                 r.predictor = _Predictor(r, fresh, self.extrapolation)
 
     def _hc(self, i: int):
@@ -276,7 +289,8 @@ class GaussSeidel(Algorithm):
         """The straight-line code of one set of stages stepping together: Gauss-Seidel steps each
         stage right after its inputs moved, Jacobi (``ordered`` False) moves every input first."""
         code = _Code()
-        for i, (st, due) in enumerate(zip(self.stages, mask)):
+        for i in self.order:
+            st, due = self.stages[i], mask[i]
             if due and self.schedule.rates[i] != 1:
                 code.lines.append(f"h{i} = {code.bind(self._hc(i))}(t, k)")
             self._moves(code, i, st, due)
@@ -304,12 +318,12 @@ class GaussSeidel(Algorithm):
 
     def _fresh(self, mask) -> dict:
         out = {}
-        for d, (st, due) in enumerate(zip(self.stages, mask)):
+        for st, due in zip(self.stages, mask):
             for r in st.inputs:
                 if r.typ != "Real" or not (due or r.predictor is not None):
                     continue  # not read in this step
                 s = self._index[r.src.name]
-                if (not mask[s]) or (self.ordered and s < d):
+                if (not mask[s]) or (self.ordered and self._pos[r.src.name] < self._pos[st.name]):
                     for j, vr in enumerate(r.src_vr):
                         out.setdefault((r.src.name, vr), (r.buf, j))
         return out
@@ -418,7 +432,8 @@ class GaussSeidel(Algorithm):
 
     def _build_buffered(self, mask, m_id: int):
         code = _Code()
-        for i, (st, due) in enumerate(zip(self.stages, mask)):
+        for i in self.order:
+            st, due = self.stages[i], mask[i]
             if not due:
                 continue
             if self.schedule.rates[i] != 1:

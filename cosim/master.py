@@ -30,7 +30,7 @@ from typing import Callable, Iterable, Sequence
 from cosim.algorithms import Algorithm, Schedule, make_algorithm
 from cosim.errors import CoSimError, InputError, Interrupted
 from cosim.execution import DEFAULT_FMU_DIR, Execution, StopRequested, initialization_order, shared_pool  # noqa: F401
-from cosim.observers import Callback, DivergenceGuard, Observer, Progress, Recorder, default_names
+from cosim.observers import Callback, DivergenceGuard, Observer, PowerBondGuard, Progress, Recorder, default_names
 from cosim.results import RunResult
 from cosim.system import System
 
@@ -122,8 +122,9 @@ def simulate(
     alg = make_algorithm(scheme)
     recorder = Recorder(record, every=record_every, path=stream, flush_every=stream_flush_every)
     obs: list[Observer] = [recorder]
+    bonds = PowerBondGuard()
     if divergence:
-        obs.append(DivergenceGuard(recorder, bounds=bounds))
+        obs += [DivergenceGuard(recorder, bounds=bounds), bonds]
     if progress is None:
         progress = sys.stderr.isatty()
     if progress:
@@ -186,6 +187,7 @@ def simulate(
         except (CoSimError, Interrupted) as exc:
             if started:
                 exc.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "")
+                exc.partial.bonds = bonds.summary()
             else:
                 recorder.discard()
             raise
@@ -196,6 +198,7 @@ def simulate(
         for o in obs:
             o.finish(t)
         res = _result(system, recorder, ex, wall0, startup, alg, k, t, note)
+        res.bonds = bonds.summary()
         ex.terminate()
     return res
 

@@ -27,6 +27,8 @@ UNITS: dict[str, str] = {
     "p_a_max": "Pa", "p_a_min": "Pa", "p_b_max": "Pa", "p_b_min": "Pa", "p_s_max": "Pa", "p_s_min": "Pa",
     "v_peak": "m/s", "v_tracking_rms": "m/s", "v_dip": "m/s", "w_tip_peak": "m", "t_over_rated": "s",
     "mode_changes": "1", "mode_end": "1", "fault_samples": "1",
+    # bond_metrics (below): the energy the actuator-load coupling created
+    "coupling_energy": "J", "coupling_energy_rel": "1",
     # cosim.multi.metrics (the pump station of two functions)
     "E_prv": "J", "E_relief": "J", "E_compression": "J", "E_p_sys_Q_total": "J", "E_rel_diff": "1",
     "p_sys_max": "Pa", "Q_total_max": "m^3/s",
@@ -156,3 +158,18 @@ def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
         # energy per metre of stroke: compares controllers that reach different positions
         m["E_pump_per_m"] = m["E_pump"] / max(abs(float(x[-1]) - float(x[0])), 1e-9)
     return m
+
+
+def bond_metrics(bonds) -> dict:
+    """The run's coupling-energy metrics from :attr:`cosim.results.RunResult.bonds`
+    (cosim.observers.PowerBondGuard): ``coupling_energy`` [J], the energy the coupling created
+    by the end of the run (> 0: the first instance of the bond delivered more than the second
+    received), and ``coupling_energy_rel``, its magnitude over the work through the bond.
+    One bond: these names; several: "a.coupling_energy" per bond, a its first instance."""
+    bonds = list(bonds or ())
+    out: dict = {}
+    for b in bonds:
+        pre = "" if len(bonds) == 1 else b["between"].split("/", 1)[0] + "."
+        out[pre + "coupling_energy"] = float(b["residual"])
+        out[pre + "coupling_energy_rel"] = abs(float(b["residual"])) / b["work"] if b["work"] > 0.0 else 0.0
+    return out

@@ -159,8 +159,9 @@ def pump_energy_integral(res) -> float:
 
 
 def metrics(res) -> dict:
-    """Per function (prefix "ext." / "boom.") the standard actuator metrics; pump energies."""
-    from cosim.metrics import actuator_metrics
+    """Per function (prefix "ext." / "boom.") the standard actuator metrics and the coupling
+    energy of its actuator-load bond; pump energies."""
+    from cosim.metrics import actuator_metrics, bond_metrics
     from models.machines import load_machine
 
     m: dict = {}
@@ -170,6 +171,8 @@ def metrics(res) -> dict:
                               duty=f"duty_{f}", stroke=stroke)
         m.update({f"{f}.{k}": v for k, v in am.items()})
         m[f"{f}.E_prv"] = res.final(f"pump.E_prv_{slot}")
+        bonds = [b for b in getattr(res, "bonds", ()) if b["between"].split("/")[0] in (f"act_{f}", f"load_{f}")]
+        m.update({f"{f}.{k}": v for k, v in bond_metrics(bonds[:1]).items()})
     for k in ("E_pump", "E_prv", "E_relief", "E_compression"):
         m[f"pump.{k}"] = res.final(f"pump.{k}")
     m["pump.p_sys_max"] = float(np.max(res["pump.p_sys"]))

@@ -15,6 +15,8 @@ crash of the process); the result's arrays are a memory map of that file.
 ones) for non-finite values and for the bounds the FMUs declare (``min``/``max``
 in modelDescription.xml).  Both follow the stepping algorithm (``follow``, set by
 the master) so that a step's values are read once (cosim.algorithms, "Speed").
+:class:`PowerBondGuard` checks the energy each coupling of two FMUs that publish
+their port work creates.
 """
 from __future__ import annotations
 
@@ -439,6 +441,103 @@ def _in_range(buf, index, lo, hi):
     env = {"B": buf, "isfinite": math.isfinite}
     exec(compile(src, "<cosim range check>", "exec"), env)  # noqa: S102
     return env["ok"]
+
+
+# ----------------------------------------------------------------------------- power bonds
+#: the output in which an FMU publishes the cumulative work through its mechanical port [J]
+PORT_WORK = "W_port"
+
+
+class PowerBondGuard(Observer):
+    """The energy a coupling creates, from both ends of each power bond.
+
+    A *power bond* is a pair of instances connected to each other that both publish
+    :data:`PORT_WORK`, the cumulative work through their port with their own effort and flow
+    (the Actuator: int F_cyl v dt with the v it was given or integrated; RigidMass and
+    FlexibleBeam: int F_cyl v dt with their own v; docs/interfaces.md).  Coupled exactly, the two
+    are equal at every communication point; a zero-order hold or an extrapolation makes them
+    differ by the energy the coupling created (Sadjina et al., "Energy conservation and power
+    bonds in co-simulations", Engineering with Computers 33, 2017).  Every ``check_every``
+    steps (and at the end) the residual r = (W_a - W_a0) - (W_b - W_b0) is compared with the
+    work through the bond, S = the sum of |dW| between checks (both ends' mean): a run with
+    |r| > ``rel_max`` S + ``abs_floor`` fails as diverged (the coupling, not the physics, drives
+    it: a coarse step on a stiff contact, an unstable hold).  :meth:`summary` gives, per bond,
+    the residual at the end, S and the largest |r| / S seen (the run's ``coupling_energy``
+    metrics)."""
+
+    #: |r| / S beyond which the run fails: a guard against a coupling that drives the result, not
+    #: an accuracy bound (the metrics report that).  Measured (docs/architecture.md, "Coupling
+    #: energy"): crowd_air at the end 3e-4 (1 ms), 1.2e-3 (5 ms, interface Jacobian); the largest
+    #: passing run's peak, the extender's end-cap impact at 1 ms, 0.085 (13 J of 154 J); failing:
+    #: crowd_air at 10 ms 0.35 at 0.2 s (its impact later bounces at -8 m/s), the family's pcls
+    #: runaway into the end cap 49 kJ
+    REL_MAX = 0.2
+    #: residuals below this [J] never fail (start-up transients while little work has flowed:
+    #: crowd_air at 5 ms with the interface Jacobian, 1.9 J of 20 J at 0.05 s)
+    ABS_FLOOR = 10.0
+
+    def __init__(self, *, check_every: int = 10, rel_max: float = REL_MAX, abs_floor: float = ABS_FLOOR):
+        self.check_every = max(1, int(check_every))
+        self.rel_max, self.abs_floor = float(rel_max), float(abs_floor)
+        self.bonds: list[dict] = []
+
+    def start(self, ex, t0: float) -> None:
+        self._ex = ex
+        has = {c.name for c in ex.system.components
+               if (v := ex.slaves[c.name].vars.get(PORT_WORK)) is not None and v.causality == "output"
+               and v.type == "Real"}
+        pairs: list[tuple[str, str]] = []
+        for c in ex.system.connections:
+            a, b = c.src.split(".", 1)[0], c.dst.split(".", 1)[0]
+            if a != b and a in has and b in has:
+                pair = tuple(x for x in ex.system.components if x.name in (a, b))
+                key = (pair[0].name, pair[1].name)
+                if key not in pairs:
+                    pairs.append(key)
+        self.bonds = []
+        for a, b in pairs:
+            wa, wb = self._read(a), self._read(b)
+            self.bonds.append({"between": f"{a}/{b}", "a": a, "b": b, "w0": (wa, wb), "w": (wa, wb), "work": 0.0,
+                               "residual": 0.0, "rel_max": 0.0, "t_rel_max": t0})
+
+    def _read(self, name: str) -> float:
+        return float(self._ex.slaves[name].get_value(PORT_WORK))
+
+    def step_done(self, t: float, k: int) -> None:
+        if self.bonds and k % self.check_every == 0:
+            self._check(t)
+
+    def finish(self, t: float) -> None:
+        if self.bonds:
+            self._check(t)
+
+    def _check(self, t: float) -> None:
+        for bd in self.bonds:
+            wa, wb = self._read(bd["a"]), self._read(bd["b"])
+            pa, pb = bd["w"]
+            bd["w"] = (wa, wb)
+            bd["work"] += 0.5 * (abs(wa - pa) + abs(wb - pb))
+            r = (wa - bd["w0"][0]) - (wb - bd["w0"][1])
+            if not math.isfinite(r):
+                raise DivergenceError(f"diverged at t = {t:.6g} s: {bd['a']}.{PORT_WORK} = {wa:.6g} J, "
+                                      f"{bd['b']}.{PORT_WORK} = {wb:.6g} J: not finite", time=t,
+                                      variable=f"{bd['a']}.{PORT_WORK}", value=r)
+            bd["residual"] = r
+            rel = abs(r) / bd["work"] if bd["work"] > 0.0 else 0.0
+            if abs(r) > self.abs_floor and rel > bd["rel_max"]:
+                bd["rel_max"], bd["t_rel_max"] = rel, t
+            if abs(r) > self.rel_max * bd["work"] + self.abs_floor:
+                raise DivergenceError(
+                    f"diverged at t = {t:.6g} s: the coupling {bd['a']} <-> {bd['b']} created {r:.6g} J, "
+                    f"{100 * rel:.3g} % of the {bd['work']:.6g} J through it (limit {100 * self.rel_max:g} %; "
+                    f"{bd['a']}.{PORT_WORK} = {wa:.6g} J, {bd['b']}.{PORT_WORK} = {wb:.6g} J): the communication "
+                    f"step is too coarse for this coupling (docs/architecture.md, 'Coupling energy')",
+                    time=t, variable=f"{bd['a']}.{PORT_WORK}", value=r)
+
+    def summary(self) -> list[dict]:
+        """Per bond: ``between`` ("a/b"), ``residual`` [J] at the last check, ``work`` S [J],
+        ``rel_max`` (largest |r| / S at a check where |r| > abs_floor) and its time ``t_rel_max``."""
+        return [{k: bd[k] for k in ("between", "residual", "work", "rel_max", "t_rel_max")} for bd in self.bonds]
 
 
 # ----------------------------------------------------------------------------- progress, callbacks

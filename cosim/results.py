@@ -52,6 +52,8 @@ class RunResult:
     scheme: str = ""
     #: where the run came from (:func:`provenance`), taken while its FMU files exist; None: at write time
     provenance: dict | None = None
+    #: the energy each power bond's coupling created (cosim.observers.PowerBondGuard.summary)
+    bonds: list = field(default_factory=list)
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]

@@ -282,4 +282,7 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
                                     source=_source_of(source))
     finally:
         src.cleanup()
-    return Run(src.system, res, src.metrics(res), src.title, src.plotter, list(src.notes))
+    from cosim.metrics import bond_metrics
+
+    return Run(src.system, res, {**src.metrics(res), **bond_metrics(res.bonds)}, src.title, src.plotter,
+               list(src.notes))

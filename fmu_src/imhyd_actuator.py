@@ -9,7 +9,7 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.hydraulics.actuator import ENERGY_OUTPUTS, OUTPUT_NAMES, FourValveActuator
-from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, array_publisher, publish_actuator_outputs
+from fmu_src.plantvars import ACTUATOR_OUTPUTS as _OUT, array_publisher, port_work_var, publish_actuator_outputs
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
@@ -74,7 +74,7 @@ class Actuator(ModelFmu):
         ("W_hyd", "cumulative work of the chamber pressures on the piston, int (p_a A_a - p_b A_b) v dt"),
         ("E_compression", "cumulative energy stored by compressing the oil in the four nodes (path integral); "
          "E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank + W_hyd + E_compression"),
-    ))
+    )) + (port_work_var("through the rod (= W_hyd - friction - end stops)"),)
 
     def build(self):
         m = machine_for(self)
@@ -96,7 +96,7 @@ class Actuator(ModelFmu):
     def _publish(self, o):
         publish_actuator_outputs(self, o)
         self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
-        for n in ENERGY_OUTPUTS:
+        for n in ENERGY_OUTPUTS + ("W_port",):
             setattr(self, n, float(o[n]))
 
     def step(self, t, dt):
@@ -114,4 +114,4 @@ class Actuator(ModelFmu):
         self.F_mean = self.F_cyl
 
 
-_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv") + ENERGY_OUTPUTS)
+_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv") + ENERGY_OUTPUTS + ("W_port",))

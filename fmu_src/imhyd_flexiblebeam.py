@@ -7,7 +7,7 @@ import math
 
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import FlexibleBeamLoad
-from fmu_src.plantvars import BEAM_OUTPUTS, N_Q
+from fmu_src.plantvars import BEAM_OUTPUTS, N_Q, port_work_var
 from fmu_src.resources import check_x0, machine_for
 from models.machines import ParameterError
 
@@ -43,6 +43,7 @@ class FlexibleBeam(ModelFmu):
         Var("F_load", "output", "continuous", None, "N",
             "interface impedance: the cylinder force at which the piston would not accelerate now (gravity, modal "
             "springs and damping, M_ext of the last step, linkage; F_hold at rest in the hold; the Actuator's F_load)"),
+        port_work_var("on the beam (the piston's speed through the linkage, flexure included)"),
     )
 
     def build(self):
@@ -68,7 +69,7 @@ class FlexibleBeam(ModelFmu):
 
     def _publish(self):
         b = self.model
-        self.x, self.v = b.x, b.v
+        self.x, self.v, self.W_port = b.x, b.v, b.W_port
         self.theta, self.omega, self.w_tip = b.theta, b.omega, b.tip_deflection
         w = b.modal_tip_deflections
         n = len(w)

@@ -7,6 +7,7 @@ import math
 from fmu_src.fmubase import ModelFmu, Var
 from models.beam import RigidMass as _RigidMass
 from models.beam import RigidMassParameters
+from fmu_src.plantvars import port_work_var
 from fmu_src.resources import check_x0, machine_for
 from models.machines import require_finite, require_nonnegative
 
@@ -46,6 +47,7 @@ class RigidMass(ModelFmu):
             "interface impedance: the mass the piston moves, M_eff dv/dt = F_cyl - F_load (the Actuator's M_eff)"),
         Var("F_load", "output", "continuous", None, "N",
             "interface impedance: F_const + F_ext of the last step, the force opposing extension (the Actuator's F_load)"),
+        port_work_var("on the mass"),
     )
 
     def build(self):
@@ -59,12 +61,13 @@ class RigidMass(ModelFmu):
             self.F_hold = math.nan
         self.x, self.v, self.a = self.model.x, self.model.v, 0.0
         self.v_mean = self.model.v
+        self.W_port = self.model.W_port
         self.M_eff = mass
         self.F_load = self.model.pin_impedance(self.F_ext)[1] if math.isfinite(self.F_ext) else math.nan
 
     def step(self, t, dt):
         self.model.step(dt, self.F_cyl, self.F_ext, self.dF_dx, self.dF_dv, self.dF_dt)
-        self.x, self.v, self.v_mean = self.model.x, self.model.v, self.model.v_mean
+        self.x, self.v, self.v_mean, self.W_port = self.model.x, self.model.v, self.model.v_mean, self.model.W_port
         self.F_load = self.model.pin_impedance(self.F_ext)[1]
         # (x, v) just published: the values of get_state()[:2], without building that array
         self.a = float(self.model.derivatives(t + dt, (self.x, self.v), self.F_cyl, self.F_ext)[1])

@@ -67,3 +67,13 @@ def array_publisher(names, extra=()):
     env: dict = {}
     exec(compile(src, "<imhyd publish_actuator_outputs>", "exec"), env)  # noqa: S102 - from the names above
     return env["publish"]
+
+
+def port_work_var(what: str):
+    """The ``W_port`` output of an FMU at one end of a power bond (docs/interfaces.md, "Power
+    bonds"; cosim.observers.PowerBondGuard): the work of F_cyl ``what``."""
+    from fmu_src.fmubase import Var
+
+    return Var("W_port", "output", "continuous", None, "J",
+               f"cumulative work of F_cyl {what}, int F_cyl v dt with its own v: its end of the power bond "
+               f"with the FMU it is coupled to, whose W_port is the other (docs/interfaces.md)")

@@ -78,15 +78,19 @@ def test_power_balance_cylinder_work_equals_energy_gain(at_tip):
             r += float(phi_L @ b.q_dot) / 7.0   # tip force M/L moves with d(L theta + w(L))/dt
         return M_ext * r
 
-    E0, W = b.energy(), 0.0
-    p_prev = F * b.v - load_rate()
+    E0, W, W_F = b.energy(), 0.0, 0.0
+    p_prev, pf_prev = F * b.v - load_rate(), F * b.v
     for _ in range(3000):
         b.step(dt, F, M_ext)
-        p = F * b.v - load_rate()
+        p, pf = F * b.v - load_rate(), F * b.v
         W += 0.5 * (p + p_prev) * dt
-        p_prev = p
+        W_F += 0.5 * (pf + pf_prev) * dt
+        p_prev, pf_prev = p, pf
     assert b.energy() - E0 == pytest.approx(W, rel=1e-5)
     assert abs(W) > 100.0
+    # the beam's port work (F times the piston's displacement, eq. 7.18) is the same int F v dt
+    # as this quadrature of the piston speed
+    assert b.W_port == pytest.approx(W_F, rel=1e-6) and abs(W_F) > 1e3
 
 
 def test_rigid_beam_constant_arm_closed_form():
@@ -122,7 +126,7 @@ def test_state_save_restore_reproduces_trajectory():
 def test_pure_derivatives_do_not_touch_state():
     b = _beam(n_modes=2, gravity=9.81)
     s = b.get_state()
-    y = s[:-1] + 0.01
+    y = s[:-2] + 0.01  # (y, W_port, t)
     d1 = b.derivatives(0.0, y, 1e5, 0.0)
     assert np.array_equal(b.get_state(), s)
     assert np.array_equal(d1, b.derivatives(3.0, y, 1e5, 0.0))
@@ -330,6 +334,31 @@ def test_rigid_mass_step_with_interface_sensitivities_against_expm():
     assert rm.x == 0.1 + 0.5 * 0.5 * 0.01 and rm.v == 1.05
 
 
+@settings(max_examples=60, deadline=None)
+@given(F=st.floats(-5e4, 5e4), dF_dt=st.floats(-1e6, 1e6), k=st.sampled_from([0.0, -1e4, -1e7]),
+       c=st.sampled_from([0.0, -1e3]), ext=st.floats(-2e4, 2e4), v0=st.floats(-0.5, 0.5))
+def test_rigid_mass_port_work_is_the_integral_of_force_times_speed(F, dF_dt, k, c, ext, v0):
+    """RigidMass.W_port (the work-energy theorem of eq. 5.18) against an independent quadrature of
+    F(s) v(s) over the step, F(s) = F + dF_dt (s - h/2) + k e + c e' on the motion integrated by
+    scipy's solve_ivp (the step's interface terms: ramp, stiffness, damping)."""
+    from scipy.integrate import solve_ivp
+
+    mass, F_const, h = 500.0, 1.5e3, 0.004
+    rm = RigidMass(RigidMassParameters(mass, F_const), x0=0.2, v0=v0)
+    rm.step(h, F, ext, dF_dx=k, dF_dv=c, dF_dt=dF_dt)
+
+    def rhs(s, y):  # y = (x, v, W): e = x - x0 - v0 s
+        e, de = y[0] - 0.2 - v0 * s, y[1] - v0
+        Fs = F + dF_dt * (s - 0.5 * h) + k * e + c * de
+        return [y[1], (Fs - F_const - ext) / mass, Fs * y[1]]
+
+    sol = solve_ivp(rhs, (0.0, h), [0.2, v0, 0.0], method="DOP853", rtol=1e-12, atol=1e-14)
+    x1, v1, W = sol.y[:, -1]
+    assert rm.x == pytest.approx(x1, rel=1e-9, abs=1e-12) and rm.v == pytest.approx(v1, rel=1e-9, abs=1e-11)
+    scale = (abs(F) + abs(dF_dt) * h + F_const + abs(ext)) * (abs(v0) * h + abs(x1 - 0.2)) + 1e-9
+    assert abs(rm.W_port - W) < 1e-7 * scale
+
+
 def test_both_loads_follow_one_protocol():
     """RigidMass and FlexibleBeamLoad implement models.beam.PistonLoad: the same methods, the
     saved state with time last (as the actuator's), the same step signature; the beam refuses
@@ -346,10 +375,11 @@ def test_both_loads_follow_one_protocol():
         load.reset_hold(0.3, 0.0)
         load.step(1e-3, F, 0.0, dF_dx=0.0, dF_dv=0.0, dF_dt=0.0)
         s = load.get_state()
-        assert s[-1] == pytest.approx(1e-3) and len(s) == len(y) + 1  # time last
-        assert load.energy() == pytest.approx(load.energy(s[:-1]))
-        P_damp, P_ext = load.power(s[:-1], 100.0)
-        assert P_damp >= 0.0 and P_ext == pytest.approx(100.0 * (load.v if load.kind == "rigid" else s[:-1][b.n + 1]))
+        assert s[-1] == pytest.approx(1e-3) and len(s) == len(y) + 2  # the port work, time last
+        assert s[-2] == load.W_port
+        assert load.energy() == pytest.approx(load.energy(s[:-2]))
+        P_damp, P_ext = load.power(s[:-2], 100.0)
+        assert P_damp >= 0.0 and P_ext == pytest.approx(100.0 * (load.v if load.kind == "rigid" else s[:-2][b.n + 1]))
     assert rm.default_external(m) == m.load.F_ext and b.default_external(m) == 0.0
     assert RigidMass.from_machine(m).params.F_const == 0.0  # the machine's F_ext is the external input
     with pytest.raises(ParameterError, match="dF_dt must be 0"):

@@ -238,17 +238,36 @@ def test_input_extrapolation_removes_the_extra_lag_of_jacobi():
         make_algorithm("adaptive+x1")
 
 
-def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, capsys):
-    # crowd_air at a 10 ms communication step: the actuator-load loop diverges (it used to end
-    # with x = 2e67 m, believable headline metrics and exit 0); the piston leaves its stroke (or a
-    # chamber pressure its physical range) long before anything overflows
+@pytest.mark.parametrize("step, why", [
+    # the hold turns the end-cap impact into a bounce (-8 m/s) that stays within every bound: only
+    # the energy the coupling creates at the actuator-load bond shows it
+    ("0.01", "the coupling actuator <-> load created"),
+    # at 15 ms the start-up already (0.15 s: 24 J of 43 J), long before the impact diverges outright
+    # (the piston leaving its stroke at 6.9 s, what the bounds catch)
+    ("0.015", "diverged at t = 0.15 s: the coupling actuator <-> load created"),
+])
+def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, capsys, step, why):
+    # crowd_air at a 10 ms communication step used to end with x = 2e67 m, believable headline
+    # metrics and exit 0; before the sources stepped last (cosim.algorithms), with x leaving the
+    # stroke: both are caught long before anything overflows
     from cosim.cli import main
 
-    rc = main(["run", "crowd_air", "--step", "0.01", "--fmu-dir", str(fmu_dir), "-q", "--no-plots",
+    rc = main(["run", "crowd_air", "--step", step, "--fmu-dir", str(fmu_dir), "-q", "--no-plots",
                "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
-    assert rc == 4 and "diverged at t = " in err and ("actuator.p_" in err or "load.x" in err), err
+    assert rc == 4 and "diverged at t = " in err and why in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_the_plain_coupling_at_1ms_creates_almost_no_energy(fmu_dir):
+    """crowd_air at 1 ms: the actuator-load bond's residual, measured 1.9 J of 6.1 kJ (3.1e-4:
+    docs/architecture.md, 'Coupling energy'); bound about twice that."""
+    from cosim import run
+
+    r = run("crowd_air", progress=False, fmu_dir=fmu_dir)
+    (b,) = r.result.bonds
+    assert b["between"] == "actuator/load" and b["work"] > 5e3
+    assert 0.0 < r.metrics["coupling_energy_rel"] < 7e-4 and abs(r.metrics["coupling_energy"]) < 4.0
 
 
 def test_leftovers_of_killed_runs_are_swept(tmp_path, monkeypatch):
@@ -270,3 +289,107 @@ def test_leftovers_of_killed_runs_are_swept(tmp_path, monkeypatch):
     removed = sweep_stale()
     assert sorted(p.name for p in removed) == sorted([f"imhyd-cosim-{dead}-abc", f"imhyd-stream-{dead}-x.bin"])
     assert mine.exists() and other.exists()
+
+
+# ----------------------------------------------------------------------------- power bonds
+def _spring_mass(k=100.0, m=1.0, x0=0.1):
+    """spring: x_s' = v (its input, held), F = -k x_s, W_port += F v h (its own v);
+    mass: v' = F / m (its input, held), W_port += m (v1^2 - v0^2) / 2 (exact with F held).
+    A power bond: both publish W_port and feed each other."""
+    def spring_step(s, t, h):
+        s["W_port"] = s["W_port"] + s["F"] * s["v"] * h
+        s["x"] = s["x"] + s["v"] * h
+        s["F"] = -k * s["x"]
+
+    def mass_step(s, t, h):
+        v0 = s["v"]
+        s["v"] = v0 + s["F"] / m * h
+        s["W_port"] = s["W_port"] + 0.5 * m * (s["v"] ** 2 - v0 ** 2)
+
+    spring = MockSlave("spring", {"x": ("output", x0), "F": ("output", -k * x0), "v": ("input", 0.0),
+                                  "W_port": ("output", 0.0)}, spring_step)
+    mass = MockSlave("mass", {"v": ("output", 0.0), "F": ("input", -k * x0), "W_port": ("output", 0.0)}, mass_step)
+    return {"spring": spring, "mass": mass}, [("spring.F", "mass.F"), ("mass.v", "spring.v")]
+
+
+def _spring_mass_map(scheme, h, n, k=100.0, m=1.0, x0=0.1):
+    """The same system's discrete map, replayed here: the residual W_spring - W_mass after n steps."""
+    x, F, v, Ws, Wm = x0, -k * x0, 0.0, 0.0, 0.0
+    for _ in range(n):
+        if scheme == "gauss-seidel":  # spring (reads v_k), then mass (reads the new F)
+            Ws += F * v * h
+            x += v * h
+            F = -k * x
+            v1 = v + F / m * h
+        else:  # jacobi: both read the values at t_k
+            Ws += F * v * h
+            v1 = v + F / m * h
+            x += v * h
+            F = -k * x
+        Wm += 0.5 * m * (v1 ** 2 - v ** 2)
+        v = v1
+    return Ws - Wm, Ws
+
+
+def test_power_bond_residual_is_the_couplings_energy():
+    """A spring and a mass coupled through F and v, both publishing W_port: the guard's residual
+    is the discrete map's W_spring - W_mass (replayed independently), the run metrics carry it."""
+    from cosim.metrics import bond_metrics
+
+    slaves, conns = _spring_mass()
+    res = _run(slaves, conns, dt=0.002, t_end=1.0, record=["mass.v"], scheme="gauss-seidel")
+    (b,) = res.bonds
+    r_ref, _ = _spring_mass_map("gauss-seidel", 0.002, 500)
+    assert b["between"] == "spring/mass" and b["residual"] == pytest.approx(r_ref, rel=1e-9, abs=1e-12)
+    assert b["work"] > 0.3  # the spring's 0.5 J swing back and forth
+    m = bond_metrics(res.bonds)
+    assert m["coupling_energy"] == b["residual"] and m["coupling_energy_rel"] == pytest.approx(abs(r_ref) / b["work"])
+
+
+def test_a_coupling_that_creates_energy_fails_as_diverged():
+    """Jacobi on the spring and mass is explicit Euler: the energy grows by (1 + (omega h)^2) a
+    step.  At omega h = 0.2 the coupling's residual passes 20 % of the work through the bond
+    (plus the 10 J floor: scaled up) within the run; the message names both ends and the step."""
+    from cosim.observers import PowerBondGuard
+
+    slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)  # 5 kJ in the spring: above the floor
+    with pytest.raises(DivergenceError) as exc:
+        _run(slaves, conns, dt=0.02, t_end=20.0, record=["mass.v"], scheme="jacobi")
+    msg = str(exc.value)
+    assert "the coupling spring <-> mass created" in msg and "limit 20 %" in msg and "too coarse" in msg
+    assert exc.value.variable == "spring.W_port" and exc.value.partial is not None
+    n = int(round(exc.value.time / 0.02))
+    r, _ = _spring_mass_map("jacobi", 0.02, n, x0=10.0)
+    assert exc.value.value == pytest.approx(r, rel=1e-9)
+    (b,) = exc.value.partial.bonds
+    assert abs(r) > PowerBondGuard.REL_MAX * b["work"] + PowerBondGuard.ABS_FLOOR
+    r_before, _ = _spring_mass_map("jacobi", 0.02, n - 10, x0=10.0)  # the check before (every 10 steps)
+    assert abs(r_before) < abs(r)
+    # Gauss-Seidel on the same system is symplectic Euler: the energy error stays of order omega h
+    # (0.2 here: the guard's limit, the run fails at 0.2 s); at omega h = 0.02 it runs to the end
+    slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)
+    with pytest.raises(DivergenceError, match="the coupling spring <-> mass created"):
+        _run(slaves, conns, dt=0.02, t_end=20.0, record=["mass.v"], scheme="gauss-seidel")
+    slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)
+    res = _run(slaves, conns, dt=0.002, t_end=20.0, record=["mass.v"], scheme="gauss-seidel")
+    assert res.time[-1] == pytest.approx(20.0) and abs(res.bonds[0]["residual"]) < 0.05 * res.bonds[0]["work"]
+    # without the divergence checks (divergence=False) the guard is off too
+    slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)
+    res = _run(slaves, conns, dt=0.02, t_end=20.0, record=["mass.v"], scheme="jacobi", divergence=False)
+    assert res.bonds == []
+
+
+def test_only_connected_pairs_that_both_publish_port_work_are_bonds():
+    slaves, conns = _spring_mass()
+    slaves["other"] = MockSlave("other", {"W_port": ("output", 0.0), "u": ("input", 0.0)}, lambda s, t, h: None)
+    res = _run(slaves, conns + [("spring.x", "other.u")], dt=0.01, t_end=0.1, record=["mass.v"])
+    assert [b["between"] for b in res.bonds] == ["spring/mass", "spring/other"]
+    slaves, conns = _spring_mass()  # a mass that does not publish its port work: no bond
+    slaves["mass"] = MockSlave("mass", {"v": ("output", 0.0), "F": ("input", -10.0)},
+                               lambda s, t, h: s.__setitem__("v", s["v"] + s["F"] * h))
+    res = _run(slaves, conns, dt=0.01, t_end=0.1, record=["mass.v"])
+    assert res.bonds == []
+    slaves, conns = _spring_mass()  # W_port as an input is not a published port work
+    slaves["other"] = MockSlave("other", {"W_port": ("input", 0.0)}, lambda s, t, h: None)
+    res = _run(slaves, conns + [("spring.x", "other.W_port")], dt=0.01, t_end=0.1, record=["mass.v"])
+    assert [b["between"] for b in res.bonds] == ["spring/mass"]

@@ -182,7 +182,8 @@ KNOWN_FAILURES = {
     "pe": ALL, "discrete_rt": ALL, "position_switch": ALL,
     "load_switch": ALL, "ch9_3": ALL,
     "plsre": ALL,
-    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL + ("run",),
+    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ("steady", "overshoot", "oscillation"),
+    "pcls": ALL + ("run",),
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {

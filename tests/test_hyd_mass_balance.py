@@ -299,3 +299,43 @@ if __name__ == "__main__":  # the measured values of the bounds above
                     line += f" = {res['r'][0] / res['r_through']:.2e} of the throughput"
             print(line, flush=True)
     print("worst chamber ratio per mode:", {md.name: f"{v:.2e}" for md, v in worst.items()})
+
+
+@pytest.mark.parametrize("mechanics", [False, True])
+def test_port_work_is_the_work_through_the_rod(mechanics):
+    """W_port = W_hyd - W_fric - W_stop (int F_cyl v dt, F_cyl = F_hyd - F_friction + F_stop)
+    against independent measures of the same work: without mechanics the kernel's own integral
+    of F_cyl v_in (W_load) and a trapezoid quadrature of the published F_cyl times the given v;
+    with mechanics the work-energy theorem of eq. 5.18, int F_cyl v = W_ext + the kinetic energy
+    gained.  A PE stroke that ends on the end cap (the stop's work included)."""
+    from models.beam import RigidMass
+    from models.hydraulics.actuator import IDX
+
+    m = load_machine("backhoe_crowd")
+    u = dict(i_sa=1.0, i_sb=0.0, i_at=0.0, i_bt=1.2, p_s_cmd=12e6)
+    F_ext, dt = 5000.0, 1e-3
+    a = FourValveActuator(m, mechanics=mechanics, x0=0.6)
+    load = RigidMass.from_machine(m, x0=0.6)
+    W_quad, o = 0.0, a.outputs()
+    for _ in range(3000):
+        if mechanics:
+            o1 = a.step(dt, dict(u, F_ext=F_ext))
+        else:
+            v = load.v
+            o1 = a.step(dt, dict(u, x=load.x, v=v))
+            load.step(dt, o1["F_cyl"], F_ext)
+            W_quad += 0.5 * (o["F_cyl"] + o1["F_cyl"]) * v * dt
+        o = o1
+    s = a.get_state()
+    W_port = o["W_port"]
+    assert abs(W_port) > 1e3
+    assert o["x"] >= m.cylinder.stroke - 0.01 and abs(s[IDX["W_stop"]]) > 0.0  # it reached the end cap
+    if mechanics:
+        # two quadratures of the integrator through the end-cap impact: measured 1.3e-4 apart
+        # (2e-7 on a stroke that stays off the stop), bound about twice that
+        assert W_port == pytest.approx(s[IDX["W_load"]] + 0.5 * m.load.mass * o["v"] ** 2, rel=3e-4)
+    else:
+        assert W_port == pytest.approx(s[IDX["W_load"]], rel=1e-12)
+        # the 1 ms trapezoid of the sampled force misses the end-cap impact inside its step:
+        # measured 0.24 % off, bound twice that
+        assert W_port == pytest.approx(W_quad, rel=5e-3)

@@ -33,13 +33,18 @@ class PistonLoad(Protocol):
 
     State: ``y``, the load's own ODE state (``state_names``; with ``atol`` and ``fd_scale``,
     per entry, for an integrator that carries it, e.g. the monolithic plant); the saved state
-    ``get_state()`` is ``y`` followed by the time (time last, as FourValveActuator's), restored
-    by ``set_state(s)``.  Properties ``t``, ``x``, ``v`` (piston position [m] and velocity [m/s]).
+    ``get_state()`` is ``y``, the port work, then the time (time last, as FourValveActuator's),
+    restored by ``set_state(s)``.  Properties ``t``, ``x``, ``v`` (piston position [m] and
+    velocity [m/s]) and ``W_port``: the work [J] the cylinder force has done on the load since
+    it was made, int F_cyl v dt with the load's own v over the steps it took (the load's end of
+    the power bond F_cyl, v; the Actuator's end is its ``W_port``: their difference is the
+    energy a co-simulation's coupling created, cosim.observers.PowerBondGuard).
 
     * ``step(dt, F_cyl, external=0.0, *, dF_dx=0.0, dF_dv=0.0, dF_dt=0.0)``: advance by dt with
       F_cyl and ``external`` held; the keywords are co-simulation interface terms (the cylinder
       force's sensitivity to the load's own motion within the step, and its ramp about the
-      step's middle); a load that cannot use one refuses a non-zero value, naming it;
+      step's middle); a load that cannot use one refuses a non-zero value, naming it; adds the
+      step's int F v dt to ``W_port``;
     * ``derivatives(t, y, F_cyl, external=0.0)``: the pure right-hand side dy/dt;
     * ``outputs(y=None)`` -> (x, v) of state y (default: now); ``named_outputs(y)`` -> a dict of
       what else the load shows at state y (the beam: angle, rate, tip deflection, modal
@@ -71,6 +76,7 @@ class PistonLoad(Protocol):
     def x(self) -> float: ...
     @property
     def v(self) -> float: ...
+    W_port: float
     def step(self, dt: float, F_cyl: float, external: float = 0.0, *, dF_dx: float = 0.0,
              dF_dv: float = 0.0, dF_dt: float = 0.0) -> None: ...
     def derivatives(self, t: float, y: np.ndarray, F_cyl: float, external: float = 0.0) -> np.ndarray: ...
@@ -291,6 +297,7 @@ class RigidMass:
         self._y = np.array([require_finite("x0", x0), require_finite("v0", v0)])
         self._t = 0.0
         self.v_mean = float(self._y[1])  #: mean velocity over the last step [m/s] (v0 before the first)
+        self.W_port = 0.0  #: int F_cyl v dt [J] over the steps taken (:class:`PistonLoad`)
 
     @classmethod
     def from_machine(cls, machine, x0: float = 0.0) -> "RigidMass":
@@ -388,6 +395,11 @@ class RigidMass:
             e, de, _, _ = expm(A * dt) @ np.array([0.0, 0.0, 1.0, 0.0])
             self._y = np.array([x + v * dt + e, v + de])
         self.v_mean = float((self._y[0] - x) / dt)  # mean velocity over the step (displacement / dt)
+        x1, v1 = self._y.tolist()
+        # the step's int F_cyl v dt from the work-energy theorem of eq. 5.18 (exact for any F_cyl(s)
+        # the step used, ramp and interface terms included, as the motion is integrated exactly):
+        # the kinetic energy gained plus the work against F_const + external, both held
+        self.W_port += 0.5 * M * (v1 * v1 - v * v) + (self.params.F_const + external) * (x1 - x)
         self._t += dt
 
     @property
@@ -408,14 +420,14 @@ class RigidMass:
         return 0.5 * self.params.mass * v * v + self.params.F_const * x
 
     def get_state(self) -> np.ndarray:
-        """(x, v, t): the state, time last."""
-        return np.concatenate([self._y, [self._t]])
+        """(x, v, W_port, t): the state, the port work, time last."""
+        return np.concatenate([self._y, [self.W_port, self._t]])
 
     def set_state(self, s) -> None:
         s = np.array(s, dtype=float)
-        if s.shape != (3,) or not np.all(np.isfinite(s)):
-            raise ParameterError(f"RigidMass state must be 3 finite numbers (x, v, t), got {s!r}")
-        self._y, self._t = s[:2].copy(), float(s[2])
+        if s.shape != (4,) or not np.all(np.isfinite(s)):
+            raise ParameterError(f"RigidMass state must be 4 finite numbers (x, v, W_port, t), got {s!r}")
+        self._y, self.W_port, self._t = s[:2].copy(), float(s[2]), float(s[3])
 
 
 # ---------------------------------------------------------------- flexible beam
@@ -524,6 +536,7 @@ class FlexibleBeamLoad:
         self._y[0] = theta0
         self._y[n + 1] = require_finite("omega0", omega0)
         self._t = 0.0
+        self.W_port = 0.0  #: int F_cyl v dt [J] over the steps taken (:class:`PistonLoad`)
 
     # ---------------------------------------------------------- construction
     @classmethod
@@ -694,7 +707,9 @@ class FlexibleBeamLoad:
         """Advance by dt with F_cyl and the external moment held (classical RK4,
         sub-stepped so that h * omega_max <= h_omega for the highest mode).  The beam takes the
         cylinder force held over its step: the interface terms of :class:`PistonLoad` must be 0
-        (the beam's coarse-step coupling is the impedance coupling, docs/architecture.md)."""
+        (the beam's coarse-step coupling is the impedance coupling, docs/architecture.md).
+        With F_cyl held, the step's int F_cyl v dt is F_cyl times the piston's displacement
+        (``W_port``; x of eq. 7.18, flexure included)."""
         require_positive("dt", dt)
         F_cyl = require_finite("F_cyl", F_cyl)
         external = require_finite("external", external)
@@ -706,8 +721,10 @@ class FlexibleBeamLoad:
         y = self._y.copy()
         if not self._step_k(self._bs, self._lk, self._modes, y, F_cyl, external, dt, nsub):
             raise FloatingPointError(f"beam state became non-finite at t = {self._t + dt!r} (F_cyl = {F_cyl!r})")
+        x0 = self.outputs(self._y)[0]
         self._y = y
         self._t = self._t + dt
+        self.W_port += F_cyl * (self.outputs(y)[0] - x0)
 
     # ------------------------------------------------------------- outputs
     @property
@@ -753,12 +770,12 @@ class FlexibleBeamLoad:
         return self._phi_L * self._y[1:self.n + 1] if self.n else np.zeros(0)
 
     def get_state(self) -> np.ndarray:
-        """(y, t): the state (``state_names``), time last."""
-        return np.concatenate([self._y, [self._t]])
+        """(y, W_port, t): the state (``state_names``), the port work, time last."""
+        return np.concatenate([self._y, [self.W_port, self._t]])
 
     def set_state(self, s) -> None:
         s = np.array(s, dtype=float)
-        if s.shape != (2 * self.n + 3,) or not np.all(np.isfinite(s)):
+        if s.shape != (2 * self.n + 4,) or not np.all(np.isfinite(s)):
             raise ParameterError(
-                f"FlexibleBeamLoad state must be {2 * self.n + 3} finite numbers (y, t), got shape {s.shape}")
-        self._y, self._t = s[:-1].copy(), float(s[-1])
+                f"FlexibleBeamLoad state must be {2 * self.n + 4} finite numbers (y, W_port, t), got shape {s.shape}")
+        self._y, self.W_port, self._t = s[:-2].copy(), float(s[-2]), float(s[-1])

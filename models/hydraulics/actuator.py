@@ -160,6 +160,9 @@ OUTPUT_NAMES = (
     # the energy accumulators that close the balance with E_pump and E_throttle (models.energy):
     # E_pump = E_throttle + E_check + E_makeup + E_reducer + E_relief + E_tank + W_hyd + E_compression
     "E_check", "E_makeup", "E_reducer", "E_relief", "E_tank", "W_hyd", "E_compression",
+    # the work through the rod, int F_cyl v dt = W_hyd - W_fric - W_stop (F_cyl = F_hyd - F_friction
+    # + F_stop): the actuator's end of the power bond with its load (PistonLoad.W_port)
+    "W_port",
 )
 #: the energy accumulators published after t_cav_b, in OUTPUT_NAMES order (state names; E_compression
 #: is the sum of E_comp_a, E_comp_b, E_comp_s, E_comp_r)
@@ -170,6 +173,7 @@ O_FCYL = OUTPUT_NAMES.index("F_cyl")
 O_STATE = OUTPUT_NAMES.index("t")  #: first of the outputs read from the state
 I_EPUMP, I_ETHR, I_TCAV = IDX["E_pump"], IDX["E_thr_sa"], IDX["t_cav_a"]
 I_ECHECK, I_WHYD, I_ECOMP = IDX["E_check"], IDX["W_hyd"], IDX["E_comp_a"]
+I_WFRIC, I_WSTOP = IDX["W_fric"], IDX["W_stop"]
 assert STATE_NAMES[I_ECHECK:I_ECHECK + 5] == ENERGY_OUTPUTS[:5]
 
 #: the actuator's parameters as the kernels see them (records of the machine's dataclasses,
@@ -458,6 +462,7 @@ def _outputs_at(P, u, y, ctx, out):
         out[o + 11 + k] = y[I_ECHECK + k]
     out[o + 16] = y[I_WHYD]
     out[o + 17] = y[I_ECOMP] + y[I_ECOMP + 1] + y[I_ECOMP + 2] + y[I_ECOMP + 3]
+    out[o + 18] = y[I_WHYD] - y[I_WFRIC] - y[I_WSTOP]
 
 
 def _derivatives(P, u, y, dy):
