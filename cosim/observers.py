@@ -482,7 +482,6 @@ class PowerBondGuard(Observer):
         self.bonds: list[dict] = []
 
     def start(self, ex, t0: float) -> None:
-        self._ex = ex
         has = {c.name for c in ex.system.components
                if (v := ex.slaves[c.name].vars.get(PORT_WORK)) is not None and v.causality == "output"
                and v.type == "Real"}
@@ -495,13 +494,19 @@ class PowerBondGuard(Observer):
                 if key not in pairs:
                     pairs.append(key)
         self.bonds = []
+        self._reads: dict[str, tuple] = {}  # instance -> (slave, vr array, value buffer): one fmi2GetReal
+        for name in {n for p in pairs for n in p}:
+            sl = ex.slaves[name]
+            self._reads[name] = (sl, (ctypes.c_uint * 1)(sl.vars[PORT_WORK].vr), (ctypes.c_double * 1)())
         for a, b in pairs:
             wa, wb = self._read(a), self._read(b)
             self.bonds.append({"between": f"{a}/{b}", "a": a, "b": b, "w0": (wa, wb), "w": (wa, wb), "work": 0.0,
                                "residual": 0.0, "rel_max": 0.0, "t_rel_max": t0})
 
     def _read(self, name: str) -> float:
-        return float(self._ex.slaves[name].get_value(PORT_WORK))
+        sl, vr, buf = self._reads[name]
+        sl.get_real(vr, 1, buf)
+        return buf[0]
 
     def step_done(self, t: float, k: int) -> None:
         if self.bonds and k % self.check_every == 0:

@@ -537,6 +537,7 @@ class FlexibleBeamLoad:
         self._y[n + 1] = require_finite("omega0", omega0)
         self._t = 0.0
         self.W_port = 0.0  #: int F_cyl v dt [J] over the steps taken (:class:`PistonLoad`)
+        self._xv = (None, (math.nan, math.nan))  #: (the state array, its (x, v)) after the last step
 
     # ---------------------------------------------------------- construction
     @classmethod
@@ -721,10 +722,13 @@ class FlexibleBeamLoad:
         y = self._y.copy()
         if not self._step_k(self._bs, self._lk, self._modes, y, F_cyl, external, dt, nsub):
             raise FloatingPointError(f"beam state became non-finite at t = {self._t + dt!r} (F_cyl = {F_cyl!r})")
-        x0 = self.outputs(self._y)[0]
+        y0 = self._y
+        x0 = self._xv[1][0] if self._xv[0] is y0 else self.outputs(y0)[0]
         self._y = y
         self._t = self._t + dt
-        self.W_port += F_cyl * (self.outputs(y)[0] - x0)
+        xv = self.outputs(y)
+        self._xv = (y, xv)  # (x, v) of this state: the properties and the next step read it
+        self.W_port += F_cyl * (xv[0] - x0)
 
     # ------------------------------------------------------------- outputs
     @property
@@ -737,11 +741,11 @@ class FlexibleBeamLoad:
 
     @property
     def x(self) -> float:
-        return self.outputs(self._y)[0]
+        return (self._xv[1] if self._xv[0] is self._y else self.outputs(self._y))[0]
 
     @property
     def v(self) -> float:
-        return self.outputs(self._y)[1]
+        return (self._xv[1] if self._xv[0] is self._y else self.outputs(self._y))[1]
 
     @property
     def theta(self) -> float:
