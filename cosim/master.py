@@ -93,7 +93,8 @@ def simulate(
 
     ``scheme``: "gauss-seidel" (default: each component, in the order of
     ``system.components``, sees the outputs its predecessors produced in this
-    step), "jacobi" (every component sees the outputs of the previous
+    step; a source, a component nothing is connected into, steps last, so every
+    component sees its value at the step's start: cosim.algorithms), "jacobi" (every component sees the outputs of the previous
     communication point, as native engines such as ecos do) or an
     :class:`cosim.algorithms.Algorithm`.
 

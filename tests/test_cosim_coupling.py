@@ -149,8 +149,8 @@ def test_crowd_air_at_5_ms(fmu_dir):
     sel = t < 5.8  # the stroke (the end-cap impact at 6 s is a sharp event both resolve differently)
     v = np.interp(t, r.result.time, r.result["load.v"])
     err = np.sqrt(np.mean((v - ref.result["load.v"])[sel] ** 2)) / np.max(np.abs(ref.result["load.v"]))
-    # measured 0.72 % against this 1 ms run before issue 13's controllers; 1.39 % now, of which the
-    # 1 ms zero-order-hold run is the larger part: it is itself 1.21 % off the same system at 0.1 ms
+    # measured 0.72 % against this 1 ms run before issue 13's controllers; 1.40 % now, of which the
+    # 1 ms zero-order-hold run is the larger part: it is itself 1.26 % off the same system at 0.1 ms
     # over the stroke (this run 0.88 %).  Both errors sit in the first 0.5 s: the head chamber at the
     # vapour floor, the rod chamber's pressure the compression of the coupling's piston displacement
     # (1 ms hold: -4 % at 0.02 s, this run +12 %), which the controller samples every 10 ms
@@ -178,17 +178,19 @@ def _rms(ref, res, t_end=np.inf):
 
 def test_impedance_coupling_crowd_air_at_5_ms(fmu_dir):
     # against the same system at 0.1 ms (the reference of benchmarks/coupling_table.py), over the
-    # stroke (until 0.98 of its stroke time): measured 0.458 % in velocity, +0.038 % pump energy; the
-    # zero-order hold at 5 ms 0.78 % (and the end-cap bounce after it), at 1 ms 1.21 %
+    # stroke (until 0.98 of its stroke time): measured 0.143 % in velocity, -0.006 % pump energy,
+    # stroke time +1 ms (0.458 %, +0.038 % and 2 ms while the duty cycle stepped first and the
+    # controller saw its command one step early: docs/architecture.md, change 12); the zero-order
+    # hold at 1 ms 1.26 %, at 5 ms it fails (the end-cap bounce: the coupling-energy guard)
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=1e-4)
     r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, impedance=True)
     assert [c.name for c in r.system.components] == ["duty", "controller", "actuator", "load"]
     assert r.system.component("actuator").parameters["mechanics"] is True
     t_s = 0.98 * ref.metrics["stroke_time"]
-    assert _rms(ref, r, t_s) < 0.009
+    assert _rms(ref, r, t_s) < 0.003
     E = [np.interp(t_s, x.result.time, x.result["actuator.E_pump"]) for x in (ref, r)]
-    assert E[1] / E[0] - 1 == pytest.approx(0.0, abs=8e-4)
-    assert r.metrics["stroke_time"] == pytest.approx(ref.metrics["stroke_time"], abs=5e-3)  # measured 2 ms
+    assert E[1] / E[0] - 1 == pytest.approx(0.0, abs=2e-4)
+    assert r.metrics["stroke_time"] == pytest.approx(ref.metrics["stroke_time"], abs=3e-3)  # measured 1 ms
     # the end-cap impact resolved inside the actuator's step: held at the cap (no bounce)
     x = r.result["load.x"]
     after = x[int(np.argmax(x >= ref.metrics["x_end"] - 1e-3)):]
@@ -198,9 +200,9 @@ def test_impedance_coupling_crowd_air_at_5_ms(fmu_dir):
 
 def test_impedance_coupling_boom_switch_at_5_ms(fmu_dir):
     # against the monolithic ActuatorBeam FMU (benchmarks/coupling_table.py): measured 0.137 % in velocity
-    # over the run, -0.009 % pump energy, the PE -> HSRE switch at the reference's sample (2.52 s: the
-    # reference is 21 um short of 400 mm at the 2.51 s sample; the zero-order hold at 1 to 5 ms is past it
-    # and switches a sample early, 3.0-3.6 % then)
+    # over the run, -0.008 % pump energy, the PE -> HSRE switch 4 ms after the reference's (2.531 s since
+    # the sources step last, 2.52 s before; the zero-order hold at 1 to 5 ms switches a sample early,
+    # 3.0-3.6 % then)
     import sys
     from pathlib import Path
 
