@@ -274,3 +274,28 @@ def test_unknown_kind_and_set_state_shape():
     ctrl = make_controller("pe", M)
     with pytest.raises(ParameterError, match="state"):
         ctrl.set_state(np.zeros(3))
+
+
+def test_interpolating_controller_keeps_its_mode_on_the_end_cap():
+    """ch9_3 on the crowd (band 10-17 kN): a load estimate swinging across F_2 moves the mode
+    between the blend (8) and PE (1) in the free stroke, but not within SEARCH_END_FRACTION of
+    the end the extension heads for, where the cap carries the force (crowd_air's end-cap bounce
+    made it 8 -> 1 -> 8 -> 1 within 40 ms)."""
+    from models.control.base import SEARCH_END_FRACTION
+
+    stroke = M.cylinder.stroke
+
+    def modes(x):
+        ctrl = make_controller("ch9_3", M, load_tau=1e-3, open_omega=1e3, inertia_compensation=False)
+        out = []
+        for k in range(80):
+            F = 13e3 if k < 40 else (25e3 if (k // 4) % 2 else 5e3)  # in the band, then swinging
+            o = ctrl.step(k * 0.01, meas_for(F, v_cmd=0.1, v=0.1, x=x))
+            out.append(o)
+        return out
+
+    free = modes(0.4)
+    assert free[39].mode == 8 and {o.mode for o in free[45:]} == {1, 4}  # follows the swinging load
+    cap = modes(stroke * (1 - 0.5 * SEARCH_END_FRACTION))
+    assert cap[39].mode == 8 and {o.mode for o in cap} <= {0, 8}  # kept: no switching on the cap
+    assert all(max(o.currents) > 0.0 for o in cap[40:])  # and still moving the piston

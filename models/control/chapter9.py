@@ -28,7 +28,10 @@ v_blend is the quasi-static speed of the blend at the measured pressures
 scales the steady speed exactly (same pressures, all flows times the scale).
 While 0 < w < 1 three valves (K_sa, K_at, K_bt) are open, so the controller
 reports mode 8 (the PLSRE flow path; it also selects the reverse curve for
-K_at); 4 for w = 0, 1 for w = 1.
+K_at); 4 for w = 0, 1 for w = 1.  Within ``SEARCH_END_FRACTION`` of the stroke's end
+(models.control.base, as the start-up search) the mode is kept: there the end cap, not
+the load, carries the force, and the inertia-compensated estimate swings by kilonewtons
+with the impact's bounce (crowd_air: 8 -> 1 -> 8 -> 1 within 40 ms at the cap without it).
 
 Chapter 9 gives no numbers for the range: F_1 = 10 kN, F_2 = 17 kN are
 *assumed* (centred on controller 2's 13.5 kN switching load).
@@ -82,14 +85,35 @@ class InterpolatingController(DiscreteController):
     def __init__(self, machine: Machine, params: InterpParams | None = None, log=None) -> None:
         p = params if params is not None else InterpParams()
         super().__init__(machine, p, log)
+        self._mode_kept = False  #: this sample keeps the mode (on the end cap): _select sets it first
 
     def weight(self, F: float) -> float:
         p = self.params
         return min(max((F - p.F_1) / (p.F_2 - p.F_1), 0.0), 1.0)
 
+    #: the blend's weight while its mode is kept on the end cap stays this far inside (0, 1): the
+    #: three-valve flow path of mode 8 (a weight of 0 or 1 is the pure mode's two valves)
+    HELD_EDGE = 1e-3
+
+    def _blend_weight(self) -> float:
+        """The weight of this sample: ``weight(F)``, or, with the mode kept on the end cap, the
+        weight of that mode (1 for PE, 0 for LSRE, the estimate's within the blend for 8)."""
+        w = self.weight(self._F)
+        if not self._mode_kept:
+            return w  # the mode follows from w (_select)
+        if self._mode == MODE_PE:
+            return 1.0
+        if self._mode == MODE_LSRE:
+            return 0.0
+        return min(max(w, self.HELD_EDGE), 1.0 - self.HELD_EDGE)
+
     def _select(self, meas: Measurement, v_target: float) -> None:
         self._update_load(meas)
+        self._mode_kept = False
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
+            if self._mode in (MODE_LSRE, MODE_PE, MODE_PLSRE) and not self.stroke_ahead(meas.x, 1.0):
+                self._mode_kept = True  # on the end cap the cap carries the force: no load to follow
+                return
             w = self.weight(self._F)
             self._mode = MODE_LSRE if w <= 0.0 else (MODE_PE if w >= 1.0 else MODE_PLSRE)
         else:
@@ -98,7 +122,7 @@ class InterpolatingController(DiscreteController):
     def _capability(self, meas: Measurement) -> tuple[float, float]:
         if self._mode not in (MODE_LSRE, MODE_PE, MODE_PLSRE):
             return super()._capability(meas)
-        w = self.weight(self._F)
+        w = self._blend_weight()
         v_pe = mode_speed_limit(self.machine, MODE_PE, self._F, meas.p_r, self._keq_sp[MODE_PE])
         v_ls = mode_speed_limit(self.machine, MODE_LSRE, self._F, self.p_r_max,
                                 self._keq_sp[MODE_LSRE])
@@ -113,7 +137,7 @@ class InterpolatingController(DiscreteController):
         if mode not in (MODE_LSRE, MODE_PE, MODE_PLSRE):
             return super()._compute(meas, v_ref, dt)
         F, Fo = self._F, self._F_open  # set points / valve openings (models.control.discrete)
-        w = self.weight(F)
+        w = self._blend_weight()
         if w <= 0.0 or w >= 1.0:
             K4, _ = self.openings(mode, v_ref, Fo, meas)
             ps, pr = self.setpoint(mode, v_ref, F, meas)
