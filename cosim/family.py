@@ -4,7 +4,7 @@
 
 The machines come from :mod:`models.machines.family`; every (machine, controller, load) runs the
 standard duty cycle (:func:`duty_cycle`) through the plant FMUs (``cosim.runs.run``, a
-scenario with the machine file, hold start, interface-Jacobian coupling at :data:`STEP`) and is
+scenario with the machine file, hold start, the impedance coupling at :data:`STEP`: :func:`run_cycle`) and is
 judged by the checks of :func:`evaluate` (docs/family.md states each rule).  The runs go to
 worker processes (:func:`cosim.gate.isolate.run_child`, the comparison gate's process
 machinery: one process per chunk of machines, in its own temporary folder, killed after a
@@ -32,13 +32,14 @@ import numpy as np
 from cosim.errors import EXIT_OK, EXIT_REGRESSION, EXIT_UNUSABLE, InputError
 
 __all__ = ["Cycle", "duty_cycle", "scenario_for", "evaluate", "steady_error", "overshoot", "ac_power_ratio",
-           "cavitation_outside", "run_family", "Family", "LOADS", "CHECKS", "STEP", "cmd_family"]
+           "cavitation_outside", "run_cycle", "run_family", "Family", "LOADS", "CHECKS", "STEP", "cmd_family"]
 
 # ----------------------------------------------------------------------------- the duty cycle
 #: timing of the standard cycle [s]: rest, ramp, hold, reversal (through zero), hold, ramp, rest
 T_REST, T_RAMP, T_HOLD, T_REST_END = 0.05, 0.15, 0.7, 0.1
-#: communication step [s] with the interface-Jacobian coupling (docs/architecture.md: within
-#: 0.5 % of the 0.1 ms reference on crowd_air at 2 ms)
+#: communication step [s] with the impedance coupling (docs/architecture.md: crowd_air 0.03 % off
+#: the 0.1 ms reference over the stroke at 2 ms; the family's verdicts at 5 ms are the same but for
+#: one or two runs per controller, docs/family.md)
 STEP = 0.002
 #: the command: this fraction of PE's capability against the load (eq. 6.19-6.31), capped at
 #: PE's flow limit (the speed at which the pump still fills the head chamber)
@@ -258,9 +259,20 @@ def evaluate(machine, cycle: Cycle, t, d: dict) -> dict[str, dict]:
 
 
 # ----------------------------------------------------------------------------- one worker process
-def _run_case(fm, mfile: Path, controller: str, load: str, fmu_dir: str) -> dict:
+def run_cycle(sc, controller: str, fmu_dir):
+    """One family run of scenario ``sc`` (:func:`scenario_for`): the impedance coupling (the
+    actuator integrates the piston with the load's mass, so an end-cap impact or a runaway is
+    resolved inside its implicit step, not by the coupling; with the interface-Jacobian coupling
+    the family's pcls runaway into the cap ended as a diverged run), what :func:`evaluate` reads
+    recorded.  The ``cosim.runs.Run``."""
     from cosim.runs import run
     from cosim.scenarios import default_record
+
+    return run(sc, controller=controller, progress=False, impedance=True, fmu_dir=fmu_dir,
+               record=default_record(sc) + record_extra())
+
+
+def _run_case(fm, mfile: Path, controller: str, load: str, fmu_dir: str) -> dict:
     from models.machines.family import to_machine
 
     machine = to_machine(fm)
@@ -270,8 +282,7 @@ def _run_case(fm, mfile: Path, controller: str, load: str, fmu_dir: str) -> dict
            "F": cycle.F, "v_cmd": cycle.v}
     t0 = _time.perf_counter()
     try:
-        r = run(sc, controller=controller, progress=False, jacobian=True, fmu_dir=fmu_dir,
-                record=default_record(sc) + record_extra())
+        r = run_cycle(sc, controller, fmu_dir)
         rec["checks"] = evaluate(machine, cycle, r.result.time, r.result.data)
         rec["status"] = "ok"
         rec["E_pump"] = float(r.metrics.get("E_pump", math.nan))
@@ -444,7 +455,7 @@ def run_family(n: int = 50, seed: int = 0, controllers: list[str] | None = None,
 
 def rerun_command(case_dir: Path, controller: str, out: str) -> str:
     return (f"python -m cosim run {case_dir / 'scenario.toml'} --controller {controller} "
-            f"--interface-jacobian --out {out}")
+            f"--interface-impedance --out {out}")
 
 
 def write_family(fam: Family, folder: Path, final: Path | None = None) -> None:

@@ -182,8 +182,7 @@ KNOWN_FAILURES = {
     "pe": ALL, "discrete_rt": ALL, "position_switch": ALL,
     "load_switch": ALL, "ch9_3": ALL,
     "plsre": ALL,
-    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ("steady", "overshoot", "oscillation"),
-    "pcls": ALL + ("run",),
+    "phsre": ("steady", "oscillation", "cavitation"), "plsrr": ALL, "pcls": ALL,
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
@@ -258,9 +257,8 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
     datasheet numbers, through the FMUs with every shipped controller, the family's duty cycle
     and checks, both loads.  Every run not in M63_KNOWN passes; a listed run that passes is
     printed (remove it)."""
-    from cosim.family import duty_cycle, evaluate, record_extra, scenario_for
-    from cosim.runs import run
-    from cosim.scenarios import SHIPPED_CONTROLLERS, default_record
+    from cosim.family import duty_cycle, evaluate, run_cycle, scenario_for
+    from cosim.scenarios import SHIPPED_CONTROLLERS
     from models.machines import MACHINE_DIR
 
     mfile = str(MACHINE_DIR / "datasheet_63mm.toml")
@@ -270,8 +268,7 @@ def test_the_63mm_datasheet_machine(fmu_dir, capsys):
         for load in ("opposing", "assisting"):
             cyc = duty_cycle(m, load)
             sc = scenario_for(mfile, cyc, f"m63_{load}")
-            r = run(sc, controller=kind, progress=False, jacobian=True, fmu_dir=fmu_dir,
-                    record=default_record(sc) + record_extra())
+            r = run_cycle(sc, kind, fmu_dir)
             failed = {k: c["detail"] for k, c in evaluate(m, cyc, r.result.time, r.result.data).items()
                       if not c["passed"]}
             if failed and (kind, load) not in M63_KNOWN:
