@@ -76,6 +76,11 @@ def test_contract_table_is_the_docs_table():
     assert "**refused**" in changes
     section = doc[doc.index("## Controller FMUs"):doc.index("### Changes")]
     assert section.count("optional for a vendor FMU") == 2 and "Optional parameters" in section
+    # the contract keeps its own text of the mode numbers (the gate loads without the models'
+    # compiled packages, 0.26 s of imports); it must say what models.modes.core.Mode says
+    from models.modes.core import mode_legend
+
+    assert {v.name: v.meaning for v in gc.VARIABLES}["mode"] == mode_legend()
 
 
 def test_every_variant_builds_and_ok_passes_fmpy_validation(cfmus):
