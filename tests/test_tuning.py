@@ -179,3 +179,28 @@ def test_anti_cavitation_follow_up_feeds_the_inlet_at_the_measured_speed():
     K_o, vo_o = c.openings(1, 0.1, 30e3, opp)
     K_o2, _ = c.openings(1, 0.1, 30e3, opp._replace(v=0.1))
     assert "cavitation" not in vo_o.limits and K_o == K_o2
+
+
+def test_follow_up_where_another_limit_sets_the_openings():
+    """PR retraction with an overrunning load (F > 0 opposes extension: it assists retraction) where
+    section 2.4's cavitation limit does not set the ratio (the family's m033 at the final stop): the
+    fed rod chamber at the vapour floor and the piston faster than the reference, the inlet K_sb
+    grows by |v| / |v_ref| all the same (until 2026-12-24 only under the cavitation limit: the rod
+    chamber sat at the floor for 170 ms); the outlet K_at keeps the reference's sizing."""
+    from models.control.base import Measurement, follow_up_gain
+
+    c = make_controller("pe", CROWD)
+    F, v_ref = 20e3, -0.1
+    A_a = CROWD.cylinder.A_a
+    slow = Measurement(v_ref, F / A_a, -0.05e6, 3e6, 0.7e6, 0.4, v_ref)  # rod chamber at the floor
+    fast = slow._replace(v=1.3 * v_ref)
+    K_slow, vo = c.openings(2, v_ref, F, slow)
+    K_fast, _ = c.openings(2, v_ref, F, fast)
+    assert "cavitation" not in vo.limits  # another limit set the openings
+    gain = follow_up_gain(fast.v, v_ref)
+    assert gain == pytest.approx(1.3)
+    assert K_slow[1] > 0.0 and K_fast[1] == pytest.approx(min(gain * K_slow[1], CROWD.valves.sb.K_max), rel=1e-12)
+    assert K_fast[2] == K_slow[2]
+    # the same speeds under a load that opposes the retraction (F < 0): the inlet drives, no follow-up
+    K_o, _ = c.openings(2, v_ref, -F, fast._replace(p_a=0.5e6, p_b=8e6))
+    assert K_o == c.openings(2, v_ref, -F, slow._replace(p_a=0.5e6, p_b=8e6))[0]

@@ -138,6 +138,17 @@ def follow_up_gain(v: float, v_ref: float) -> float:
 
 
 @jitable
+def follows_up(grow: float, direction: float, F: float, p_fed: float, p_follow_up: float, stroke: float,
+               x: float, v_ref: float) -> bool:
+    """The anti-cavitation follow-up applies (docs/discrete_controller.md; the discrete modes and
+    the CVMs alike): the piston faster than the reference (``grow`` = :func:`follow_up_gain` > 1)
+    under a load that overruns the motion (it assists the mode's direction: direction x F < 0),
+    the fed chamber below ``p_follow_up``, not on the last part of the stroke."""
+    return (grow > 1.0 and direction * F < 0.0 and p_fed < p_follow_up
+            and stroke_ahead_of(stroke, x, v_ref))
+
+
+@jitable
 def stroke_ahead_of(stroke: float, x: float, v_ref: float) -> bool:
     """The piston is further than SEARCH_END_FRACTION of the stroke from the end that a motion
     at v_ref heads for (there the end cap, not the load, stops it)."""
@@ -354,7 +365,7 @@ def follow_up(b, direction, F, K_sa, K_sb, K_at, K_bt, inlet_sa, inlet_sb, inlet
     measured speed (:func:`follow_up_gain`), at most K_max.  Returns the four conductances."""
     grow = follow_up_gain(v, v_ref)
     p_fed = p_a if direction > 0 else p_b  # the inlet chamber
-    if not (grow > 1.0 and direction * F < 0.0 and p_fed < b.p_follow_up and stroke_ahead_of(b.stroke, x, v_ref)):
+    if not follows_up(grow, direction, F, p_fed, b.p_follow_up, b.stroke, x, v_ref):
         return K_sa, K_sb, K_at, K_bt
     return (min(grow * K_sa, b.K_max_sa) if inlet_sa else K_sa, min(grow * K_sb, b.K_max_sb) if inlet_sb else K_sb,
             min(grow * K_at, b.K_max_at) if inlet_at else K_at, min(grow * K_bt, b.K_max_bt) if inlet_bt else K_bt)

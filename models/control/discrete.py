@@ -57,7 +57,7 @@ from typing import NamedTuple
 from models import modes
 from models.compiled import entry, jitable
 from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller, finish_sample,
-                                 follow_up_gain, Measurement, stroke_ahead_of)
+                                 follow_up_gain, follows_up, Measurement)
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams, rate_limit
 from models.machines import Machine, ParameterError, require_finite, require_range
 from models.modes.core import (LIMIT_BIT, limit_names, p_eq_core, p_eq_measured_core, return_setpoint_core,
@@ -73,7 +73,7 @@ RETRACT_MODES = (MODE_PR, MODE_LSRR)
 #: sqrt(P_eq) >> K_max for any v > 1 mm/s on the four machines), *assumed*
 DRIVE_EPS = 1.0e-6
 POLICIES = ("fixed", "realtime", "position", "load")
-LIMIT_BIT_NO_DRIVE, LIMIT_BIT_CAVITATION = LIMIT_BIT["no_drive"], LIMIT_BIT["cavitation"]
+LIMIT_BIT_NO_DRIVE = LIMIT_BIT["no_drive"]
 
 
 @dataclass(frozen=True)
@@ -326,8 +326,7 @@ def discrete_openings(c, mode, v_ref, F, p_a, p_b, p_s, p_r, x, v, p_s_last, p_r
     ext = extends(mode)
     va, vb = open_valve_indices(mode)
     p_fed = p_a if ext else p_b  # the chamber the inlet feeds
-    if (grow > 1.0 and vo[3] & LIMIT_BIT_CAVITATION and p_fed < c.p_follow_up
-            and stroke_ahead_of(c.stroke, x, v_ref)):
+    if follows_up(grow, 1.0 if ext else -1.0, F, p_fed, c.p_follow_up, c.stroke, x, v_ref):
         # overrunning load faster than the reference (a deceleration the outlet is still
         # braking): the inlet passes the flow of the speed the piston has, not of v_ref, or
         # the fed chamber cavitates ("Anti-cavitation follow-up", docs/discrete_controller.md)
