@@ -107,7 +107,8 @@ def cmd_machine_check(args) -> int:
     print(f"controller tuning (docs/tuning.md): LSRE force capability {tuning.lsre_force_capability(m) / 1e3:.4g} kN; "
           f"regen_load {tuning.regen_load(m) / 1e3:.4g} kN ({'control.regen_load of the file' if stated else 'rule'}); "
           f"ch9_3 band {F_1 / 1e3:.4g} .. {F_2 / 1e3:.4g} kN; "
-          f"start-up search {tuning.search_rate(m) / 1e6:.3g} MPa/s; {lb}")
+          f"start-up search {tuning.search_rate(m) / 1e6:.3g} MPa/s; {lb}; accel_limit {tuning.accel_limit(m):.4g} m/s^2 "
+          f"({'control.accel_limit of the file' if m.control.accel_limit is not None else 'rule'})")
     for w in s.warnings:
         print(f"warning: {w}")
     if missing is not None:

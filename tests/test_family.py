@@ -186,8 +186,8 @@ KNOWN_FAILURES = {
 }
 #: pass-rate floor per controller (seed 0, n = 50): today's rate (docs/family.md) less 5 points
 MIN_PASS = {
-    "pe": 0.83, "discrete_rt": 0.65, "position_switch": 0.82, "load_switch": 0.80,
-    "ch9_3": 0.80, "plsre": 0.83, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.60,
+    "pe": 0.88, "discrete_rt": 0.72, "position_switch": 0.86, "load_switch": 0.82,
+    "ch9_3": 0.82, "plsre": 0.80, "phsre": 0.89, "plsrr": 0.86, "pcls": 0.59,
 }
 
 

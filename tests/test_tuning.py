@@ -87,6 +87,26 @@ def test_load_bandwidth_rule_on_a_rigid_load():
     assert make_controller("pe", heavy, open_omega=7.0).params.open_omega == 7.0  # parameter wins
 
 
+def test_accel_limit_rule_and_its_order():
+    """accel_limit: control.v_max / COMMAND_RAMP_TIME where the file states none (the crowd's
+    0.3 m/s gives exactly the 2 m/s^2 every controller had: its results are unchanged), the file's
+    value (the extender's 2.0, with which Table 6.1 was calibrated) and an explicit parameter win;
+    a bad value in the file is refused naming the entry."""
+    import dataclasses
+
+    assert CROWD.control.accel_limit is None and tuning.accel_limit(CROWD) == 2.0
+    assert make_controller("pe", CROWD).params.accel_limit == 2.0
+    m63 = load_machine("datasheet_63mm")
+    assert tuning.accel_limit(m63) == pytest.approx(m63.control.v_max / 0.15, rel=1e-12)
+    fast = dataclasses.replace(CROWD, control=dataclasses.replace(CROWD.control, v_max=1.2))
+    assert tuning.accel_limit(fast) == pytest.approx(8.0, rel=1e-12)  # reaches 1.2 m/s in 0.15 s
+    ext = load_machine("telehandler_extender")
+    assert ext.control.accel_limit == 2.0 and tuning.accel_limit(ext) == 2.0  # stated: not 0.8 / 0.15
+    assert make_controller("phsre", fast, accel_limit=3.0).params.accel_limit == 3.0
+    with pytest.raises(ParameterError, match="control.accel_limit"):
+        dataclasses.replace(CROWD.control, accel_limit=-1.0)
+
+
 def test_a_flexible_load_must_state_its_load_bandwidth():
     boom = load_machine("telehandler_boom")
     assert tuning.load_bandwidth(boom) == 2.0

@@ -104,6 +104,9 @@ def make_controller(kind: str, machine: Machine | str, log=None, compiled: bool 
         from models.control.tuning import load_bandwidth
 
         kw.setdefault("open_omega", load_bandwidth(machine))
+    from models.control.tuning import accel_limit
+
+    kw.setdefault("accel_limit", accel_limit(machine))  # the reference's rate limit, per machine
     kw.update(params)
     ctrl = cls(machine, params_from_kwargs(pcls, **kw), log=log)
     if not compiled:

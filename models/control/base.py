@@ -249,6 +249,8 @@ class ControllerParams:
     accel_limit: 2.0 m/s^2, *assumed*: a joystick ramp that reaches the 0.3 m/s
         PE limit of the backhoe crowd in 0.15 s, well above what the 72 rad/s
         valves and the load dynamics follow, so it only removes command steps.
+        ``make_controller`` derives it from the machine (models.control.tuning.accel_limit:
+        control.v_max / 0.15 s, 2.0 on the crowd) unless given.
     v_stop: 1e-3 m/s, *assumed*: stop-command threshold (joystick dead band,
         0.3 % of the largest commanded speed of the machines).
     x_tol: 0.02 m, *assumed*: position sensor tolerance beyond the stroke ends

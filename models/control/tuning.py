@@ -39,8 +39,8 @@ from __future__ import annotations
 
 from models.machines import Machine, ParameterError
 
-__all__ = ["REGEN_FRACTION", "INTERP_BAND", "LOAD_BANDWIDTH_FRACTION", "lsre_force_capability", "regen_load",
-           "interp_band", "search_rate", "load_bandwidth", "resolve"]
+__all__ = ["REGEN_FRACTION", "INTERP_BAND", "LOAD_BANDWIDTH_FRACTION", "COMMAND_RAMP_TIME", "lsre_force_capability",
+           "regen_load", "interp_band", "search_rate", "load_bandwidth", "accel_limit", "resolve"]
 
 #: regeneration load as a share of LSRE's force capability: 13.5 kN / 71.7 kN of the backhoe
 #: crowd (9.3), *reconstructed*
@@ -52,6 +52,21 @@ INTERP_BAND = (10.0 / 13.5, 17.0 / 13.5)
 #: stroke on a rigid load: the backhoe crowd's calibration, 30 rad/s of omega_h = 98.7 rad/s,
 #: *reconstructed* (docs/tuning.md, "Load-estimate bandwidth")
 LOAD_BANDWIDTH_FRACTION = 30.0 / 98.7044
+#: the time in which the speed reference may go from rest to the machine's largest command
+#: control.v_max: the crowd's 2 m/s^2 reaching its 0.3 m/s in 0.15 s (the value every controller had
+#: for every machine until 2026-12-24), *reconstructed*
+COMMAND_RAMP_TIME = 0.3 / 2.0
+
+
+def accel_limit(machine: Machine) -> float:
+    """Rate limit of the speed reference [m/s^2] (``accel_limit``, models.control.base): the
+    machine file's ``control.accel_limit`` where it states one, else ``control.v_max`` /
+    COMMAND_RAMP_TIME: the reference reaches the machine's largest command as fast as the crowd's
+    calibration reaches its own.  One 2 m/s^2 for every machine made a fast one lag its command:
+    the family's m025 (v_max 1.2 m/s, 102 kg) took 0.72 s to reverse at 0.72 m/s, longer than
+    the family's hold, and failed the steady and oscillation checks for it."""
+    stated = machine.control.accel_limit
+    return stated if stated is not None else machine.control.v_max / COMMAND_RAMP_TIME
 
 
 def lsre_force_capability(machine: Machine) -> float:

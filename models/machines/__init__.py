@@ -323,6 +323,9 @@ class ControlLimits:
     #: optional ECU calibration: the load up to which low-side regeneration (LSRE, PLSRE) is used
     #: [N]; None = derived from the machine (models.control.tuning.regen_load)
     regen_load: float | None = None
+    #: optional ECU calibration: the rate limit of the speed reference [m/s^2]; None = derived
+    #: from v_max (models.control.tuning.accel_limit)
+    accel_limit: float | None = None
 
     def __post_init__(self) -> None:
         if self.regen_load is not None:
@@ -330,6 +333,8 @@ class ControlLimits:
         require_positive("control.P_min", self.P_min)
         if self.load_bandwidth is not None:
             require_positive("control.load_bandwidth", self.load_bandwidth)
+        if self.accel_limit is not None:
+            require_positive("control.accel_limit", self.accel_limit)
         require_nonnegative("control.p_cav", self.p_cav)
         require_positive("control.p_chamber_max", self.p_chamber_max)
         require_positive("control.v_max", self.v_max)

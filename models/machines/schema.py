@@ -83,6 +83,7 @@ SCHEMA: dict[str, tuple[str, float, float]] = {
     "valve.zeta": ("dimensionless", 0.0, 10.0),
     "control.P_min": ("pressure", 0.0, 1e8),
     "control.load_bandwidth": ("angular_velocity", 1e-3, 1e5),
+    "control.accel_limit": ("acceleration", 1e-3, 1e4),  # optional (models.control.tuning)
     "control.regen_load": ("force", -1e9, 1e9),  # optional (models.control.tuning)
     "control.p_cav": ("pressure", 0.0, 1e7),
     "control.p_chamber_max": ("pressure", 1e5, 1e9),

@@ -93,4 +93,6 @@ v_max = {{ value = 0.2, unit = "m/s", source = "assumed", note = "largest speed 
 # frequency that machine check prints, docs/tuning.md; state it for a flexible load, below its lowest
 # lightly damped mode):
 # load_bandwidth = {{ value = 30.0, unit = "rad/s", source = "assumed", note = "bandwidth of the controllers' load estimate" }}
+# accel_limit (optional: without it the speed reference may reach v_max in 0.15 s, v_max / 0.15 s, docs/tuning.md):
+# accel_limit = {{ value = 2.0, unit = "m/s^2", source = "assumed", note = "the ECU's rate limit of the speed reference" }}
 '''
