@@ -127,22 +127,25 @@ def test_impedance_step_moves_a_rigid_load_as_the_actuator():
 def test_crowd_air_at_5_ms(fmu_dir):
     ref = run("crowd_air", fmu_dir=fmu_dir, progress=False)  # 1 ms, zero-order hold
     # zero-order hold at 5 ms: the end-cap impact (contact stiffness 1e8 N/m on 2000 kg: a 28 ms
-    # period, 5.6 steps) is not resolved: the piston bounces back from the cap (7.8 cm before issue
-    # 13's controller changes) and, with the pressure the controller then builds against the cap,
-    # the bounce grows until the run diverges at 6.9 s (measured with today's controllers; which of
-    # the two happens varies with round-off); the 1 ms run stays within 2 mm, the interface-Jacobian
-    # run at 5 ms too
+    # period, 5.6 steps) is not resolved.  What follows varies with round-off and with every change
+    # of the controllers: the piston bounced back from the cap (7.8 cm before issue 13's controller
+    # changes), the bounce grew until the run diverged (6.9 s; 6.8 s by the coupling-energy guard
+    # on 2026-12-24 before the follow-up change), or, today, the cap holds it and the impact's
+    # coupling creates 558 J (8.8 % of the work through the bond, the 1 ms run 3e-4).  What does not
+    # vary: the coupling energy is far above the interface-Jacobian run's at the same step (7 J,
+    # 1.2e-3); the 1 ms run stays within 2 mm of the cap, the interface-Jacobian run at 5 ms too
     def after_arrival(res):  # the piston's positions from its first arrival at the cap on
         x = res.result["load.x"]
         return x[int(np.argmax(x >= ref.metrics["x_end"] - 1e-3)):]
+    r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
     try:
         zoh = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3)
     except DivergenceError as exc:
         assert exc.time > 6.0  # after the impact
     else:
-        assert ref.metrics["x_end"] - np.min(after_arrival(zoh)) > 5e-3
+        bounced = ref.metrics["x_end"] - np.min(after_arrival(zoh)) > 5e-3
+        assert bounced or zoh.metrics["coupling_energy_rel"] > 10 * r.metrics["coupling_energy_rel"]
     assert ref.metrics["x_end"] - np.min(after_arrival(ref)) < 2e-3  # 1 ms: held
-    r = run("crowd_air", fmu_dir=fmu_dir, progress=False, step_size=5e-3, jacobian=True)
     assert abs(r.metrics["x_end"] - ref.metrics["x_end"]) < 2e-3  # held at the cap
     assert [c.name for c in r.system.components] == ["duty", "controller", "load", "actuator"]
     t = ref.result.time
