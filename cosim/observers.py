@@ -467,13 +467,15 @@ class PowerBondGuard(Observer):
 
     #: |r| / S beyond which the run fails: a guard against a coupling that drives the result, not
     #: an accuracy bound (the metrics report that).  Measured (docs/architecture.md, "Coupling
-    #: energy"): crowd_air at the end 3e-4 (1 ms), 1.2e-3 (5 ms, interface Jacobian); the largest
-    #: passing run's peak, the extender's end-cap impact at 1 ms, 0.085 (13 J of 154 J); failing:
-    #: crowd_air at 10 ms 0.35 at 0.2 s (its impact later bounces at -8 m/s), the family's pcls
-    #: runaway into the end cap 49 kJ
+    #: energy"): crowd_air at the end 5e-5 (1 ms), 5e-4 (5 ms, interface Jacobian), 0.088 (5 ms
+    #: hold: the end-cap impact); the largest passing run's peak, the extender's end-cap impact at
+    #: 1 ms, 0.085 (13 J of 154 J); failing: crowd_air at 10 ms 0.40 at its impact (a bounce at
+    #: -8 m/s otherwise), at 15 ms 0.38 in the start-up, the family's pcls runaway into the end
+    #: cap with the interface-Jacobian coupling 49 kJ
     REL_MAX = 0.2
     #: residuals below this [J] never fail (start-up transients while little work has flowed:
-    #: crowd_air at 5 ms with the interface Jacobian, 1.9 J of 20 J at 0.05 s)
+    #: crowd_air at 5 ms with the interface Jacobian, 1.9 J of 20 J at 0.05 s, measured before the
+    #: follow-up change of 2026-12-24)
     ABS_FLOOR = 10.0
 
     def __init__(self, *, check_every: int = 10, rel_max: float = REL_MAX, abs_floor: float = ABS_FLOOR):

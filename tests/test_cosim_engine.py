@@ -242,7 +242,7 @@ def test_input_extrapolation_removes_the_extra_lag_of_jacobi():
     # the hold turns the end-cap impact into a bounce (-8 m/s) that stays within every bound: only
     # the energy the coupling creates at the actuator-load bond shows it
     ("0.01", "the coupling actuator <-> load created"),
-    # at 15 ms the start-up already (0.15 s: 24 J of 43 J), long before the impact diverges outright
+    # at 15 ms the start-up already (0.15 s: 31 J of 82 J), long before the impact diverges outright
     # (the piston leaving its stroke at 6.9 s, what the bounds catch)
     ("0.015", "diverged at t = 0.15 s: the coupling actuator <-> load created"),
 ])
@@ -260,14 +260,14 @@ def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, cap
 
 
 def test_the_plain_coupling_at_1ms_creates_almost_no_energy(fmu_dir):
-    """crowd_air at 1 ms: the actuator-load bond's residual, measured 1.9 J of 6.1 kJ (3.1e-4:
+    """crowd_air at 1 ms: the actuator-load bond's residual, measured 0.31 J of 6.1 kJ (5.1e-5:
     docs/architecture.md, 'Coupling energy'); bound about twice that."""
     from cosim import run
 
     r = run("crowd_air", progress=False, fmu_dir=fmu_dir)
     (b,) = r.result.bonds
     assert b["between"] == "actuator/load" and b["work"] > 5e3
-    assert 0.0 < r.metrics["coupling_energy_rel"] < 7e-4 and abs(r.metrics["coupling_energy"]) < 4.0
+    assert 0.0 < r.metrics["coupling_energy_rel"] < 1.1e-4 and abs(r.metrics["coupling_energy"]) < 0.7
 
 
 def test_leftovers_of_killed_runs_are_swept(tmp_path, monkeypatch):
