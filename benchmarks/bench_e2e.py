@@ -237,9 +237,13 @@ def direct(name: str) -> tuple[float, int, bool]:
         if isinstance(st, str):
             st = float(c.parameters.get(st, getattr(inst[c.name], st)))
         rates.append(1 if st is None else (rate_of(float(st), dt) or 1))
-    # the loop as straight-line code per component (what a hand-written Python loop would do)
+    # the loop as straight-line code per component (what a hand-written Python loop would do), in
+    # the master's Gauss-Seidel order (the sources, e.g. the duty cycle, last)
+    from cosim.algorithms import stepping_order
+
     env, lines = {"min": min}, []
-    for i, c in enumerate(system.components):
+    for i in stepping_order([bool(into[c.name]) for c in system.components]):
+        c = system.components[i]
         m = rates[i]
         body = []
         for s, sv, dv, f, con in into[c.name]:

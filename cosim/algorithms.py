@@ -192,6 +192,13 @@ def _predictable(route) -> bool:
                                                                             for n in route.names)
 
 
+def stepping_order(connected_into: Sequence[bool]) -> list[int]:
+    """Gauss-Seidel's stepping order of stages given, in system order, whether anything is
+    connected into each: the connected ones in their order, then the sources (:attr:`GaussSeidel.order`)."""
+    return ([i for i, c in enumerate(connected_into) if c]
+            + [i for i, c in enumerate(connected_into) if not c])
+
+
 class GaussSeidel(Algorithm):
     """``extrapolation``: 0 holds every input over the step (zero-order hold, the default);
     1 or 2 give each continuous Real input the average over the step of the polynomial of
@@ -240,8 +247,7 @@ class GaussSeidel(Algorithm):
         #: place changes only which of its values they read: stepped first, its value of the end
         #: of the step (t + h) would reach them as their input over [t, t + h] (a one-step
         #: preview of a command); stepped last, its value at t, as Jacobi gives it.
-        self.order = ([i for i, st in enumerate(self.stages) if st.inputs]
-                      + [i for i, st in enumerate(self.stages) if not st.inputs])
+        self.order = stepping_order([bool(st.inputs) for st in self.stages])
         self._pos = {self.stages[i].name: p for p, i in enumerate(self.order)}
         if self.buffered:
             return self._setup_buffered(sch)
