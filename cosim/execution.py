@@ -68,6 +68,13 @@ class LogLine(str):
     category = ""
 
 
+class LogStore(list):
+    """An instance's logged lines (the last 100 to 200 of them) and how many were ever appended
+    (what a call logged is the last ``appended`` difference of them, however the list was cut)."""
+
+    appended = 0
+
+
 #: the log category in which an FMU refuses a parameter value
 PARAMETER_CATEGORY = ParameterError.LOG_CATEGORY
 
@@ -233,6 +240,7 @@ def _logger(env, instance, status, category, message):
         line = LogLine(f"[{_STATUS.get(status, status)}] {text}")
         line.category = category.decode("utf-8", "replace") if category else ""
         store.append(line)
+        store.appended += 1
         if len(store) > 200:
             del store[:100]
     except Exception:  # never raise into the FMU
@@ -322,7 +330,7 @@ class FmuSlave:
             for v in md.modelVariables
         }
         self.can_rollback = bool(getattr(md.coSimulation, "canGetAndSetFMUstate", False))
-        self.log: list[str] = []
+        self.log: LogStore = LogStore()
         if name in _LOG_STORES:
             raise InputError(f"an FMU instance named {name!r} is already running in this process")
         cwd = os.getcwd()
@@ -475,10 +483,12 @@ class FmuSlave:
     def exit_initialization(self) -> None:
         """fmi2ExitInitializationMode; ParameterRefused (exit 2) when the FMU refused a parameter
         value and said so in the log category :data:`PARAMETER_CATEGORY`, FMIError otherwise."""
-        n = len(self.log)
+        n = getattr(self.log, "appended", len(self.log))
         s = self.fns["fmi2ExitInitializationMode"](self._c)
         if s > 1:
-            refused = [m for m in self.log[n:] if getattr(m, "category", "") == PARAMETER_CATEGORY]
+            new = getattr(self.log, "appended", len(self.log)) - n
+            logged = self.log[len(self.log) - min(new, len(self.log)):] if new > 0 else []
+            refused = [m for m in logged if getattr(m, "category", "") == PARAMETER_CATEGORY]
             if refused:
                 raise ParameterRefused(f"{self.name}: refused its parameters at fmi2ExitInitializationMode "
                                        f"({'; '.join(refused)})", time=0.0)

@@ -196,8 +196,16 @@ def simulate(
             recorder.discard()
             raise
         note = "; ".join(n for n in (getattr(alg, "note", ""), *rate_notes, note) if n)
-        for o in obs:
-            o.finish(t)
+        failed = None
+        for o in obs:  # every observer finishes; a check failing at the end (the power bonds') then raises
+            try:
+                o.finish(t)
+            except CoSimError as exc:
+                failed = failed or exc
+        if failed is not None:
+            failed.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "")
+            failed.partial.bonds = bonds.summary()
+            raise failed
         res = _result(system, recorder, ex, wall0, startup, alg, k, t, note)
         res.bonds = bonds.summary()
         ex.terminate()

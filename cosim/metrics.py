@@ -163,8 +163,8 @@ def actuator_metrics(res, *, actuator: str = "actuator", load: str = "load",
 def bond_metrics(bonds) -> dict:
     """The run's coupling-energy metrics from :attr:`cosim.results.RunResult.bonds`
     (cosim.observers.PowerBondGuard): ``coupling_energy`` [J], the energy the coupling created
-    by the end of the run (> 0: the first instance of the bond delivered more than the second
-    received), and ``coupling_energy_rel``, its magnitude over the work through the bond.
+    by the end of the run (> 0: the receiving end, the load, got more than the delivering end gave),
+    and ``coupling_energy_rel``, its magnitude over the work through the bond.
     One bond: these names; several: "a.coupling_energy" per bond, a its first instance."""
     bonds = list(bonds or ())
     out: dict = {}

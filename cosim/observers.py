@@ -458,7 +458,9 @@ class PowerBondGuard(Observer):
     are equal at every communication point; a zero-order hold or an extrapolation makes them
     differ by the energy the coupling created (Sadjina et al., "Energy conservation and power
     bonds in co-simulations", Engineering with Computers 33, 2017).  Every ``check_every``
-    steps (and at the end) the residual r = (W_a - W_a0) - (W_b - W_b0) is compared with the
+    steps (and at the end) the residual r = (W_b - W_b0) - (W_a - W_a0), the energy the coupling
+    created (a: the delivering end, the one that takes the other's velocity; b: the receiving
+    one), is compared with the
     work through the bond, S = the sum of |dW| between checks (both ends' mean): a run with
     |r| > ``rel_max`` S + ``abs_floor`` fails as diverged (the coupling, not the physics, drives
     it: a coarse step on a stiff contact, an unstable hold).  :meth:`summary` gives, per bond,
@@ -491,10 +493,9 @@ class PowerBondGuard(Observer):
         for c in ex.system.connections:
             a, b = c.src.split(".", 1)[0], c.dst.split(".", 1)[0]
             if a != b and a in has and b in has:
-                pair = tuple(x for x in ex.system.components if x.name in (a, b))
-                key = (pair[0].name, pair[1].name)
-                if key not in pairs:
-                    pairs.append(key)
+                pair = tuple(x.name for x in ex.system.components if x.name in (a, b))
+                if pair not in pairs and pair[::-1] not in pairs:
+                    pairs.append(self._oriented(ex, pair))
         self.bonds = []
         self._reads: dict[str, tuple] = {}  # instance -> (slave, vr array, value buffer): one fmi2GetReal
         for name in {n for p in pairs for n in p}:
@@ -504,6 +505,22 @@ class PowerBondGuard(Observer):
             wa, wb = self._read(a), self._read(b)
             self.bonds.append({"between": f"{a}/{b}", "a": a, "b": b, "w0": (wa, wb), "w": (wa, wb), "work": 0.0,
                                "residual": 0.0, "rel_max": 0.0, "t_rel_max": t0})
+
+    @staticmethod
+    def _oriented(ex, pair: tuple[str, str]) -> tuple[str, str]:
+        """(delivering end, receiving end): the end that takes the other's velocity (an m/s output
+        connected into it, e.g. the Actuator's v from its load) is the effort source, whose
+        W_port is the work it delivers; else the system's order."""
+        def takes_velocity(dst: str, src: str) -> bool:
+            for c in ex.system.connections:
+                s, d = c.src.split(".", 1), c.dst.split(".", 1)
+                if s[0] == src and d[0] == dst:
+                    v = ex.slaves[src].vars.get(s[1])
+                    if v is not None and v.unit == "m/s":
+                        return True
+            return False
+        a, b = pair
+        return (b, a) if takes_velocity(b, a) and not takes_velocity(a, b) else (a, b)
 
     def _read(self, name: str) -> float:
         sl, vr, buf = self._reads[name]
@@ -524,7 +541,7 @@ class PowerBondGuard(Observer):
             pa, pb = bd["w"]
             bd["w"] = (wa, wb)
             bd["work"] += 0.5 * (abs(wa - pa) + abs(wb - pb))
-            r = (wa - bd["w0"][0]) - (wb - bd["w0"][1])
+            r = (wb - bd["w0"][1]) - (wa - bd["w0"][0])  # received - delivered: the energy created
             if not math.isfinite(r):
                 raise DivergenceError(f"diverged at t = {t:.6g} s: {bd['a']}.{PORT_WORK} = {wa:.6g} J, "
                                       f"{bd['b']}.{PORT_WORK} = {wb:.6g} J: not finite", time=t,

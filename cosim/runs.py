@@ -284,5 +284,7 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
         src.cleanup()
     from cosim.metrics import bond_metrics
 
-    return Run(src.system, res, {**src.metrics(res), **bond_metrics(res.bonds)}, src.title, src.plotter,
-               list(src.notes))
+    metrics = src.metrics(res)
+    if not any(k.rsplit(".", 1)[-1] == "coupling_energy" for k in metrics):  # cosim.multi names its own
+        metrics.update(bond_metrics(res.bonds))
+    return Run(src.system, res, metrics, src.title, src.plotter, list(src.notes))

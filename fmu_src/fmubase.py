@@ -95,7 +95,7 @@ def _preload_shared_packages() -> None:
 __all__ = ["Var", "ModelFmu", "STATE_FORMAT"]
 
 #: version tag of the serialized FMU state (bump when the layout changes)
-STATE_FORMAT = "imhyd-fmustate-1"
+STATE_FORMAT = "imhyd-fmustate-2"  # 2: the loads' port work (W_port) in their internal state
 
 _CAUSALITIES = {c.name: c for c in Fmi2Causality}
 _VARIABILITIES = {v.name: v for v in Fmi2Variability}
@@ -216,12 +216,12 @@ class ModelFmu(Fmi2Slave):
     #: False (none) or a tuple of names; exit_initialization_mode reuses the enter's build when
     #: none of them and no parameter was changed in between
     build_reads_inputs: ClassVar[Any] = True
-    #: model author / license strings for modelDescription.xml
     #: pythonfmu's categories and the one of a refused parameter value (models.machines.ParameterError)
     log_categories = {**Fmi2Slave.log_categories,
                       ParameterError.LOG_CATEGORY: "A parameter value the FMU refuses at fmi2ExitInitializationMode; "
                                            "the message names the parameter and its value (bad input, not a "
                                            "broken FMU)"}
+    #: model author / license strings for modelDescription.xml
     author = "imhydraulics project"
     license = "MIT"
     version = "0.1.0"
@@ -344,8 +344,17 @@ class ModelFmu(Fmi2Slave):
             self.initialized = True
         except Exception as exc:
             self.initialized = False
+            # a refused parameter, unless an input the build read is not finite (an upstream FMU's
+            # initial output, e.g. a held load's NaN F_ext: not the user's parameters)
+            refused = isinstance(exc, ParameterError) and self._inputs_finite()
             self._log_exc("exit_initialization_mode (parameter check)", exc,
-                          category=ParameterError.LOG_CATEGORY if isinstance(exc, ParameterError) else None)
+                          category=ParameterError.LOG_CATEGORY if refused else None)
+
+    def _inputs_finite(self) -> bool:
+        try:
+            return all(math.isfinite(getattr(self, n)) for n in self._real_inputs)
+        except Exception:  # noqa: BLE001 - a non-number input: not finite
+            return False
 
     def do_step(self, current_time, step_size):
         try:

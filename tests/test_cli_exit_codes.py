@@ -58,6 +58,14 @@ def test_machine_refused_by_the_fmus_is_bad_input(fmu_dir, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_the_gate_reports_a_refused_parameter_as_bad_input():
+    from cosim.errors import FMIError, ParameterRefused
+    from cosim.gate.isolate import _kind_of
+
+    assert _kind_of(ParameterRefused("controller: refused its parameters")) == "input"
+    assert _kind_of(FMIError("controller: fmi2DoStep returned Error")) == "failed"
+
+
 def test_only_a_refused_parameter_is_bad_input():
     """FmuSlave.exit_initialization: an error logged in the category logParameterError is
     ParameterRefused (exit 2); any other error at the same call stays an FMIError (exit 4)."""

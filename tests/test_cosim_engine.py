@@ -244,7 +244,7 @@ def test_input_extrapolation_removes_the_extra_lag_of_jacobi():
     ("0.01", "the coupling actuator <-> load created"),
     # at 15 ms the start-up already (0.15 s: 31 J of 82 J), long before the impact diverges outright
     # (the piston leaving its stroke at 6.9 s, what the bounds catch)
-    ("0.015", "diverged at t = 0.15 s: the coupling actuator <-> load created"),
+    ("0.015", "the coupling actuator <-> load created"),
 ])
 def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, capsys, step, why):
     # crowd_air at a 10 ms communication step used to end with x = 2e67 m, believable headline
@@ -260,7 +260,7 @@ def test_a_diverging_coupling_of_the_real_plant_is_exit_4(fmu_dir, tmp_path, cap
 
 
 def test_the_plain_coupling_at_1ms_creates_almost_no_energy(fmu_dir):
-    """crowd_air at 1 ms: the actuator-load bond's residual, measured 0.31 J of 6.1 kJ (5.1e-5:
+    """crowd_air at 1 ms: the actuator-load bond's residual, measured -0.31 J of 6.1 kJ (5.1e-5:
     docs/architecture.md, 'Coupling energy'); bound about twice that."""
     from cosim import run
 
@@ -313,7 +313,9 @@ def _spring_mass(k=100.0, m=1.0, x0=0.1):
 
 
 def _spring_mass_map(scheme, h, n, k=100.0, m=1.0, x0=0.1):
-    """The same system's discrete map, replayed here: the residual W_spring - W_mass after n steps."""
+    """The same system's discrete map, replayed here: the energy the coupling created after n
+    steps, W_mass - W_spring (the mass receives what the spring delivers; the mock's variables
+    carry no units, so the bond keeps the system's order: spring first, the delivering end)."""
     x, F, v, Ws, Wm = x0, -k * x0, 0.0, 0.0, 0.0
     for _ in range(n):
         if scheme == "gauss-seidel":  # spring (reads v_k), then mass (reads the new F)
@@ -328,7 +330,7 @@ def _spring_mass_map(scheme, h, n, k=100.0, m=1.0, x0=0.1):
             F = -k * x
         Wm += 0.5 * m * (v1 ** 2 - v ** 2)
         v = v1
-    return Ws - Wm, Ws
+    return Wm - Ws, Ws
 
 
 def test_power_bond_residual_is_the_couplings_energy():
@@ -377,6 +379,16 @@ def test_a_coupling_that_creates_energy_fails_as_diverged():
     slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)
     res = _run(slaves, conns, dt=0.02, t_end=20.0, record=["mass.v"], scheme="jacobi", divergence=False)
     assert res.bonds == []
+
+
+def test_a_bond_failing_at_the_end_keeps_the_partial_result():
+    """A run shorter than the guard's check interval is checked at its end: the failure carries
+    the recorded data and the bond summary, as a failure during the run does."""
+    slaves, conns = _spring_mass(k=100.0, m=1.0, x0=10.0)
+    with pytest.raises(DivergenceError, match="the coupling spring <-> mass created") as exc:
+        _run(slaves, conns, dt=0.05, t_end=0.45, record=["mass.v"], scheme="jacobi")  # 9 steps < 10
+    p = exc.value.partial
+    assert p is not None and len(p.time) == 10 and p.bonds and p.bonds[0]["residual"] == exc.value.value
 
 
 def test_only_connected_pairs_that_both_publish_port_work_are_bonds():

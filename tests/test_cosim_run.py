@@ -120,3 +120,19 @@ def test_log_messages_after_fmpy_simulate_fmu_do_not_crash(built_fmus, tmp_path)
                        cwd=tmp_path)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-3000:]
     assert "captured" in p.stdout
+
+
+def test_a_non_finite_input_at_initialization_is_not_a_refused_parameter(built_fmus):
+    """A held RigidMass whose F_ext start is NaN fails its build with a ParameterError, but the
+    fault is an input (an upstream FMU's initial output), not the user's parameters: an FMI error
+    (exit 4), not ParameterRefused (exit 2)."""
+    from cosim.errors import FMIError, ParameterRefused, exit_code_of
+
+    base = _open_loop_system(built_fmus, t_end=0.05)
+    s = System(base.name, base.components,
+               tuple(c for c in base.connections if c.dst != "load.F_ext"), base.step_size, base.stop_time)
+    s = s.with_component("load", F_ext=float("nan"), hold=True)
+    with pytest.raises(FMIError) as exc:
+        simulate(s, ["load.x"])
+    assert not isinstance(exc.value, ParameterRefused) and exit_code_of(exc.value) == 4
+    assert "external" in str(exc.value) and "fmi2ExitInitializationMode" in str(exc.value)

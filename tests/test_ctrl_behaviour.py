@@ -299,3 +299,28 @@ def test_interpolating_controller_keeps_its_mode_on_the_end_cap():
     cap = modes(stroke * (1 - 0.5 * SEARCH_END_FRACTION))
     assert cap[39].mode == 8 and {o.mode for o in cap} <= {0, 8}  # kept: no switching on the cap
     assert all(max(o.currents) > 0.0 for o in cap[40:])  # and still moving the piston
+
+
+@pytest.mark.parametrize("kind", ["pe", "discrete_rt", "ch9_3"])
+def test_a_stop_ramp_keeps_the_mode_and_raises_no_pressure_request(kind):
+    """A stop command while moving: the reference ramps down (test_rate_limit_and_stop_command) in
+    the mode it had, and neither pressure request rises (the real-time policy used to read v_cmd = 0
+    as a switch to HSRE with p_s_cmd at p_max; the start-up search raised p_s_cmd 7 -> 11 MPa over
+    the ramp of a piston standing still)."""
+    ctrl = make_controller(kind, M, accel_limit=1.0)
+    F = 90e3 if kind == "discrete_rt" else 20e3  # above HSRE's capability: the policy's case
+    for k in range(20):
+        o = ctrl.step(k * 0.01, meas_for(F, v_cmd=0.1, v=0.1))
+    mode = o.mode
+    assert mode != 0
+    for v in (0.1, 0.0):  # moving, and standing still (the start-up search's condition)
+        c = make_controller(kind, M, accel_limit=1.0)
+        for k in range(20):
+            last = c.step(k * 0.01, meas_for(F, v_cmd=0.1, v=0.1))
+        ramp = [c.step(0.2 + k * 0.01, meas_for(F, v_cmd=0.0, v=v)) for k in range(12)]
+        moving = [o for o in ramp if o.mode != 0]
+        assert moving and all(o.mode == mode for o in moving)  # kept while the reference ramps
+        ps = [last.p_s_cmd] + [o.p_s_cmd for o in moving]
+        pr = [last.p_r_cmd] + [o.p_r_cmd for o in moving]
+        assert all(b <= a for a, b in zip(ps, ps[1:])) and all(b <= a for a, b in zip(pr, pr[1:]))
+        assert ramp[-1].mode == 0  # then closed

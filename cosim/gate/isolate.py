@@ -71,12 +71,14 @@ class RunOutcome:
 
 
 def _kind_of(exc: BaseException) -> str:
-    from cosim.errors import ContractError, DivergenceError, FMIError, InputError, MissingFMUError
+    from cosim.errors import ContractError, DivergenceError, FMIError, InputError, MissingFMUError, ParameterRefused
 
     if isinstance(exc, ContractError):
         return "contract"
     if isinstance(exc, DivergenceError):
         return "diverged"
+    if isinstance(exc, ParameterRefused):  # an FMU refused the run's parameters: bad input
+        return "input"
     if isinstance(exc, FMIError):
         return "failed"
     if isinstance(exc, MissingFMUError):

@@ -20,7 +20,8 @@ number, sampled like a valve ECU:
   time elapsed between samples) and each controller saturates it at the
   capability of its active mode (:meth:`Controller._capability`).
   ``|v_cmd| < v_stop`` is a *stop command*: the reference ramps down to 0 through
-  the same rate limiter, then all valves close (currents 0), the pump is asked for
+  the same rate limiter (keeping the mode; no pressure request rises meanwhile),
+  then all valves close (currents 0), the pump is asked for
   standby pressure ``pump.p_min``, the return line for the check's cracking
   pressure and the mode is 0 (off).  (Until 2026-12-24 the valves closed at the
   first sample in the dead band, whatever the reference: a command sweeping
@@ -466,6 +467,7 @@ class Controller:
         self._k_last = -1  # integer index of the last sample, -1 = none yet
         self._dt = self.params.sample_time
         self._v_ref = 0.0
+        self._stopping = False  #: this sample ramps down under a stop command (set by _sample first)
         self._fault_code = _F_NONE
         self._fault_var = -1
         self._fault_value = 0.0
@@ -617,9 +619,17 @@ class Controller:
         # then the controller's own saturation
         v_target = self._v_ref + min(max((0.0 if stop else meas.v_cmd) - self._v_ref, -dv_max), dv_max)
         self._dt = dt  # time since the last sample, for the subclasses' filters
+        self._stopping = stop  # the mode policies make no decision while the reference ramps down
         self._select(meas, v_target)
         out = self._output(meas, v_target, dt)
-        return out if out is not None else self._raise_fault(t, _F_INTERNAL, -1, math.nan)
+        if out is None:
+            return self._raise_fault(t, _F_INTERNAL, -1, math.nan)
+        prev = self._out
+        if stop and (out.p_s_cmd > prev.p_s_cmd or out.p_r_cmd > prev.p_r_cmd):
+            # a stop ramp never raises a pressure request (the start-up search of a piston that
+            # stands still, a new mode's set point): each stays at most where it was
+            out = out._replace(p_s_cmd=min(out.p_s_cmd, prev.p_s_cmd), p_r_cmd=min(out.p_r_cmd, prev.p_r_cmd))
+        return out
 
     def _output(self, meas: Measurement, v_target: float, dt: float) -> ControllerOutput | None:
         """The output of a sample under a motion command (None: the internal fault): the

@@ -111,8 +111,11 @@ class InterpolatingController(DiscreteController):
         self._update_load(meas)
         self._mode_kept = False
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
-            if self._mode in (MODE_LSRE, MODE_PE, MODE_PLSRE) and not self.stroke_ahead(meas.x, 1.0):
-                self._mode_kept = True  # on the end cap the cap carries the force: no load to follow
+            if self._mode in (MODE_LSRE, MODE_PE, MODE_PLSRE) and (self._stopping
+                                                                    or not self.stroke_ahead(meas.x, 1.0)):
+                # on the end cap the cap carries the force (no load to follow); a stop ramp makes
+                # no mode decision either
+                self._mode_kept = True
                 return
             w = self.weight(self._F)
             self._mode = MODE_LSRE if w <= 0.0 else (MODE_PE if w >= 1.0 else MODE_PLSRE)

@@ -451,6 +451,8 @@ class DiscreteController(LoadEstimating, Controller):
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         F = self._update_load(meas)
+        if self._stopping and self._mode != 0:
+            return  # a stop ramp keeps the mode (the real-time policy read v_cmd = 0 as a switch)
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
             self._mode = int(self._policy.select(self, meas, F, v_target))
         else:
