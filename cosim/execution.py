@@ -483,12 +483,11 @@ class FmuSlave:
     def exit_initialization(self) -> None:
         """fmi2ExitInitializationMode; ParameterRefused (exit 2) when the FMU refused a parameter
         value and said so in the log category :data:`PARAMETER_CATEGORY`, FMIError otherwise."""
-        n = getattr(self.log, "appended", len(self.log))
+        n = self.log.appended
         s = self.fns["fmi2ExitInitializationMode"](self._c)
         if s > 1:
-            new = getattr(self.log, "appended", len(self.log)) - n
-            logged = self.log[len(self.log) - min(new, len(self.log)):] if new > 0 else []
-            refused = [m for m in logged if getattr(m, "category", "") == PARAMETER_CATEGORY]
+            new = self.log.appended - n  # what this call logged (the store may have been cut meanwhile)
+            refused = [m for m in (self.log[-new:] if new else ()) if m.category == PARAMETER_CATEGORY]
             if refused:
                 raise ParameterRefused(f"{self.name}: refused its parameters at fmi2ExitInitializationMode "
                                        f"({'; '.join(refused)})", time=0.0)

@@ -94,8 +94,9 @@ def simulate(
     ``scheme``: "gauss-seidel" (default: each component, in the order of
     ``system.components``, sees the outputs its predecessors produced in this
     step; a source, a component nothing is connected into, steps last, so every
-    component sees its value at the step's start: cosim.algorithms), "jacobi" (every component sees the outputs of the previous
-    communication point, as native engines such as ecos do) or an
+    component sees its value at the step's start: cosim.algorithms), "jacobi"
+    (every component sees the outputs of the previous communication point, as
+    native engines such as ecos do) or an
     :class:`cosim.algorithms.Algorithm`.
 
     ``record``: "instance.variable" names; default every output of every
@@ -187,8 +188,7 @@ def simulate(
             note = str(sr)
         except (CoSimError, Interrupted) as exc:
             if started:
-                exc.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "")
-                exc.partial.bonds = bonds.summary()
+                exc.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "", bonds)
             else:
                 recorder.discard()
             raise
@@ -203,20 +203,19 @@ def simulate(
             except CoSimError as exc:
                 failed = failed or exc
         if failed is not None:
-            failed.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "")
-            failed.partial.bonds = bonds.summary()
+            failed.partial = _result(system, recorder, ex, wall0, startup, alg, k, t, "", bonds)
             raise failed
-        res = _result(system, recorder, ex, wall0, startup, alg, k, t, note)
-        res.bonds = bonds.summary()
+        res = _result(system, recorder, ex, wall0, startup, alg, k, t, note, bonds)
         ex.terminate()
     return res
 
 
-def _result(system, recorder, ex, wall0, startup, alg, k, t, note) -> RunResult:
+def _result(system, recorder, ex, wall0, startup, alg, k, t, note, bonds) -> RunResult:
     recorder.flush()
     times, data = recorder.result()
     return RunResult(system, times, data, _time.perf_counter() - wall0, ex.logs, steps=k,
-                     rejected=getattr(alg, "rejected", 0), startup_time=startup, note=note, scheme=alg.name)
+                     rejected=getattr(alg, "rejected", 0), startup_time=startup, note=note, scheme=alg.name,
+                     bonds=bonds.summary())
 
 
 def _takes_schedule(alg: Algorithm) -> bool:

@@ -220,15 +220,17 @@ def system_metrics(res: RunResult) -> dict:
 
     A single-actuator system (components ``actuator``, ``load``, ``controller``,
     ``duty``) gets :func:`cosim.metrics.actuator_metrics` (stroke from the
-    actuator's ``machine`` parameter); any other system the time span only.
+    actuator's ``machine`` parameter); any other system the time span only.  Every
+    system with a power bond the coupling energy of each (:func:`cosim.metrics.bond_metrics`).
     """
-    from cosim.metrics import actuator_metrics
+    from cosim.metrics import actuator_metrics, bond_metrics
 
     names = {c.name for c in res.system.components}
     if {"actuator", "load"} <= names:
-        return actuator_metrics(res, stroke=_stroke_of(res.system, "actuator"))
-    m = {"t_end": float(res.time[-1]) if len(res.time) else math.nan}
-    return m
+        m = actuator_metrics(res, stroke=_stroke_of(res.system, "actuator"))
+    else:
+        m = {"t_end": float(res.time[-1]) if len(res.time) else math.nan}
+    return {**m, **bond_metrics(res.bonds)}
 
 
 def _source_of(source) -> dict | None:
@@ -282,9 +284,4 @@ def run(source, *, controller: str | None = None, params: dict | None = None, st
                                     source=_source_of(source))
     finally:
         src.cleanup()
-    from cosim.metrics import bond_metrics
-
-    metrics = src.metrics(res)
-    if not any(k.rsplit(".", 1)[-1] == "coupling_energy" for k in metrics):  # cosim.multi names its own
-        metrics.update(bond_metrics(res.bonds))
-    return Run(src.system, res, metrics, src.title, src.plotter, list(src.notes))
+    return Run(src.system, res, src.metrics(res), src.title, src.plotter, list(src.notes))

@@ -96,7 +96,7 @@ class Actuator(ModelFmu):
     def _publish(self, o):
         publish_actuator_outputs(self, o)
         self.dF_dx, self.dF_dv = float(o["dF_dx"]), float(o["dF_dv"])
-        for n in ENERGY_OUTPUTS + ("W_port",):
+        for n in _PUBLISHED_WORK:
             setattr(self, n, float(o[n]))
 
     def step(self, t, dt):
@@ -114,4 +114,6 @@ class Actuator(ModelFmu):
         self.F_mean = self.F_cyl
 
 
-_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv") + ENERGY_OUTPUTS + ("W_port",))
+#: the cumulative energies published besides the actuator outputs: the balance terms and the port work
+_PUBLISHED_WORK = ENERGY_OUTPUTS + ("W_port",)
+_publish_array = array_publisher(OUTPUT_NAMES, extra=("dF_dx", "dF_dv") + _PUBLISHED_WORK)

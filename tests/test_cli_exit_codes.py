@@ -70,16 +70,18 @@ def test_only_a_refused_parameter_is_bad_input():
     """FmuSlave.exit_initialization: an error logged in the category logParameterError is
     ParameterRefused (exit 2); any other error at the same call stays an FMIError (exit 4)."""
     from cosim.errors import FMIError, ParameterRefused, exit_code_of
-    from cosim.execution import PARAMETER_CATEGORY, FmuSlave, LogLine
+    from cosim.execution import PARAMETER_CATEGORY, FmuSlave, LogLine, LogStore
 
     def slave(category):
         sl = FmuSlave.__new__(FmuSlave)
-        sl.name, sl.log, sl._c = "ctrl", [LogLine("[OK] earlier")], None
+        sl.name, sl.log, sl._c = "ctrl", LogStore([LogLine("[OK] earlier")]), None
+        sl.log.appended = 1
 
         def exit_init(_c):
             line = LogLine("[Error] x must be finite and > 0, got -1.0")
             line.category = category
             sl.log.append(line)
+            sl.log.appended += 1
             return 3
         sl.fns = {"fmi2ExitInitializationMode": exit_init}
         return sl

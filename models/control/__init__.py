@@ -99,13 +99,11 @@ def make_controller(kind: str, machine: Machine | str, log=None, compiled: bool 
     for k in fixed:
         if k in params and params[k] != fixed[k] and kind != "pcls_im":
             raise ParameterError(f"kind {kind!r} fixes {k}={fixed[k]!r}, got {k}={params[k]!r}")
+    from models.control.tuning import accel_limit, load_bandwidth
+
     if "open_omega" in {f.name for f in dataclasses.fields(pcls)}:
         # the openings' load-estimate bandwidth is a per-machine ECU calibration
-        from models.control.tuning import load_bandwidth
-
         kw.setdefault("open_omega", load_bandwidth(machine))
-    from models.control.tuning import accel_limit
-
     kw.setdefault("accel_limit", accel_limit(machine))  # the reference's rate limit, per machine
     kw.update(params)
     ctrl = cls(machine, params_from_kwargs(pcls, **kw), log=log)

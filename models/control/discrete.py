@@ -56,7 +56,7 @@ from typing import NamedTuple
 
 from models import modes
 from models.compiled import entry, jitable
-from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_PE, MODE_PR, Controller, finish_sample,
+from models.control.base import (MODE_HSRE, MODE_LSRE, MODE_LSRR, MODE_OFF, MODE_PE, MODE_PR, Controller, finish_sample,
                                  follow_up_gain, follows_up, Measurement)
 from models.control.estimation import LoadEstimate, LoadEstimating, LoadFilterParams, rate_limit
 from models.machines import Machine, ParameterError, require_finite, require_range
@@ -451,7 +451,7 @@ class DiscreteController(LoadEstimating, Controller):
 
     def _select(self, meas: Measurement, v_target: float) -> None:
         F = self._update_load(meas)
-        if self._stopping and self._mode != 0:
+        if self._stopping and self._mode != MODE_OFF:
             return  # a stop ramp keeps the mode (the real-time policy read v_cmd = 0 as a switch)
         if v_target > 0.0 or (v_target == 0.0 and meas.v_cmd > 0.0):
             self._mode = int(self._policy.select(self, meas, F, v_target))
