@@ -42,6 +42,7 @@ def test_golden_machine_conversions():
     assert units.to_si(25, "MPa") == 25e6  # seed 9.2: the crowd's pump "between 3 MPa and 25 MPa"
     # seed 9.2: speed command "0.5 Kph" (km/h); 0.5 / 3.6 = 0.13889 m/s by hand
     assert units.to_si(0.5, "km/h") == pytest.approx(0.13889, rel=1e-4)
+    assert units.to_si(1500, "mm/s^2") == pytest.approx(1.5, rel=1e-15) and units.to_si(2, "m/s^2") == 2.0
     # seed 9.2: "40 GPM capacity EHPVs" (extracted as "a40GP M"); the US gallon 3.785411784 L is
     # exact by definition (231 in^3; NIST SP 811), not from the thesis
     assert units.to_si(40, "GPM") == pytest.approx(40 * 3.785411784e-3 / 60)
